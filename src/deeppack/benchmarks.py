@@ -1,0 +1,179 @@
+"""Named, seeded benchmarks: a bin size, a generator, a number of episodes and a seed.
+
+``get("paper-5x5").sequences()`` gives everyone the very same item sequences: the generator is
+driven by ``np.random.default_rng(seed)``, one episode after another.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from .generators import (
+    TABLE1,
+    TABLE1_PAPER_PE,
+    Generator,
+    GuillotineCut,
+    Item,
+    PaperRandom,
+    PaperTable1,
+    Squares,
+    StripCut,
+    Unit,
+    read_jsonl,
+)
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """A reproducible set of episodes."""
+
+    name: str
+    width: int
+    height: int
+    make_generator: Callable[[], Generator] | None
+    """Factory for a fresh generator; ``None`` for file benchmarks."""
+    episodes: int
+    seed: int = 0
+    description: str = ""
+    paper_pe: float | None = None
+    """The paper's reported mean PE on this protocol, when it reports one."""
+    optimum: str = "1.0"
+    """What the clairvoyant optimum is: ``"1.0"`` (perfectly packable by construction) or
+    ``"compute"`` (needs the offline solver)."""
+    path: str | None = None
+    tags: tuple[str, ...] = field(default_factory=tuple)
+
+    def sequences(self, episodes: int | None = None) -> list[list[Item]]:
+        """The first ``episodes`` (default: all) item sequences, identical on every call."""
+        n = self.episodes if episodes is None else min(episodes, self.episodes)
+        if self.path is not None:
+            return [list(ep.items) for ep in read_jsonl(self.path)[:n]]
+        assert self.make_generator is not None
+        gen = self.make_generator()
+        rng = np.random.default_rng(self.seed)
+        return [gen(rng, self.width, self.height).items for _ in range(n)]
+
+
+def _paper_cut(side: int) -> Benchmark:
+    return Benchmark(
+        f"paper-{side}x{side}",
+        side,
+        side,
+        GuillotineCut,
+        5000,
+        seed=100 + side,
+        description=f"guillotine cuts of a {side} x {side} bin, sides <= ceil({side}/2): "
+        "the paper's Table II test protocol, every sequence perfectly packable",
+        paper_pe={3: 0.90, 4: 0.95, 5: 0.91}[side],
+        tags=("paper", "table2"),
+    )
+
+
+def _builtin() -> dict[str, Benchmark]:
+    out: dict[str, Benchmark] = {}
+    for side in (3, 4, 5):
+        out[f"paper-{side}x{side}"] = _paper_cut(side)
+        out[f"paper-unit-{side}x{side}"] = Benchmark(
+            f"paper-unit-{side}x{side}",
+            side,
+            side,
+            Unit,
+            100,
+            seed=200 + side,
+            description=f"{side * side} unit items (Fig. 6, unit line)",
+            paper_pe=1.0,
+            tags=("paper", "fig6", "unit"),
+        )
+        out[f"paper-squares-{side}x{side}"] = Benchmark(
+            f"paper-squares-{side}x{side}",
+            side,
+            side,
+            partial(Squares, tiling=True),
+            5000,
+            seed=300 + side,
+            description=f"random square tilings of a {side} x {side} bin (Fig. 6, square line)",
+            paper_pe={3: 1.0, 4: 0.94, 5: 0.95}[side],
+            tags=("paper", "fig6", "squares"),
+        )
+    for key, (side, _) in TABLE1.items():
+        out[f"table1-{key}"] = Benchmark(
+            f"table1-{key}",
+            side,
+            side,
+            partial(PaperTable1, key),
+            5000,
+            seed=400 + sorted(TABLE1).index(key),
+            description=f"Table I sequence {key} in random orders",
+            paper_pe=TABLE1_PAPER_PE[key],
+            optimum="compute",
+            tags=("paper", "table1"),
+        )
+    out["random-5x5"] = Benchmark(
+        "random-5x5",
+        5,
+        5,
+        PaperRandom,
+        1000,
+        seed=500,
+        description="25 random items on 5 x 5 (the paper's training distribution)",
+        optimum="compute",
+        tags=("random",),
+    )
+    for side in (10, 20, 40):
+        out[f"strip-{side}x{side}"] = Benchmark(
+            f"strip-{side}x{side}",
+            side,
+            side,
+            StripCut,
+            1000,
+            seed=600 + side,
+            description=f"strip cuts of a {side} x {side} bin (published benchmark protocol)",
+            tags=("strip",),
+        )
+    out["cut-8x5"] = Benchmark(
+        "cut-8x5",
+        8,
+        5,
+        GuillotineCut,
+        2000,
+        seed=700,
+        description="guillotine cuts of a rectangular 8 x 5 bin",
+        tags=("rect",),
+    )
+    return out
+
+
+BENCHMARKS: dict[str, Benchmark] = _builtin()
+
+
+def from_file(path: str | Path) -> Benchmark:
+    """A benchmark of every episode in a JSON Lines file; all lines must share one bin size."""
+    episodes = read_jsonl(path)
+    bins = {ep.bin for ep in episodes}
+    if len(bins) != 1:
+        raise ValueError(f"{path}: episodes have different bin sizes {sorted(bins)}")
+    (W, H) = bins.pop()
+    return Benchmark(
+        f"file:{path}",
+        W,
+        H,
+        None,
+        len(episodes),
+        description=f"{len(episodes)} episodes from {path}",
+        optimum="unknown",
+        path=str(path),
+    )
+
+
+def get(name: str) -> Benchmark:
+    """A benchmark by name, or ``file:PATH`` for a JSON Lines file."""
+    if name.startswith("file:"):
+        return from_file(name[len("file:") :])
+    if name not in BENCHMARKS:
+        raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}, file:PATH")
+    return BENCHMARKS[name]

@@ -1,0 +1,257 @@
+"""The Deep-Pack environment: online 2D bin packing on a ``W x H`` occupancy grid."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import grid as G
+from .generators import Generator, Item, make_generator
+from .render import ids_to_rgb, ids_to_text, item_to_rgb, side_by_side
+from .rewards import Placement, Reward, make_reward
+
+ENV_ID = "deeppack/DeepPack-v0"
+
+
+class DeepPackEnv(gym.Env):
+    """Online 2D bin packing as in Deep-Pack (Kundu, Dutta, Kumar, 2019).
+
+    ## Description
+    Rectangular items arrive one at a time and must be placed, without rotation, in a single
+    ``W x H`` bin, or skipped (an item that is not placed is discarded and never comes back). The
+    goal is the highest packing efficiency PE = occupied area / bin area at the end.
+
+    The bin is an ``(H, W)`` grid, rows first: cell ``(r, c)`` is row ``r`` from the top, column
+    ``c`` from the left. Items are ``(width, height)`` = (columns, rows), with
+    ``1 <= width <= W`` and ``1 <= height <= H``; anything else raises ``ValueError`` naming the
+    item. See :mod:`deeppack.grid`.
+
+    ## Action Space
+    ``Discrete(W*H + 1)``. Action ``a = r*W + c`` (``a < W*H``) places the current item's top-left
+    cell at ``(r, c)``; ``a = W*H`` is "no placement" (skip).
+
+    ## Observation Space
+    ``Box(0, 1, (2, H, W), uint8)`` following the paper's Fig. 1: channel 0 is the bin
+    (1 = free, 0 = occupied), channel 1 is the item image (0 on the item's cells in the top-left
+    corner, 1 elsewhere). After the episode ends the item channel is all ones (no item).
+
+    The paper instead concatenates the two images side by side into one ``H x 2W`` image, the bin
+    on the left: ``side = np.concatenate([obs[0], obs[1]], axis=1)``, i.e. ``side[:, :W] = obs[0]``
+    and ``side[:, W:] = obs[1]``. ``layout="side_by_side"`` gives that layout directly, as a
+    ``(1, H, 2W)`` array (a one-channel image); :class:`SideBySide` is the same as a wrapper.
+
+    ## Rewards
+    Computed by a reward object (default :class:`~deeppack.rewards.DeepPackReward`):
+    an infeasible placement (outside the bin or overlapping an occupied cell) gives -5, leaves the
+    grid unchanged and **discards the item** (the episode goes on with the next item); a feasible
+    placement gives ``0.1 x cluster size x compactness``; skip gives 0; when the episode ends,
+    ``K x PE`` (K = 2) is added to the last step's reward.
+
+    ## Starting State
+    An empty bin and the first item of a sequence drawn from the generator with ``np_random``
+    (or the sequence given as ``reset(options={"items": [...]})``).
+
+    ## Episode End
+    Terminated when every item of the sequence has been considered or the bin is full (no free
+    cell). Never truncated by the env itself (wrap it in ``TimeLimit`` if you need that).
+
+    ## Information
+    On every reset and step, ``info`` holds: ``pe`` (float), ``placed``, ``skipped``, ``invalid``
+    (counts), ``action_mask`` (``(W*H + 1,)`` int8, 1 where the current item fits; skip always 1;
+    only skip after the end), ``item`` (the current item ``(w, h)`` or ``None`` after the end),
+    ``items_left`` (items not yet considered, current included). After a step, ``placement`` is
+    ``{"row", "col", "width", "height"}`` of what was placed, or ``None``.
+
+    ## Arguments
+    - ``width``, ``height``: bin size in cells (default 5 x 5).
+    - ``generator``: a :class:`~deeppack.generators.Generator` or its name (``"paper-random"``,
+      ``"unit"``, ``"squares"``, ``"table1"``, ``"cut"``, ``"strip"``, ``"file:PATH"``);
+      default ``"paper-random"``.
+    - ``reward``: a :class:`~deeppack.rewards.Reward` or ``"deeppack"`` / ``"area"``.
+    - ``layout``: ``"stacked"`` (default, ``(2, H, W)``) or ``"side_by_side"`` (``(1, H, 2W)``).
+    - ``render_mode``: ``None``, ``"rgb_array"`` (bin and item as an image) or ``"ansi"`` (text).
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 2}
+
+    def __init__(
+        self,
+        width: int = 5,
+        height: int = 5,
+        generator: str | Generator = "paper-random",
+        reward: str | Reward | None = None,
+        layout: str = "stacked",
+        render_mode: str | None = None,
+    ) -> None:
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"bin {name} must be a positive integer, got {v!r}")
+        if layout not in ("stacked", "side_by_side"):
+            raise ValueError(f"layout must be 'stacked' or 'side_by_side', got {layout!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.width, self.height = int(width), int(height)
+        self.generator = make_generator(generator)
+        self.reward_fn = make_reward(reward)
+        self.layout = layout
+        self.render_mode = render_mode
+        self.skip_action = self.width * self.height
+        self.action_space = spaces.Discrete(self.width * self.height + 1)
+        shape = (
+            (2, self.height, self.width)
+            if layout == "stacked"
+            else (1, self.height, 2 * self.width)
+        )
+        self.observation_space = spaces.Box(0, 1, shape, dtype=np.uint8)
+        self._free = np.ones((self.height, self.width), dtype=np.uint8)
+        self._ids = np.zeros((self.height, self.width), dtype=np.int32)
+        self._items: list[Item] = []
+        self._t = 0
+        self._counts = {"placed": 0, "skipped": 0, "invalid": 0}
+        self._mask = np.ones(self.width * self.height + 1, dtype=np.int8)
+        self._last_placement: Placement | None = None
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options={"items": [(w, h), ...]}`` fixes the sequence."""
+        super().reset(seed=seed)
+        if options and options.get("items") is not None:
+            items = list(options["items"])
+        else:
+            items = self.generator(self.np_random, self.width, self.height).items
+        self._items = [G.validate_item(it, self.width, self.height) for it in items]
+        self._free = np.ones((self.height, self.width), dtype=np.uint8)
+        self._ids = np.zeros((self.height, self.width), dtype=np.int32)
+        self._t = 0
+        self._counts = {"placed": 0, "skipped": 0, "invalid": 0}
+        self._last_placement = None
+        self._update_mask()
+        return self._obs(), self._info(after_step=False)
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Place (or skip) the current item; see the class docstring for the rules."""
+        if self._t >= len(self._items):
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        a = int(action)
+        if not 0 <= a <= self.skip_action:
+            raise ValueError(f"action {action!r} outside Discrete({self.skip_action + 1})")
+        w, h = self._items[self._t]
+        placement = None
+        invalid = False
+        if a == self.skip_action:
+            self._counts["skipped"] += 1
+        elif self._mask[a]:
+            r, c = divmod(a, self.width)
+            self._free[r : r + h, c : c + w] = 0
+            self._counts["placed"] += 1
+            self._ids[r : r + h, c : c + w] = self._counts["placed"]
+            placement = Placement(r, c, w, h)
+        else:
+            invalid = True
+            self._counts["invalid"] += 1
+        reward = self.reward_fn.step(self._free, placement, invalid)
+        self._t += 1
+        if not self._free.any():  # bin full: the remaining items are not considered
+            self._t = len(self._items)
+        terminated = self._t >= len(self._items)
+        if terminated:
+            reward += self.reward_fn.terminal(self._free)
+        self._last_placement = placement
+        self._update_mask()
+        return self._obs(), float(reward), terminated, False, self._info(after_step=True)
+
+    def render(self) -> np.ndarray | str | None:
+        """``rgb_array``: bin (one colour per item) beside the incoming item; ``ansi``: text."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode")
+            return None
+        item = self.current_item or (0, 0)
+        last = self._last_placement
+        if self.render_mode == "ansi":
+            head = (
+                f"PE {self.pe:.3f}  next item: {item[0]} x {item[1]}"
+                if self.current_item
+                else f"PE {self.pe:.3f}"
+            )
+            return head + "\n" + ids_to_text(self._ids) + "\n"
+        mark = None if last is None else (last.row, last.col)
+        return side_by_side(
+            ids_to_rgb(self._ids, mark=mark), item_to_rgb(*item, self.width, self.height)
+        )
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def free(self) -> np.ndarray:
+        """The bin, ``(H, W)`` uint8, 1 = free (a copy)."""
+        return self._free.copy()
+
+    @property
+    def placement_ids(self) -> np.ndarray:
+        """``(H, W)`` int32: 0 on free cells, ``k`` on the cells of the k-th placed item."""
+        return self._ids.copy()
+
+    @property
+    def current_item(self) -> Item | None:
+        """The item waiting to be placed, or ``None`` after the end."""
+        return self._items[self._t] if self._t < len(self._items) else None
+
+    @property
+    def items(self) -> list[Item]:
+        """This episode's whole sequence (the agent must not look ahead; evaluators may)."""
+        return list(self._items)
+
+    @property
+    def pe(self) -> float:
+        """Packing efficiency so far."""
+        return G.packing_efficiency(self._free)
+
+    # ------------------------------------------------------------------ helpers
+    def _update_mask(self) -> None:
+        item = self.current_item
+        if item is None:
+            self._mask = np.zeros(self.skip_action + 1, dtype=np.int8)
+            self._mask[-1] = 1
+        else:
+            self._mask = G.action_mask(self._free, *item)
+
+    def _obs(self) -> np.ndarray:
+        w, h = self.current_item or (0, 0)
+        item = G.item_image(w, h, self.width, self.height)
+        if self.layout == "stacked":
+            return np.stack([self._free, item])
+        return np.concatenate([self._free, item], axis=1)[None]
+
+    def _info(self, after_step: bool) -> dict[str, Any]:
+        info: dict[str, Any] = {
+            "pe": self.pe,
+            **self._counts,
+            "action_mask": self._mask.copy(),
+            "item": self.current_item,
+            "items_left": len(self._items) - self._t,
+        }
+        if after_step:
+            info["placement"] = (
+                None if self._last_placement is None else self._last_placement.as_dict()
+            )
+        return info
+
+
+class SideBySide(gym.ObservationWrapper):
+    """The paper's layout: the stacked ``(2, H, W)`` observation as one ``(1, H, 2W)`` image,
+    bin on the left (``[:, :, :W]``) and item on the right (``[:, :, W:]``)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        _, H, W = env.observation_space.shape
+        self.observation_space = spaces.Box(0, 1, (1, H, 2 * W), dtype=np.uint8)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.concatenate([observation[0], observation[1]], axis=1)[None]

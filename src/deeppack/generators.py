@@ -1,0 +1,415 @@
+"""Item-sequence generators.
+
+A generator is an object; :meth:`Generator.generate` draws one episode's items for a
+``width x height`` bin from the numpy ``Generator`` it is handed (the env passes its
+``np_random``), never from global random state. Items are ``(width, height)`` pairs, see
+:mod:`deeppack.grid` for the conventions.
+
+Generators that build a sequence by cutting the bin (``GuillotineCut``, ``StripCut``,
+``Squares(tiling=True)``) know a perfect packing; it comes with the sequence as
+``ItemSequence.solution`` (top-left ``(row, col)`` per item, in sequence order) and from
+:meth:`Generator.solution` for the last sequence drawn.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+Item = tuple[int, int]
+Position = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class ItemSequence:
+    """One episode's items, in arrival order, and a perfect packing when one is known."""
+
+    items: list[Item]
+    solution: list[Position] | None = None
+
+
+class Generator:
+    """Base class: subclasses implement :meth:`generate`."""
+
+    name: str = "generator"
+
+    def __init__(self) -> None:
+        self._last: ItemSequence | None = None
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        """Draw one episode's sequence for a ``width x height`` bin."""
+        raise NotImplementedError
+
+    def __call__(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        self._last = self.generate(rng, width, height)
+        return self._last
+
+    def solution(self) -> list[Position] | None:
+        """The perfect packing of the last sequence drawn, when the generator knows one."""
+        return None if self._last is None else self._last.solution
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({params})"
+
+
+class PaperRandom(Generator):
+    """The paper's training distribution: ``W*H`` items, width uniform in 1..W, height in 1..H.
+
+    Args:
+        n_items: number of items; ``None`` means ``W * H`` as in the paper.
+    """
+
+    name = "paper-random"
+
+    def __init__(self, n_items: int | None = None) -> None:
+        super().__init__()
+        self.n_items = n_items
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        n = self.n_items or width * height
+        ws = rng.integers(1, width + 1, size=n)
+        hs = rng.integers(1, height + 1, size=n)
+        return ItemSequence([(int(w), int(h)) for w, h in zip(ws, hs, strict=False)])
+
+
+class Unit(Generator):
+    """``W*H`` unit (1 x 1) items; a perfect packing is row-major order."""
+
+    name = "unit"
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        n = width * height
+        return ItemSequence([(1, 1)] * n, [divmod(i, width) for i in range(n)])
+
+
+class Squares(Generator):
+    """Square items.
+
+    Args:
+        tiling: ``False``: ``W*H`` squares with side uniform in ``1..min(W, H)`` (no perfect packing
+            in general). ``True``: a random tiling of the bin by squares, shuffled, so a perfect
+            packing exists (the paper's Fig. 6 square-only test). The tiling fills the first free
+            cell in row-major order with a square whose side is uniform among those that fit,
+            capped at ``max_side``.
+        max_side: largest side for the tiling; ``None`` means ``ceil(min(W, H) / 2)``.
+    """
+
+    name = "squares"
+
+    def __init__(self, tiling: bool = True, max_side: int | None = None) -> None:
+        super().__init__()
+        self.tiling = tiling
+        self.max_side = max_side
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        side_cap = min(width, height)
+        if not self.tiling:
+            sides = rng.integers(1, side_cap + 1, size=width * height)
+            return ItemSequence([(int(s), int(s)) for s in sides])
+        cap = self.max_side or math.ceil(side_cap / 2)
+        free = np.ones((height, width), dtype=bool)
+        pieces: list[tuple[Item, Position]] = []
+        while free.any():
+            r, c = divmod(int(np.flatnonzero(free.ravel())[0]), width)
+            largest = 1
+            while (
+                largest < cap
+                and r + largest < height
+                and c + largest < width
+                and free[r : r + largest + 1, c : c + largest + 1].all()
+            ):
+                largest += 1
+            s = int(rng.integers(1, largest + 1))
+            free[r : r + s, c : c + s] = False
+            pieces.append(((s, s), (r, c)))
+        return _shuffled(rng, pieces)
+
+
+def _shuffled(rng: np.random.Generator, pieces: list[tuple[Item, Position]]) -> ItemSequence:
+    order = rng.permutation(len(pieces))
+    return ItemSequence([pieces[i][0] for i in order], [pieces[i][1] for i in order])
+
+
+class GuillotineCut(Generator):
+    """Perfectly packable items from random straight cuts of the bin, shuffled.
+
+    Repeatedly picks a piece with a side longer than its limit and cuts it across that side at a
+    uniform position, until every piece has width ``<= max_width`` and height ``<= max_height``.
+    This is the paper's test protocol (every sequence packs the bin exactly).
+
+    Args:
+        max_width, max_height: stop rule; ``None`` means ``ceil(W / 2)`` and ``ceil(H / 2)``.
+    """
+
+    name = "cut"
+
+    def __init__(self, max_width: int | None = None, max_height: int | None = None) -> None:
+        super().__init__()
+        self.max_width = max_width
+        self.max_height = max_height
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        mw = self.max_width or math.ceil(width / 2)
+        mh = self.max_height or math.ceil(height / 2)
+        todo = [(0, 0, width, height)]  # (row, col, w, h)
+        done: list[tuple[Item, Position]] = []
+        while todo:
+            r, c, w, h = todo.pop()
+            axes = [ax for ax, too_long in (("v", w > mw), ("h", h > mh)) if too_long]
+            if not axes:
+                done.append(((w, h), (r, c)))
+                continue
+            axis = axes[int(rng.integers(len(axes)))]
+            if axis == "v":  # vertical cut: split the width
+                k = int(rng.integers(1, w))
+                todo += [(r, c, k, h), (r, c + k, w - k, h)]
+            else:
+                k = int(rng.integers(1, h))
+                todo += [(r, c, w, k), (r + k, c, w, h - k)]
+        return _shuffled(rng, done)
+
+
+# Item-count ranges of the published strip-cut benchmark (see ../shared/benchmarks/pat/README.md).
+STRIP_COUNTS: dict[tuple[int, int], tuple[int, int]] = {
+    (10, 10): (10, 20),
+    (20, 20): (15, 25),
+    (40, 40): (20, 30),
+}
+
+
+class StripCut(Generator):
+    """Cut the bin into vertical strips, then each strip into pieces; shuffle.
+
+    The number of items is uniform in ``n_items`` (inclusive); the default follows the published
+    strip-cut benchmark's protocol (10-20 items on 10 x 10, 15-25 on 20 x 20, 20-30 on 40 x 40) and
+    is ``(W, 2W)`` for other sizes, capped at ``W * H``. The number of strips is uniform in
+    ``1..min(W, n)``; the remaining cuts go to strips at random, never more pieces than cells.
+
+    Args:
+        n_items: ``(lo, hi)`` item-count range, inclusive; ``None`` for the default above.
+    """
+
+    name = "strip"
+
+    def __init__(self, n_items: tuple[int, int] | None = None) -> None:
+        super().__init__()
+        self.n_items = n_items
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        lo, hi = self.n_items or STRIP_COUNTS.get((width, height), (width, 2 * width))
+        lo, hi = min(lo, width * height), min(hi, width * height)
+        n = int(rng.integers(lo, hi + 1))
+        k = int(rng.integers(1, min(width, n) + 1))
+        widths = _composition(rng, width, k)
+        counts = [1] * k
+        for _ in range(n - k):  # hand out the remaining cuts to strips that can still be cut
+            open_ = [i for i in range(k) if counts[i] < height]
+            if not open_:
+                break
+            counts[open_[int(rng.integers(len(open_)))]] += 1
+        pieces: list[tuple[Item, Position]] = []
+        col = 0
+        for w, m in zip(widths, counts, strict=False):
+            row = 0
+            for h in _composition(rng, height, m):
+                pieces.append(((w, h), (row, col)))
+                row += h
+            col += w
+        return _shuffled(rng, pieces)
+
+
+def _composition(rng: np.random.Generator, total: int, parts: int) -> list[int]:
+    """``total`` split into ``parts`` positive integers at uniformly chosen cut points."""
+    cuts = np.sort(rng.choice(np.arange(1, total), size=parts - 1, replace=False))
+    edges = np.concatenate(([0], cuts, [total]))
+    return np.diff(edges).astype(int).tolist()
+
+
+# The paper's Table I, as corrected in the issue: name -> (bin side, [(count, w, h), ...]).
+TABLE1: dict[str, tuple[int, list[tuple[int, int, int]]]] = {
+    "4x4-unit": (4, [(16, 1, 1)]),
+    "4x4-one": (4, [(1, 4, 4)]),
+    "4x4-s1": (4, [(1, 3, 3), (7, 1, 1)]),
+    "4x4-s2": (4, [(3, 2, 2), (4, 1, 1)]),
+    "4x4-r1": (4, [(1, 3, 2), (1, 1, 4), (1, 2, 2), (1, 1, 2)]),
+    "4x4-r2": (4, [(1, 1, 1), (1, 1, 3), (1, 3, 1), (1, 3, 3)]),
+    "4x4-r3": (4, [(1, 4, 2), (2, 2, 2)]),
+    "5x5-unit": (5, [(25, 1, 1)]),
+    "5x5-one": (5, [(1, 5, 5)]),
+    "5x5-s1": (5, [(4, 2, 2), (9, 1, 1)]),
+    "5x5-s2": (5, [(1, 3, 3), (3, 2, 2), (4, 1, 1)]),
+    "5x5-r1": (5, [(4, 2, 2), (1, 1, 4), (1, 4, 1), (1, 1, 1)]),
+    "5x5-r2": (5, [(1, 2, 5), (1, 3, 3), (1, 3, 2)]),
+    "5x5-r3": (5, [(1, 4, 4), (1, 1, 4), (1, 4, 1), (1, 1, 1)]),
+}
+
+# The paper's reported efficiency for each Table I sequence.
+TABLE1_PAPER_PE: dict[str, float] = {
+    "4x4-unit": 1.0,
+    "4x4-one": 1.0,
+    "4x4-s1": 0.84,
+    "4x4-s2": 0.97,
+    "4x4-r1": 0.93,
+    "4x4-r2": 0.98,
+    "4x4-r3": 1.0,
+    "5x5-unit": 1.0,
+    "5x5-one": 1.0,
+    "5x5-s1": 0.91,
+    "5x5-s2": 0.95,
+    "5x5-r1": 0.93,
+    "5x5-r2": 1.0,
+    "5x5-r3": 1.0,
+}
+
+
+class PaperTable1(Generator):
+    """One of the paper's Table I sequences, in a fresh random order each episode.
+
+    Args:
+        sequence: a key of :data:`TABLE1`, e.g. ``"5x5-r2"``.
+    """
+
+    name = "table1"
+
+    def __init__(self, sequence: str = "5x5-r2") -> None:
+        super().__init__()
+        if sequence not in TABLE1:
+            raise ValueError(f"unknown Table I sequence {sequence!r}; known: {sorted(TABLE1)}")
+        self.sequence = sequence
+
+    def items(self) -> list[Item]:
+        """The sequence's items in table order."""
+        return [(w, h) for count, w, h in TABLE1[self.sequence][1] for _ in range(count)]
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        side = TABLE1[self.sequence][0]
+        if (width, height) != (side, side):
+            raise ValueError(
+                f"Table I sequence {self.sequence!r} is for a {side} x {side} bin, "
+                f"not {width} x {height}"
+            )
+        items = self.items()
+        return ItemSequence([items[i] for i in rng.permutation(len(items))])
+
+
+@dataclass
+class FileEpisode:
+    """One line of a JSON Lines sequence file."""
+
+    bin: tuple[int, int]
+    items: list[Item] = field(default_factory=list)
+
+
+def read_jsonl(path: str | Path) -> list[FileEpisode]:
+    """Read a JSON Lines file of episodes ``{"bin": [W, H], "items": [[w, h], ...]}``.
+
+    Blank lines are ignored. Raises ``ValueError`` naming the file and line of the first
+    malformed line, ``FileNotFoundError`` when the file does not exist.
+    """
+    path = Path(path)
+    episodes = []
+    with path.open(encoding="utf-8") as fh:
+        for lineno, line in enumerate(fh, start=1):
+            if not line.strip():
+                continue
+            try:
+                episodes.append(_parse_episode(json.loads(line)))
+            except (json.JSONDecodeError, ValueError, TypeError, KeyError) as exc:
+                raise ValueError(f"{path}:{lineno}: malformed episode: {exc}") from None
+    if not episodes:
+        raise ValueError(f"{path}: no episodes")
+    return episodes
+
+
+def _parse_episode(obj: object) -> FileEpisode:
+    from .grid import validate_item
+
+    if not isinstance(obj, dict) or "bin" not in obj or "items" not in obj:
+        raise ValueError('expected an object with keys "bin" and "items"')
+    b = obj["bin"]
+    if (
+        not isinstance(b, list)
+        or len(b) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in b)
+    ):
+        raise ValueError(f'"bin" must be [W, H] with positive integers, got {b!r}')
+    W, H = b
+    if not isinstance(obj["items"], list):
+        raise ValueError('"items" must be a list of [w, h]')
+    items = [validate_item(it, W, H) for it in obj["items"]]
+    return FileEpisode((W, H), items)
+
+
+class FromFile(Generator):
+    """Sequences from a JSON Lines file, one episode a line: ``{"bin": [W, H], "items": [...]}``.
+
+    Episodes are served in file order, wrapping around; with ``shuffle=True`` each episode is
+    drawn uniformly with the env's ``np_random`` instead. Every line's bin must match the env's.
+    """
+
+    name = "file"
+
+    def __init__(self, path: str | Path, shuffle: bool = False) -> None:
+        super().__init__()
+        self.path = str(path)
+        self.shuffle = shuffle
+        self.episodes = read_jsonl(path)
+        self._next = 0
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        if self.shuffle:
+            i = int(rng.integers(len(self.episodes)))
+        else:
+            i, self._next = self._next, (self._next + 1) % len(self.episodes)
+        ep = self.episodes[i]
+        if ep.bin != (width, height):
+            raise ValueError(
+                f"{self.path}: episode {i + 1} is for a {ep.bin[0]} x {ep.bin[1]} bin, "
+                f"but the env's bin is {width} x {height}"
+            )
+        return ItemSequence(list(ep.items))
+
+
+class Fixed(Generator):
+    """The same given sequence every episode (useful for tests and ``reset(options=...)``)."""
+
+    name = "fixed"
+
+    def __init__(self, items: list[Item]) -> None:
+        super().__init__()
+        self.items = [tuple(it) for it in items]
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        from .grid import validate_item
+
+        return ItemSequence([validate_item(it, width, height) for it in self.items])
+
+
+GENERATORS: dict[str, type[Generator]] = {
+    "paper-random": PaperRandom,
+    "random": PaperRandom,
+    "unit": Unit,
+    "squares": Squares,
+    "table1": PaperTable1,
+    "cut": GuillotineCut,
+    "guillotine": GuillotineCut,
+    "strip": StripCut,
+}
+
+
+def make_generator(spec: str | Generator, **kwargs: object) -> Generator:
+    """A generator from a name (``"cut"``, ``"paper-random"``, ...), ``"file:PATH"``, or an object."""
+    if isinstance(spec, Generator):
+        return spec
+    if not isinstance(spec, str):
+        raise TypeError(f"generator must be a name or a Generator, got {type(spec).__name__}")
+    if spec.startswith("file:"):
+        return FromFile(spec[len("file:") :], **kwargs)  # type: ignore[arg-type]
+    if spec not in GENERATORS:
+        raise ValueError(f"unknown generator {spec!r}; known: {sorted(GENERATORS)} or file:PATH")
+    return GENERATORS[spec](**kwargs)  # type: ignore[arg-type]
