@@ -124,9 +124,9 @@ def evaluate(
         if not isinstance(policy, str):
             raise ValueError("workers > 1 needs the policy by name, so each process can build it")
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            for recs in pool.map(
-                _run_chunk, *zip(*[(policy, width, height, c) for c in chunks], strict=False)
-            ):
+            futures = [pool.submit(_run_chunk, policy, width, height, c) for c in chunks]
+            for fut in futures:
+                recs = fut.result()
                 records += recs
                 bar.update(len(recs))
     bar.close()

@@ -403,7 +403,7 @@ GENERATORS: dict[str, type[Generator]] = {
 
 
 def make_generator(spec: str | Generator, **kwargs: object) -> Generator:
-    """A generator from a name (``"cut"``, ``"paper-random"``, ...), ``"file:PATH"``, or an object."""
+    """A generator from a name (``"cut"``, ``"paper-random"``, ...), ``"file:PATH"`` or object."""
     if isinstance(spec, Generator):
         return spec
     if not isinstance(spec, str):

@@ -174,7 +174,7 @@ def packing_efficiency(free: np.ndarray) -> float:
 
 
 def item_image(item_width: int, item_height: int, width: int, height: int) -> np.ndarray:
-    """The item channel: ``(H, W)`` uint8, 0 on the item's cells in the top-left corner, 1 elsewhere.
+    """The item channel: ``(H, W)`` uint8, 0 on the item's cells (top-left corner), 1 elsewhere.
 
     ``item_width = item_height = 0`` gives the all-ones image (no item).
     """

@@ -16,8 +16,7 @@ def run(args: argparse.Namespace) -> int:
 
     width = max(len(n) for n in BENCHMARKS)
     for name, b in BENCHMARKS.items():
-        print(
-            f"{name:<{width}}  {b.width}x{b.height}  {b.episodes:>5} ep  seed {b.seed:<4} {b.description}"
-        )
+        size = f"{b.width}x{b.height}"
+        print(f"{name:<{width}}  {size:>5}  {b.episodes:>5} ep  seed {b.seed:<4} {b.description}")
     print(f"{'file:PATH':<{width}}  episodes from a JSON Lines file")
     return 0

@@ -11,7 +11,7 @@ from .. import grid as G
 
 @runtime_checkable
 class PolicyProtocol(Protocol):
-    """``act(observation, action_mask) -> action`` in the env's action space; ``reset()`` per episode.
+    """``act(observation, action_mask) -> action`` in the env's actions; ``reset()`` per episode.
 
     A policy sees nothing but what the env shows: the ``(2, H, W)`` uint8 observation (channel 0
     the bin, 1 = free; channel 1 the item image, 0 on the item's cells) and the ``(W*H + 1,)``
