@@ -320,7 +320,7 @@ def read_jsonl(path: str | Path) -> list[FileEpisode]:
             try:
                 episodes.append(_parse_episode(json.loads(line)))
             except (json.JSONDecodeError, ValueError, TypeError, KeyError) as exc:
-                raise ValueError(f"{path}:{lineno}: malformed episode: {exc}") from None
+                raise ValueError(f"{path}, line {lineno}: malformed episode: {exc}") from None
     if not episodes:
         raise ValueError(f"{path}: no episodes")
     return episodes
