@@ -2,6 +2,10 @@
 
 ``get("paper-5x5").sequences()`` gives everyone the very same item sequences: the generator is
 driven by ``np.random.default_rng(seed)``, one episode after another.
+
+Groups name several benchmarks at once (``paper-table1`` is every Table I sequence,
+``paper-unit`` and ``paper-squares`` are Fig. 6's lines for W = 3, 4, 5, ``paper-table2`` is
+``paper-3x3``, ``paper-4x4``, ``paper-5x5``); :func:`expand` turns any name into its members.
 """
 
 from __future__ import annotations
@@ -150,6 +154,15 @@ def _builtin() -> dict[str, Benchmark]:
 
 BENCHMARKS: dict[str, Benchmark] = _builtin()
 
+GROUPS: dict[str, tuple[str, ...]] = {
+    "paper-table1": tuple(f"table1-{key}" for key in TABLE1),
+    "paper-table2": ("paper-3x3", "paper-4x4", "paper-5x5"),
+    "paper-unit": ("paper-unit-3x3", "paper-unit-4x4", "paper-unit-5x5"),
+    "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),
+    "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
+}
+"""Group name -> member benchmark names."""
+
 
 def from_file(path: str | Path) -> Benchmark:
     """A benchmark of every episode in a JSON Lines file; all lines must share one bin size."""
@@ -171,9 +184,25 @@ def from_file(path: str | Path) -> Benchmark:
 
 
 def get(name: str) -> Benchmark:
-    """A benchmark by name, or ``file:PATH`` for a JSON Lines file."""
+    """A benchmark by name, or ``file:PATH`` for a JSON Lines file (not a group: see
+    :func:`expand`)."""
     if name.startswith("file:"):
         return from_file(name[len("file:") :])
+    if name in GROUPS:
+        raise ValueError(
+            f"{name!r} is a group of {len(GROUPS[name])} benchmarks ({', '.join(GROUPS[name])}); "
+            "use benchmarks.expand() for its members"
+        )
     if name not in BENCHMARKS:
-        raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}, file:PATH")
+        raise ValueError(
+            f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}, "
+            f"groups {', '.join(GROUPS)}, or file:PATH"
+        )
     return BENCHMARKS[name]
+
+
+def expand(name: str) -> list[Benchmark]:
+    """The benchmarks a name stands for: a group's members, or the one benchmark."""
+    if name in GROUPS:
+        return [BENCHMARKS[member] for member in GROUPS[name]]
+    return [get(name)]

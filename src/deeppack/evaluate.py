@@ -1,16 +1,22 @@
 """The one evaluator: run policies on the same sequences, through the env, and summarize.
 
 Every placement counted here was made and validated by :class:`~deeppack.env.DeepPackEnv` (no
-overlap, inside the bin); a policy's own bookkeeping is never trusted.
+overlap, inside the bin); a policy's own bookkeeping is never trusted. An action the env finds
+infeasible is counted as ``invalid`` (the item is discarded, nothing is placed), never as placed.
+
+The evaluator's env uses the plain area reward: rewards play no part in an evaluation (only the
+final grid does), and it spares the Deep-Pack reward's cluster labelling on every step.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -41,7 +47,10 @@ class EpisodeRecord:
 def run_episode(
     env: DeepPackEnv, policy: PolicyProtocol, items: Sequence[Item], seed: int | None = None
 ) -> tuple[EpisodeRecord, DeepPackEnv]:
-    """Play one episode of ``items`` with ``policy``; returns its record and the finished env."""
+    """Play one episode of ``items`` with ``policy``; returns its record and the finished env.
+
+    The record's ``pe``, ``placed``, ``skipped`` and ``invalid`` are the env's own counts.
+    """
     obs, info = env.reset(seed=seed, options={"items": list(items)})
     policy.reset(seed)
     decisions, spent = 0, 0.0
@@ -65,8 +74,21 @@ def run_episode(
     return rec, env
 
 
+# Policies built in this process, by name: a worker builds each policy (an agent loads its
+# weights) once, not once per chunk.
+_POLICIES: dict[str, PolicyProtocol] = {}
+
+
 def _policy(spec: str | PolicyProtocol) -> PolicyProtocol:
-    return get_policy(spec) if isinstance(spec, str) else spec
+    if not isinstance(spec, str):
+        return spec
+    if spec not in _POLICIES:
+        _POLICIES[spec] = get_policy(spec)
+    return _POLICIES[spec]
+
+
+def _label(spec: str | PolicyProtocol) -> str:
+    return spec if isinstance(spec, str) else getattr(spec, "name", type(spec).__name__)
 
 
 def _run_chunk(
@@ -76,15 +98,105 @@ def _run_chunk(
     chunk: list[tuple[int, list[Item]]],
     name: str | None = None,
 ) -> list[EpisodeRecord]:
+    """Run episodes ``chunk = [(index, items), ...]``; episode ``index`` is reset with that seed."""
     policy = _policy(spec)
-    env = DeepPackEnv(width, height)
-    if name is None:
-        name = spec if isinstance(spec, str) else getattr(policy, "name", type(policy).__name__)
+    env = DeepPackEnv(width, height, reward="area")
+    name = name or _label(spec)
     out = []
     for i, items in chunk:
         rec, _ = run_episode(env, policy, items, seed=i)
         rec.policy, rec.episode = name, i
         out.append(rec)
+    return out
+
+
+def _init_worker() -> None:
+    """Worker processes use one thread each for torch (agents), so workers do not oversubscribe."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+@dataclass
+class Job:
+    """One policy on one list of sequences, for :func:`evaluate_many`."""
+
+    key: Hashable
+    """Where the records go in the result."""
+    policy: str | PolicyProtocol
+    width: int
+    height: int
+    sequences: Sequence[Sequence[Item]]
+    dedupe: bool = False
+    """Run each distinct sequence once and copy its record to the repeats (a deterministic
+    policy gives the same episode for the same sequence; never use it for ``random``)."""
+    name: str | None = None
+    """Policy name in the records (default: the spec)."""
+    _unique: list[tuple[int, list[Item]]] = field(default_factory=list, repr=False)
+    _first: list[int] = field(default_factory=list, repr=False)
+
+
+def _plan(job: Job) -> None:
+    if not job.dedupe:
+        job._unique = [(i, list(s)) for i, s in enumerate(job.sequences)]
+        job._first = list(range(len(job.sequences)))
+        return
+    seen: dict[tuple, int] = {}
+    job._unique, job._first = [], []
+    for i, s in enumerate(job.sequences):
+        k = tuple(map(tuple, s))
+        if k not in seen:
+            seen[k] = i
+            job._unique.append((i, list(s)))
+        job._first.append(seen[k])
+
+
+def evaluate_many(
+    jobs: Sequence[Job], workers: int = 1, progress: bool = False, desc: str = "episodes"
+) -> dict[Hashable, list[EpisodeRecord]]:
+    """Run several jobs, all over one pool of ``workers`` processes; ``{job.key: records}``.
+
+    Records come sorted by episode. With ``workers > 1`` every policy must be given by name.
+    """
+    for job in jobs:
+        _plan(job)
+        if workers > 1 and not isinstance(job.policy, str):
+            raise ValueError("workers > 1 needs each policy by name, so each process can build it")
+    tasks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
+    for j, job in enumerate(jobs):
+        n = len(job._unique)
+        size = max(1, min(250, math.ceil(n / max(1, workers) / 4)))
+        tasks += [(j, job._unique[k : k + size]) for k in range(0, n, size)]
+    from tqdm.auto import tqdm
+
+    total = sum(len(c) for _, c in tasks)
+    bar = tqdm(total=total, desc=desc, disable=not progress, leave=False)
+    done: dict[int, list[EpisodeRecord]] = {j: [] for j in range(len(jobs))}
+
+    def args(j: int, chunk: list) -> tuple:
+        job = jobs[j]
+        return job.policy, job.width, job.height, chunk, job.name or _label(job.policy)
+
+    if workers <= 1:
+        for j, chunk in tasks:
+            done[j] += _run_chunk(*args(j, chunk))
+            bar.update(len(chunk))
+    else:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
+            futures = [(j, pool.submit(_run_chunk, *args(j, chunk))) for j, chunk in tasks]
+            for j, fut in futures:
+                recs = fut.result()
+                done[j] += recs
+                bar.update(len(recs))
+    bar.close()
+    out: dict[Hashable, list[EpisodeRecord]] = {}
+    for j, job in enumerate(jobs):
+        by_episode = {r.episode: r for r in done[j]}
+        recs = []
+        for i, first in enumerate(job._first):
+            rec = by_episode[first]
+            recs.append(rec if i == first else EpisodeRecord(**{**rec.as_dict(), "episode": i}))
+        out[job.key] = recs
     return out
 
 
@@ -96,6 +208,7 @@ def evaluate(
     workers: int = 1,
     progress: bool = False,
     desc: str | None = None,
+    dedupe: bool = False,
 ) -> list[EpisodeRecord]:
     """Run ``policy`` on every sequence; episode ``i`` is reset with ``seed=i``.
 
@@ -106,32 +219,15 @@ def evaluate(
         sequences: item sequences, e.g. ``benchmark.sequences()``.
         workers: processes to spread episodes over.
         progress: show a progress bar (tqdm) on stderr.
-    """
-    indexed = [(i, list(s)) for i, s in enumerate(sequences)]
-    label = desc or (policy if isinstance(policy, str) else getattr(policy, "name", "policy"))
-    chunk_size = max(1, min(250, math.ceil(len(indexed) / max(1, workers) / 4)))
-    chunks = [indexed[i : i + chunk_size] for i in range(0, len(indexed), chunk_size)]
-    from tqdm.auto import tqdm
+        desc: the progress bar's label and the records' policy name (default: the policy's).
+        dedupe: run each distinct sequence once (deterministic policies only, see :class:`Job`).
 
-    bar = tqdm(total=len(indexed), desc=str(label), disable=not progress, leave=False)
-    records: list[EpisodeRecord] = []
-    if workers <= 1:
-        pol = _policy(policy)
-        for chunk in chunks:
-            records += _run_chunk(pol, width, height, chunk, name=str(label))
-            bar.update(len(chunk))
-    else:
-        if not isinstance(policy, str):
-            raise ValueError("workers > 1 needs the policy by name, so each process can build it")
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_run_chunk, policy, width, height, c) for c in chunks]
-            for fut in futures:
-                recs = fut.result()
-                records += recs
-                bar.update(len(recs))
-    bar.close()
-    records.sort(key=lambda r: r.episode)
-    return records
+    Returns:
+        One :class:`EpisodeRecord` per sequence, in sequence order.
+    """
+    label = desc or _label(policy)
+    job = Job("job", policy, width, height, sequences, dedupe=dedupe, name=str(label))
+    return evaluate_many([job], workers=workers, progress=progress, desc=str(label))["job"]
 
 
 @dataclass
@@ -142,25 +238,47 @@ class Summary:
     episodes: int
     mean_pe: float
     ci95: float
-    """Half-width of the 95 % confidence interval of the mean (normal approximation)."""
+    """Half-width of the 95 % confidence interval of the mean PE (normal approximation)."""
     perfect: float
     """Share of episodes with PE = 1."""
     us_per_decision: float
+    """Microseconds inside ``policy.act`` per decision."""
     mean_invalid: float
+    mean_placed: float = float("nan")
+    mean_skipped: float = float("nan")
+    mean_optimum: float | None = None
+    """Mean offline-optimum PE of the same episodes, when known."""
+    gap: float | None = None
+    """Mean over episodes of ``optimum PE - PE`` (= ``mean_optimum - mean_pe``)."""
+    ratio: float | None = None
+    """Mean over episodes of ``PE / optimum PE`` (share of the reachable area packed)."""
+    optimum_proven: bool | None = None
+    """Whether every optimum used was proven optimal by the solver."""
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def summarize(records: Sequence[EpisodeRecord]) -> Summary:
-    """Mean PE with a 95 % confidence interval, share of perfect packings, time per decision."""
+def summarize(
+    records: Sequence[EpisodeRecord],
+    optimum: Sequence[float] | None = None,
+    optimum_proven: bool | None = None,
+) -> Summary:
+    """Mean PE with a 95 % confidence interval, share of perfect packings, time per decision.
+
+    Args:
+        records: one policy's records.
+        optimum: the offline-optimum PE of each episode, indexed by ``record.episode``; adds the
+            gap to the optimum and the per-episode ratio PE / optimum.
+        optimum_proven: recorded as is (whether the optima were proven).
+    """
     if not records:
         raise ValueError("no records to summarize")
     pe = np.array([r.pe for r in records])
     n = len(pe)
     ci = 1.96 * pe.std(ddof=1) / math.sqrt(n) if n > 1 else float("nan")
     decisions = sum(r.decisions for r in records)
-    return Summary(
+    s = Summary(
         records[0].policy,
         n,
         float(pe.mean()),
@@ -168,19 +286,50 @@ def summarize(records: Sequence[EpisodeRecord]) -> Summary:
         float(np.mean(pe >= 1.0 - 1e-9)),
         1e6 * sum(r.seconds for r in records) / max(decisions, 1),
         float(np.mean([r.invalid for r in records])),
+        float(np.mean([r.placed for r in records])),
+        float(np.mean([r.skipped for r in records])),
     )
+    if optimum is not None:
+        opt = np.array([optimum[r.episode] for r in records], dtype=float)
+        if (pe > opt + 1e-9).any():
+            i = int(np.argmax(pe - opt))
+            raise ValueError(
+                f"{s.policy}: episode {records[i].episode} has PE {pe[i]:.4f} above its "
+                f"offline optimum {opt[i]:.4f}; the optimum is wrong for these sequences"
+            )
+        s.mean_optimum = float(opt.mean())
+        s.gap = float((opt - pe).mean())
+        s.ratio = float(np.mean(np.divide(pe, opt, out=np.ones_like(pe), where=opt > 0)))
+        s.optimum_proven = optimum_proven
+    return s
 
 
 def markdown_table(summaries: Sequence[Summary], title: str | None = None) -> str:
-    """A Markdown table of summaries, best mean PE first."""
+    """A Markdown table of summaries, best mean PE first.
+
+    Adds the offline optimum, the gap to it and the ratio PE / optimum when the summaries have
+    them.
+    """
+    with_opt = any(s.mean_optimum is not None for s in summaries)
     lines = [f"### {title}", ""] if title else []
-    lines += [
-        "| policy | episodes | mean PE | 95 % CI | perfect | µs / decision |",
-        "| --- | ---: | ---: | ---: | ---: | ---: |",
-    ]
+    head = "| policy | episodes | mean PE | 95 % CI | perfect | µs / decision |"
+    rule = "| --- | ---: | ---: | ---: | ---: | ---: |"
+    if with_opt:
+        head += " optimum | gap | PE / optimum |"
+        rule += " ---: | ---: | ---: |"
+    lines += [head, rule]
     for s in sorted(summaries, key=lambda s: -s.mean_pe):
-        lines.append(
+        line = (
             f"| {s.policy} | {s.episodes} | {100 * s.mean_pe:.2f} % | ± {100 * s.ci95:.2f} "
             f"| {100 * s.perfect:.1f} % | {s.us_per_decision:.1f} |"
         )
+        if with_opt:
+            if s.mean_optimum is None:
+                line += " — | — | — |"
+            else:
+                line += (
+                    f" {100 * s.mean_optimum:.2f} % | {100 * s.gap:.2f} pp "
+                    f"| {100 * s.ratio:.2f} % |"
+                )
+        lines.append(line)
     return "\n".join(lines)

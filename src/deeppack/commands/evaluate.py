@@ -23,11 +23,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--benchmark",
         default=DEFAULT_BENCHMARK,
-        help=f"benchmark name or file:PATH (`deeppack benchmarks`); default {DEFAULT_BENCHMARK}",
+        help="benchmark or group name, or file:PATH (`deeppack benchmarks`); "
+        f"default {DEFAULT_BENCHMARK}",
     )
     parser.add_argument("--episodes", type=int, default=None, help="first N episodes only")
-    parser.add_argument("--out", type=Path, default=None, help="write episodes.csv, summary.*")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="write episodes.csv, summary.json, summary.md"
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
+    parser.add_argument(
+        "--no-optimum",
+        action="store_true",
+        help="skip the offline optimum (solved with OR-Tools where not 1.0 by construction)",
+    )
+    parser.add_argument(
+        "--optimum-cache",
+        type=Path,
+        default=None,
+        help="JSON cache of offline optima (default: OUT/optima.json with --out, else none)",
+    )
+    parser.add_argument(
+        "--optimum-time-limit", type=float, default=10.0, help="CP-SAT seconds per sequence"
+    )
     parser.add_argument(
         "--show", action="store_true", help="draw each policy's final bin of episode 0"
     )
@@ -37,54 +54,85 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .. import benchmarks
     from ..env import DeepPackEnv
-    from ..evaluate import evaluate, markdown_table, run_episode, summarize
+    from ..evaluate import Job, evaluate_many, markdown_table, run_episode, summarize
+    from ..optimum import benchmark_optima
     from ..policies import get as get_policy
     from ..render import ids_to_text
 
     if args.episodes is not None and args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
-    bench = benchmarks.get(args.benchmark)
-    seqs = bench.sequences(args.episodes)
+    if args.workers < 1:
+        raise ValueError("--workers must be at least 1")
+    benches = benchmarks.expand(args.benchmark)
     specs = args.policy or [DEFAULT_POLICY]
     for spec in specs:
         get_policy(spec)  # fail fast on an unknown name, before any work
-    all_records, summaries = [], []
-    for spec in specs:
-        recs = evaluate(
-            spec,
-            bench.width,
-            bench.height,
-            seqs,
-            workers=args.workers,
-            progress=not args.no_progress and sys.stderr.isatty(),
-        )
-        all_records += recs
-        summaries.append(summarize(recs))
-    title = f"{bench.name}: {bench.width} x {bench.height}, {len(seqs)} episodes"
-    table = markdown_table(summaries, title)
-    print(table)
-    if args.show:
-        for spec in specs:
-            _, env = run_episode(
-                DeepPackEnv(bench.width, bench.height), get_policy(spec), seqs[0], 0
+    progress = not args.no_progress and sys.stderr.isatty()
+    seqs = {b.name: b.sequences(args.episodes) for b in benches}
+    jobs = [
+        Job((b.name, spec), spec, b.width, b.height, seqs[b.name])
+        for b in benches
+        for spec in specs
+    ]
+    results = evaluate_many(jobs, workers=args.workers, progress=progress)
+    cache = args.optimum_cache
+    if cache is None and args.out is not None:
+        cache = args.out / "optima.json"
+    all_records, tables, report = [], [], []
+    for b in benches:
+        optimum, proven = (None, None)
+        if not args.no_optimum:
+            optimum, proven = benchmark_optima(
+                b.optimum,
+                seqs[b.name],
+                b.width,
+                b.height,
+                cache=cache,
+                time_limit=args.optimum_time_limit,
+                progress=progress,
             )
-            items = " ".join(f"{w}x{h}" for w, h in seqs[0])
-            print(f"\n{spec}, episode 0 (items {items}): PE {env.pe:.3f}")
-            print(ids_to_text(env.placement_ids, color=sys.stdout.isatty()))
+        summaries = []
+        for spec in specs:
+            recs = results[(b.name, spec)]
+            all_records += [{"benchmark": b.name, **r.as_dict()} for r in recs]
+            summaries.append(summarize(recs, optimum, proven))
+        title = f"{b.name}: {b.width} x {b.height}, {len(seqs[b.name])} episodes"
+        tables.append(markdown_table(summaries, title))
+        report.append(
+            {
+                "benchmark": b.name,
+                "bin": [b.width, b.height],
+                "episodes": len(seqs[b.name]),
+                "seed": b.seed,
+                "paper_pe": b.paper_pe,
+                "optimum": b.optimum if optimum is not None else None,
+                "policies": [s.as_dict() for s in summaries],
+            }
+        )
+    text = "\n\n".join(tables)
+    notes = (
+        "Mean PE over episodes with the half-width of its 95 % confidence interval; perfect: "
+        "share of episodes with PE = 1; µs / decision: time inside the policy. Where shown, "
+        "gap = mean of (optimum PE - PE) per episode and PE / optimum = mean of per-episode "
+        "ratios, against the offline optimum (1.0 by construction for cut benchmarks)."
+    )
+    print(text)
+    if args.show:
+        for b in benches:
+            for spec in specs:
+                first = seqs[b.name][0]
+                _, env = run_episode(DeepPackEnv(b.width, b.height), get_policy(spec), first, 0)
+                items = " ".join(f"{w}x{h}" for w, h in first)
+                print(f"\n{b.name}, {spec}, episode 0 (items {items}): PE {env.pe:.3f}")
+                print(ids_to_text(env.placement_ids, color=sys.stdout.isatty()))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         with (args.out / "episodes.csv").open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(all_records[0].as_dict()))
+            writer = csv.DictWriter(fh, fieldnames=list(all_records[0]))
             writer.writeheader()
-            for r in all_records:
-                writer.writerow(r.as_dict())
-        summary = {
-            "benchmark": bench.name,
-            "bin": [bench.width, bench.height],
-            "episodes": len(seqs),
-            "seed": bench.seed,
-            "policies": [s.as_dict() for s in summaries],
-        }
+            writer.writerows(all_records)
+        summary = report[0] if len(report) == 1 else {"benchmarks": report}
+        summary = {"command": "deeppack " + " ".join(sys.argv[1:]), **summary}
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        (args.out / "summary.md").write_text(table + "\n")
+        (args.out / "summary.md").write_text(text + "\n\n" + notes + "\n")
     return 0

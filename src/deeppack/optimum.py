@@ -1,0 +1,243 @@
+"""The clairvoyant offline optimum: the best any packer could do knowing the whole sequence.
+
+For a sequence of items and a ``W x H`` bin, the offline optimum is the largest area that a
+subset of the items covers when placed without overlap and without rotation, anywhere in the bin,
+in any order. It is the "limit" an online policy's packing efficiency is measured against. For
+the cut benchmarks it is 1.0 by construction; for ``random-5x5`` and Table I it is computed here
+with OR-Tools CP-SAT: one optional fixed-size interval per item and axis, the presence literal
+shared by both axes, a 2-D no-overlap constraint over them, and the objective "maximize the summed
+area of the present items". The order of the items plays no part, so a sequence's optimum
+depends only on the multiset of its items (the cache key).
+
+OR-Tools is an optional dependency (the ``[eval]`` extra); it is imported only when a solve is
+needed, so reading cached optima works without it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import grid as G
+from .generators import Item, Position
+
+CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """The best packing CP-SAT found for one sequence."""
+
+    area: int
+    """Area covered by the best packing found (cells)."""
+    bound: int
+    """Proven upper bound on the coverable area (``== area`` when ``proven``)."""
+    bin_area: int
+    proven: bool
+    """Whether the solver proved ``area`` optimal within the time limit."""
+    positions: tuple[Position | None, ...] = ()
+    """Top-left ``(row, col)`` per item, in the given order; ``None`` for an item left out
+    (empty when read from a cache)."""
+    seconds: float = 0.0
+
+    @property
+    def pe(self) -> float:
+        """Packing efficiency of the best packing found: ``area / bin_area``."""
+        return self.area / self.bin_area
+
+    @property
+    def pe_bound(self) -> float:
+        """Upper bound on the optimal packing efficiency."""
+        return self.bound / self.bin_area
+
+
+def _cp_model():
+    try:
+        from ortools.sat.python import cp_model
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError(
+            "the offline optimum needs OR-Tools; install it with: pip install 'deeppack[eval]'",
+            name="ortools",
+        ) from exc
+    return cp_model
+
+
+def key(items: Sequence[Item], width: int, height: int) -> str:
+    """Cache key of a sequence: the bin and the sorted multiset of items, e.g. ``5x5:1x2,3x3``."""
+    sorted_items = sorted((int(w), int(h)) for w, h in items)
+    return f"{width}x{height}:" + ",".join(f"{w}x{h}" for w, h in sorted_items)
+
+
+def solve(
+    items: Sequence[Item],
+    width: int,
+    height: int,
+    time_limit: float = 10.0,
+    workers: int = 1,
+) -> Optimum:
+    """The offline optimum of ``items`` in a ``width x height`` bin, by CP-SAT.
+
+    Args:
+        items: ``(w, h)`` pairs; each must fit the bin (else ``ValueError`` naming it).
+        width, height: the bin.
+        time_limit: seconds for the solver; past it the best packing found is returned with
+            ``proven=False`` and the solver's bound.
+        workers: CP-SAT search workers (1 keeps it deterministic and light).
+
+    Returns:
+        :class:`Optimum`; its packing is checked cell by cell before it is returned.
+    """
+    t0 = time.perf_counter()
+    items = [G.validate_item(it, width, height) for it in items]
+    bin_area = width * height
+    total = sum(w * h for w, h in items)
+    if not items:
+        return Optimum(0, 0, bin_area, True, (), time.perf_counter() - t0)
+    cp_model = _cp_model()
+    model = cp_model.CpModel()
+    present, xs, ys, x_iv, y_iv = [], [], [], [], []
+    for i, (w, h) in enumerate(items):
+        p = model.new_bool_var(f"p{i}")
+        x = model.new_int_var(0, width - w, f"x{i}")
+        y = model.new_int_var(0, height - h, f"y{i}")
+        x_iv.append(model.new_optional_fixed_size_interval_var(x, w, p, f"xi{i}"))
+        y_iv.append(model.new_optional_fixed_size_interval_var(y, h, p, f"yi{i}"))
+        present.append(p)
+        xs.append(x)
+        ys.append(y)
+    model.add_no_overlap_2d(x_iv, y_iv)
+    areas = [w * h for w, h in items]
+    covered = sum(a * p for a, p in zip(areas, present, strict=True))
+    model.add(covered <= bin_area)
+    # Identical items are interchangeable: take them in order, and fix absent ones at 0.
+    for i in range(len(items)):
+        model.add(xs[i] == 0).only_enforce_if(present[i].Not())
+        model.add(ys[i] == 0).only_enforce_if(present[i].Not())
+        for j in range(i + 1, len(items)):
+            if items[j] == items[i]:
+                model.add_implication(present[j], present[i])
+                break
+    model.maximize(covered)
+    solver = cp_model.CpSolver()
+    solver.parameters.max_time_in_seconds = float(time_limit)
+    solver.parameters.num_workers = int(workers)
+    status = solver.solve(model)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise RuntimeError(f"CP-SAT found no packing ({solver.status_name(status)})")
+    positions: list[Position | None] = []
+    free = np.ones((height, width), dtype=np.uint8)
+    for (w, h), p, x, y in zip(items, present, xs, ys, strict=True):
+        if solver.boolean_value(p):
+            r, c = int(solver.value(y)), int(solver.value(x))
+            G.place_(free, w, h, r, c)  # raises if the solver's packing overlaps
+            positions.append((r, c))
+        else:
+            positions.append(None)
+    area = bin_area - int(free.sum())
+    proven = status == cp_model.OPTIMAL
+    bound = area if proven else min(int(solver.best_objective_bound), total, bin_area)
+    return Optimum(area, bound, bin_area, proven, tuple(positions), time.perf_counter() - t0)
+
+
+class OptimumCache:
+    """Optima by :func:`key`, stored as JSON: ``{"version": 1, "optima": {key: {...}}}``.
+
+    Each entry holds ``area``, ``bound``, ``bin_area`` and ``proven``. The file is written only by
+    :meth:`save`; a missing file is an empty cache.
+    """
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.entries: dict[str, dict] = {}
+        if self.path is not None and self.path.exists():
+            try:
+                data = json.loads(self.path.read_text())
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{self.path}: not a JSON optimum cache ({exc})") from None
+            if not isinstance(data, dict) or data.get("version") != CACHE_VERSION:
+                raise ValueError(f"{self.path}: not a version-{CACHE_VERSION} optimum cache")
+            self.entries = dict(data.get("optima", {}))
+        self.dirty = False
+
+    def get(self, items: Sequence[Item], width: int, height: int) -> Optimum | None:
+        """The cached optimum of a sequence, or ``None``."""
+        entry = self.entries.get(key(items, width, height))
+        if entry is None:
+            return None
+        return Optimum(entry["area"], entry["bound"], entry["bin_area"], entry["proven"])
+
+    def put(self, items: Sequence[Item], width: int, height: int, opt: Optimum) -> None:
+        """Remember ``opt`` for the sequence."""
+        entry = {k: v for k, v in asdict(opt).items() if k in ("area", "bound", "bin_area")}
+        entry["proven"] = opt.proven
+        self.entries[key(items, width, height)] = entry
+        self.dirty = True
+
+    def save(self) -> None:
+        """Write the cache (sorted keys, so diffs stay small)."""
+        if self.path is None or not self.dirty:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        data = {"version": CACHE_VERSION, "optima": dict(sorted(self.entries.items()))}
+        self.path.write_text(json.dumps(data, indent=0, sort_keys=False) + "\n")
+        self.dirty = False
+
+
+def optima(
+    sequences: Sequence[Sequence[Item]],
+    width: int,
+    height: int,
+    cache: OptimumCache | str | Path | None = None,
+    time_limit: float = 10.0,
+    progress: bool = False,
+) -> list[Optimum]:
+    """The offline optimum of every sequence, solving each distinct multiset once.
+
+    Cached entries are reused and new ones added (and saved, when the cache has a path).
+    """
+    store = cache if isinstance(cache, OptimumCache) else OptimumCache(cache)
+    out: list[Optimum] = []
+    from tqdm.auto import tqdm
+
+    try:
+        for items in tqdm(sequences, desc="optimum", disable=not progress, leave=False):
+            opt = store.get(items, width, height)
+            if opt is None:
+                opt = solve(items, width, height, time_limit=time_limit)
+                store.put(items, width, height, opt)
+            out.append(opt)
+    finally:
+        store.save()
+    return out
+
+
+def benchmark_optima(
+    kind: str,
+    sequences: Sequence[Sequence[Item]],
+    width: int,
+    height: int,
+    cache: OptimumCache | str | Path | None = None,
+    time_limit: float = 10.0,
+    progress: bool = False,
+) -> tuple[list[float] | None, bool | None]:
+    """Per-episode optimum PE for a benchmark, by its ``optimum`` kind.
+
+    Args:
+        kind: a :class:`~deeppack.benchmarks.Benchmark`'s ``optimum``: ``"1.0"`` (perfectly
+            packable by construction), ``"compute"`` (solved here, cached) or anything else
+            (unknown).
+
+    Returns:
+        ``(optimum PE per sequence, all proven)``, or ``(None, None)`` when unknown.
+    """
+    if kind == "1.0":
+        return [1.0] * len(sequences), True
+    if kind != "compute":
+        return None, None
+    found = optima(sequences, width, height, cache=cache, time_limit=time_limit, progress=progress)
+    return [o.pe for o in found], all(o.proven for o in found)
