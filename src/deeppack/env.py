@@ -110,6 +110,7 @@ class DeepPackEnv(gym.Env):
         )
         self.observation_space = spaces.Box(0, 1, shape, dtype=np.uint8)
         self._free = np.ones((self.height, self.width), dtype=np.uint8)
+        self._sat = G.occupied_sat(self._free)
         self._ids = np.zeros((self.height, self.width), dtype=np.int32)
         self._items: list[Item] = []
         self._t = 0
@@ -129,6 +130,7 @@ class DeepPackEnv(gym.Env):
             items = self.generator(self.np_random, self.width, self.height).items
         self._items = [G.validate_item(it, self.width, self.height) for it in items]
         self._free = np.ones((self.height, self.width), dtype=np.uint8)
+        self._sat = G.occupied_sat(self._free)
         self._ids = np.zeros((self.height, self.width), dtype=np.int32)
         self._t = 0
         self._counts = {"placed": 0, "skipped": 0, "invalid": 0}
@@ -151,6 +153,7 @@ class DeepPackEnv(gym.Env):
         elif self._mask[a]:
             r, c = divmod(a, self.width)
             self._free[r : r + h, c : c + w] = 0
+            self._sat = G.occupied_sat(self._free)
             self._counts["placed"] += 1
             self._ids[r : r + h, c : c + w] = self._counts["placed"]
             placement = Placement(r, c, w, h)
@@ -220,14 +223,21 @@ class DeepPackEnv(gym.Env):
             self._mask = np.zeros(self.skip_action + 1, dtype=np.int8)
             self._mask[-1] = 1
         else:
-            self._mask = G.action_mask(self._free, *item)
+            self._mask = G.action_mask(self._free, *item, sat=self._sat)
 
     def _obs(self) -> np.ndarray:
         w, h = self.current_item or (0, 0)
-        item = G.item_image(w, h, self.width, self.height)
+        H, W = self.height, self.width
         if self.layout == "stacked":
-            return np.stack([self._free, item])
-        return np.concatenate([self._free, item], axis=1)[None]
+            obs = np.empty((2, H, W), dtype=np.uint8)
+            obs[0] = self._free
+            obs[1] = 1
+            obs[1, :h, :w] = 0
+            return obs
+        obs = np.ones((1, H, 2 * W), dtype=np.uint8)
+        obs[0, :, :W] = self._free
+        obs[0, :h, W : W + w] = 0
+        return obs
 
     def _info(self, after_step: bool) -> dict[str, Any]:
         info: dict[str, Any] = {

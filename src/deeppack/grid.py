@@ -70,12 +70,27 @@ def validate_free(free: object) -> np.ndarray:
     return arr.astype(np.uint8, copy=False)
 
 
-def feasible_map(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:
+def occupied_sat(free: np.ndarray) -> np.ndarray:
+    """Summed-area table of occupied cells: ``(H + 1, W + 1)`` int32, zero first row and column.
+
+    ``sat[r, c]`` is the number of occupied cells in rows ``< r`` and columns ``< c``.
+    """
+    H, W = free.shape
+    sat = np.zeros((H + 1, W + 1), dtype=np.int32)
+    np.cumsum(np.cumsum(1 - free.astype(np.int32), axis=0), axis=1, out=sat[1:, 1:])
+    return sat
+
+
+def feasible_map(
+    free: np.ndarray, item_width: int, item_height: int, sat: np.ndarray | None = None
+) -> np.ndarray:
     """Where the item's top-left cell may go.
 
     Args:
         free: ``(H, W)`` uint8, 1 = free.
         item_width, item_height: the item's size in cells.
+        sat: optional precomputed :func:`occupied_sat` of ``free`` (saves time when many items
+            are tested against one grid).
 
     Returns:
         ``(H, W)`` bool; ``True`` at ``(r, c)`` when the item placed there lies inside the bin
@@ -85,19 +100,20 @@ def feasible_map(free: np.ndarray, item_width: int, item_height: int) -> np.ndar
     out = np.zeros((H, W), dtype=bool)
     if item_width > W or item_height > H:
         return out
-    # Summed-area table of occupied cells, padded with a zero row and column.
-    sat = np.zeros((H + 1, W + 1), dtype=np.int32)
-    np.cumsum(np.cumsum(1 - free.astype(np.int32), axis=0), axis=1, out=sat[1:, 1:])
+    if sat is None:
+        sat = occupied_sat(free)
     h, w = item_height, item_width
     window = sat[h:, w:] - sat[:-h, w:] - sat[h:, :-w] + sat[:-h, :-w]  # (H-h+1, W-w+1)
-    out[: H - h + 1, : W - w + 1] = window == 0
+    np.equal(window, 0, out=out[: H - h + 1, : W - w + 1])
     return out
 
 
-def action_mask(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:
+def action_mask(
+    free: np.ndarray, item_width: int, item_height: int, sat: np.ndarray | None = None
+) -> np.ndarray:
     """The env's action mask: ``(W*H + 1,)`` int8, 1 where feasible; skip (last) is always 1."""
     mask = np.ones(free.size + 1, dtype=np.int8)
-    mask[:-1] = feasible_map(free, item_width, item_height).ravel()
+    mask[:-1] = feasible_map(free, item_width, item_height, sat).ravel()
     return mask
 
 
