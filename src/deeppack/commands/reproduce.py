@@ -1,0 +1,54 @@
+"""``deeppack reproduce``: the paper's Table I, Table II, Table II(c) and Fig. 6 in one command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+HELP = "regenerate the paper's tables and Fig. 6 (ours beside the paper's numbers)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out", type=Path, default=Path("docs/results"), help="output folder (docs/results)"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="cap on episodes per benchmark (default: all)"
+    )
+    parser.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
+    parser.add_argument(
+        "--policy",
+        action="append",
+        help="heuristic to include (repeatable; default: every registered one but random)",
+    )
+    parser.add_argument("--random", action="store_true", help="also run the random policy")
+    parser.add_argument("--no-agent", action="store_true", help="leave out trained agents")
+    parser.add_argument("--no-plot", action="store_true", help="do not draw fig6.png")
+    parser.add_argument(
+        "--optimum-time-limit", type=float, default=10.0, help="CP-SAT seconds per sequence"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reproduce import ReproduceConfig, reproduce
+
+    cfg = ReproduceConfig(
+        out=args.out,
+        episodes=args.episodes,
+        workers=args.workers,
+        policies=args.policy,
+        include_random=args.random,
+        agent=not args.no_agent,
+        optimum_time_limit=args.optimum_time_limit,
+        plot=not args.no_plot,
+        progress=not args.no_progress and sys.stderr.isatty(),
+    )
+    t0 = time.perf_counter()
+    report = reproduce(cfg)
+    print(report.markdown)
+    names = ", ".join(str(p) for p in report.files)
+    print(f"wrote {names} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
