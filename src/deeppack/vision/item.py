@@ -1,0 +1,130 @@
+"""The incoming item's footprint in grid cells: from a depth frame, a binary mask, or mm.
+
+Rounding is up, so the item never overflows the cells it is given, with a small
+``tolerance`` (in cells) for measurement error: a side measured at ``k + tolerance`` cells or
+less counts as ``k`` cells. The footprint is the item's axis-aligned bounding box in the bin's
+axes, so a turned item gets the cells that hold it turned.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .depth import DEFAULT_THRESHOLD_MM, Calibration
+from .errors import VisionError
+
+DEFAULT_TOLERANCE = 0.05
+"""Sides up to this many cells over a whole number of cells round down to it."""
+
+
+def cells_for(length_cells: float, tolerance: float = DEFAULT_TOLERANCE) -> int:
+    """Cells needed for a side ``length_cells`` long (in cells): ``ceil(length - tolerance)``."""
+    if not (math.isfinite(length_cells) and length_cells > 0):
+        raise VisionError(f"item side must be a positive length, got {length_cells!r}")
+    if not 0 <= tolerance < 1:
+        raise VisionError(f"tolerance must be in [0, 1), got {tolerance!r}")
+    return max(1, math.ceil(length_cells - tolerance))
+
+
+def _check_fits(w: int, h: int, bin_cells: tuple[int, int], what: str) -> tuple[int, int]:
+    bw, bh = bin_cells
+    if w > bw or h > bh:
+        raise VisionError(
+            f"item larger than the bin: {what} needs {w} x {h} cells, the bin is {bw} x {bh}"
+        )
+    return w, h
+
+
+def item_from_mm(
+    size_mm: Sequence[float],
+    cell_mm: Sequence[float],
+    bin_cells: tuple[int, int],
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> tuple[int, int]:
+    """``(width, height)`` in cells of an item ``size_mm = (width, length)`` mm.
+
+    Args:
+        cell_mm: a cell's ``(width, height)`` in mm.
+        bin_cells: the bin's ``(width, height)`` in cells.
+    """
+    try:
+        wmm, hmm = (float(v) for v in size_mm)
+        cw, ch = (float(v) for v in cell_mm)
+    except (TypeError, ValueError):
+        raise VisionError(
+            f"item size and cell size must be (width, height) in mm, got {size_mm!r}, {cell_mm!r}"
+        ) from None
+    if not (math.isfinite(cw) and math.isfinite(ch) and cw > 0 and ch > 0):
+        raise VisionError(f"cell size must be positive mm, got {cell_mm!r}")
+    w, h = cells_for(wmm / cw, tolerance), cells_for(hmm / ch, tolerance)
+    return _check_fits(w, h, bin_cells, f"a {wmm:g} x {hmm:g} mm item")
+
+
+def item_from_mask(
+    mask: object,
+    mm_per_px: float | Sequence[float],
+    cell_mm: Sequence[float],
+    bin_cells: tuple[int, int],
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> tuple[int, int]:
+    """``(width, height)`` in cells of a top-view binary mask (non-zero = item).
+
+    Args:
+        mask: ``(rows, cols)`` array, bool or numbers; the item is its non-zero pixels.
+        mm_per_px: the mask's scale at the item's top, one value or ``(x, y)``.
+    """
+    try:
+        arr = np.asarray(mask)
+    except (TypeError, ValueError):
+        raise VisionError("item mask is not an array") from None
+    if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise VisionError(f"item mask must be a 2-D (rows, cols) image, got shape {arr.shape}")
+    if not (arr.dtype == bool or arr.dtype.kind in "iuf"):
+        raise VisionError(f"item mask must be bool or numeric, got dtype {arr.dtype}")
+    on = np.asarray(arr != 0) & ~np.isnan(arr) if arr.dtype.kind == "f" else np.asarray(arr != 0)
+    if not on.any():
+        raise VisionError("item mask is empty: no item pixel")
+    sx, sy = (mm_per_px, mm_per_px) if np.ndim(mm_per_px) == 0 else tuple(mm_per_px)  # type: ignore[arg-type]
+    try:
+        sx, sy = float(sx), float(sy)
+    except (TypeError, ValueError):
+        raise VisionError(f"mm_per_px must be a number or (x, y), got {mm_per_px!r}") from None
+    if not (math.isfinite(sx) and math.isfinite(sy) and sx > 0 and sy > 0):
+        raise VisionError(f"mm_per_px must be positive, got {mm_per_px!r}")
+    cols = np.flatnonzero(on.any(axis=0))
+    rows = np.flatnonzero(on.any(axis=1))
+    size = ((cols[-1] - cols[0] + 1) * sx, (rows[-1] - rows[0] + 1) * sy)
+    return item_from_mm(size, cell_mm, bin_cells, tolerance)
+
+
+def item_from_depth(
+    depth: object,
+    calibration: Calibration,
+    threshold_mm: float = DEFAULT_THRESHOLD_MM,
+    tolerance: float = DEFAULT_TOLERANCE,
+    units: str = "mm",
+) -> tuple[int, int]:
+    """``(width, height)`` in cells of the item in a depth frame of the otherwise empty bin.
+
+    The frame comes from the calibrated camera; the item's pixels (above ``threshold_mm``) are
+    parallax-corrected to where they stand on the floor, their extent along the bin's axes plus
+    one pixel's pitch is the item's size, rounded up by :func:`cells_for`.
+    """
+    u, v, t, _valid = calibration.feet(depth, threshold_mm, units)
+    if u.size == 0:
+        raise VisionError(
+            f"no item in the item frame (nothing stands {threshold_mm:g} mm above the floor)"
+        )
+    c = calibration.corners
+    px_w = (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3])) / 2
+    px_h = (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])) / 2
+    tm = float(np.median(t))
+    ext_u = float(u.max() - u.min()) + tm * calibration.width / px_w
+    ext_v = float(v.max() - v.min()) + tm * calibration.height / px_h
+    w, h = cells_for(ext_u, tolerance), cells_for(ext_v, tolerance)
+    return _check_fits(
+        w, h, (calibration.width, calibration.height), f"the item ({ext_u:.2f} x {ext_v:.2f} cells)"
+    )
