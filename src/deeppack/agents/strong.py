@@ -1,0 +1,331 @@
+"""The strong agent: a learned afterstate value with one-step lookahead over every placement.
+
+For the current item the agent enumerates every feasible placement (and skip), builds the bin
+each would leave (the *afterstate*), and picks
+
+    argmax_a  placed_area(a) / (W*H)  +  V(afterstate(a))
+
+where ``V`` is a small MLP that predicts the area, as a share of the bin, that the rest of the
+episode will still place. ``V`` is trained by fitted value iteration with Watkins-style
+lambda-returns on episodes simulated from the training generator (see
+:mod:`deeppack.train_strong`), warm-started from max-contact rollouts. Placements are masked by
+construction: only cells the env's action mask allows are ever scored, so the agent never takes
+an infeasible action.
+
+Input features of ``V`` (``F = W*H + 2`` floats):
+
+- the afterstate bin, ``(H, W)`` flattened row-major, 1 = free, 0 = occupied;
+- ``t / (W*H)``, the number of items seen so far in the episode, and
+- ``d / (W*H)``, the area of items discarded so far (skipped or not fitting),
+
+both counted by the policy itself from what the env showed (reset on :meth:`reset` and whenever
+the bin is empty again). ``history=False`` drops the two counters (then ``F = W*H``).
+
+Fast inference (numpy, no torch): the first layer of ``V`` is linear in the bin, so for a
+placement at ``(r, c)`` its pre-activation is the current bin's minus the sum of the weight rows
+of the covered cells, a rectangle sum read from a 2-D prefix-sum table of the weights. Scoring
+every candidate costs ``O(K * hidden)`` for layer 1 instead of ``O(K * W*H * hidden)``.
+
+Weights are a safetensors file beside a JSON file with the config, bin size and figures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import grid as G
+from ..policies.base import Policy
+
+FORMAT = "deeppack-strong-v1"
+
+
+@dataclass
+class StrongNetConfig:
+    """Shape of the afterstate value MLP."""
+
+    width: int = 5
+    """Bin width W in cells."""
+    height: int = 5
+    """Bin height H in cells."""
+    hidden: tuple[int, ...] = (256, 64)
+    """Hidden layer widths (ReLU); the first is computed with the prefix-sum trick."""
+    history: bool = True
+    """Add the two history counters (items seen, area discarded) to the input."""
+    top_k: int = 0
+    """Score only the ``top_k`` placements with the most contact (0 = all of them)."""
+
+    @property
+    def n_features(self) -> int:
+        """Input size F."""
+        return self.width * self.height + (2 if self.history else 0)
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+class ValueNet:
+    """The numpy afterstate value ``V``: ``F -> hidden[0] -> ... -> 1``, ReLU between.
+
+    Args:
+        config: the network shape.
+        weights: ``[(W_i, b_i), ...]`` float32, ``W_i`` of shape ``(in, out)``; the last layer has
+            ``out = 1``.
+    """
+
+    def __init__(self, config: StrongNetConfig, weights: list[tuple[np.ndarray, np.ndarray]]):
+        self.config = config
+        sizes = [config.n_features, *config.hidden, 1]
+        if len(weights) != len(sizes) - 1:
+            raise ValueError(f"expected {len(sizes) - 1} layers, got {len(weights)}")
+        for i, (w, b) in enumerate(weights):
+            if w.shape != (sizes[i], sizes[i + 1]) or b.shape != (sizes[i + 1],):
+                raise ValueError(
+                    f"layer {i}: weight {w.shape} / bias {b.shape} do not match the config's "
+                    f"{sizes[i]} -> {sizes[i + 1]} for a {config.width} x {config.height} bin"
+                )
+        self.weights = [
+            (np.ascontiguousarray(w, np.float32), np.ascontiguousarray(b, np.float32))
+            for w, b in weights
+        ]
+        H, W = config.height, config.width
+        w1 = self.weights[0][0]
+        cells = w1[: H * W].reshape(H, W, -1)  # (H, W, h1)
+        prefix = np.zeros((H + 1, W + 1, w1.shape[1]), np.float32)
+        prefix[1:, 1:] = cells.cumsum(0).cumsum(1)
+        self._prefix = prefix  # (H+1, W+1, h1)
+        self._cells = w1[: H * W]  # (HW, h1)
+        self._extra = w1[H * W :]  # (0 or 2, h1)
+
+    def layer1_base(self, free: np.ndarray, extras: np.ndarray | None) -> np.ndarray:
+        """Layer-1 pre-activation of the bin ``free`` itself: ``(h1,)``."""
+        z = free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
+        if extras is not None and self.config.history:
+            z = z + extras.astype(np.float32) @ self._extra
+        return z
+
+    def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
+        """Sum of layer-1 weight rows over the item's cells at each ``(row, col)``: ``(K, h1)``."""
+        P = self._prefix
+        return P[rows + h, cols + w] - P[rows, cols + w] - P[rows + h, cols] + P[rows, cols]
+
+    def head(self, z1: np.ndarray) -> np.ndarray:
+        """From layer-1 pre-activations ``(K, h1)`` to values ``(K,)``."""
+        x = np.maximum(z1, 0.0)
+        for w, b in self.weights[1:-1]:
+            x = np.maximum(x @ w + b, 0.0)
+        w, b = self.weights[-1]
+        return (x @ w + b)[:, 0]
+
+    def values(self, features: np.ndarray) -> np.ndarray:
+        """Plain forward pass on ``(K, F)`` features: ``(K,)`` values (for tests and training)."""
+        w1, b1 = self.weights[0]
+        return self.head(features.astype(np.float32) @ w1 + b1)
+
+
+@dataclass
+class Decision:
+    """What :func:`score_placements` found for one item."""
+
+    rows: np.ndarray
+    """``(K,)`` int rows of the scored placements."""
+    cols: np.ndarray
+    """``(K,)`` int columns."""
+    scores: np.ndarray
+    """``(K + 1,)`` float32: ``area / (W*H) + V(afterstate)`` per placement, then skip last."""
+
+
+def score_placements(
+    net: ValueNet,
+    free: np.ndarray,
+    w: int,
+    h: int,
+    t: int,
+    discarded: int,
+    feasible: np.ndarray | None = None,
+) -> Decision:
+    """Score every feasible placement of a ``w x h`` item, and skip.
+
+    Args:
+        net: the value net.
+        free: ``(H, W)`` uint8, 1 = free.
+        w, h: the item.
+        t: items seen before this one in the episode.
+        discarded: area discarded before this item.
+        feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
+    """
+    cfg = net.config
+    HW = cfg.width * cfg.height
+    if feasible is None:
+        feasible = G.feasible_map(free, w, h)
+    rows, cols = np.nonzero(feasible)
+    if cfg.top_k and rows.size > cfg.top_k:
+        contact = G.contact_map(free, w, h)[rows, cols]
+        keep = np.argsort(-contact, kind="stable")[: cfg.top_k]
+        keep.sort()
+        rows, cols = rows[keep], cols[keep]
+    area = w * h
+    ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
+    ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
+    base = net.layer1_base(free, ex_place)
+    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
+    z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
+    v = net.head(np.concatenate([z, z_skip[None]], axis=0))  # (K+1,)
+    v[:-1] += area / HW
+    return Decision(rows, cols, v)
+
+
+def afterstate_features(
+    free: np.ndarray, t: int, discarded: int, history: bool = True
+) -> np.ndarray:
+    """The ``(F,)`` float32 input of ``V`` for an afterstate (counters already updated)."""
+    x = free.ravel().astype(np.float32)
+    if not history:
+        return x
+    HW = free.size
+    return np.concatenate([x, np.array([t / HW, discarded / HW], np.float32)])
+
+
+class StrongPolicy(Policy):
+    """The strong agent as a policy: afterstate-value lookahead over every feasible placement.
+
+    Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
+    and so does an empty bin.
+    """
+
+    description = "learned afterstate value + one-step lookahead over all feasible placements"
+
+    def __init__(self, net: ValueNet, name: str = "strong", meta: dict | None = None) -> None:
+        self.net = net
+        self.name = name
+        self.meta = meta or {}
+        self.config = net.config
+        self._t = 0
+        self._discarded = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the episode counters."""
+        self._t = 0
+        self._discarded = 0
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
+        free, w, h = self.decode(observation)
+        H, W = free.shape
+        cfg = self.config
+        if (cfg.width, cfg.height) != (W, H):
+            raise ValueError(
+                f"this strong model is for a {cfg.width} x {cfg.height} bin, "
+                f"the observation is {W} x {H}"
+            )
+        skip = W * H
+        if w == 0:
+            return skip
+        free_sum = int(free.sum())
+        if free_sum == free.size:  # an empty bin starts a new episode
+            self._t, self._discarded = 0, 0
+        mask = self.mask_for(free, w, h, action_mask)
+        feasible = np.asarray(mask[:-1], bool).reshape(H, W)
+        if not feasible.any():
+            action = skip
+        else:
+            dec = score_placements(self.net, free, w, h, self._t, self._discarded, feasible)
+            best = int(np.argmax(dec.scores))
+            action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
+        if action == skip:
+            self._discarded += w * h
+        self._t += 1
+        return action
+
+    # ------------------------------------------------------------------ I/O
+    def save(self, path: str | Path, extra_meta: dict | None = None) -> Path:
+        """Write ``PATH.safetensors`` and ``PATH.json`` atomically; returns the JSON path."""
+        return save_model(self.net, path, {**self.meta, **(extra_meta or {})})
+
+
+def save_model(net: ValueNet, path: str | Path, meta: dict | None = None) -> Path:
+    """Write the weights (safetensors) and config + metadata (JSON) atomically."""
+    from safetensors.numpy import save
+
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix in (".json", ".safetensors") else path
+    tensors = {}
+    for i, (w, b) in enumerate(net.weights):
+        tensors[f"layers.{i}.weight"] = np.ascontiguousarray(w)
+        tensors[f"layers.{i}.bias"] = np.ascontiguousarray(b)
+    _atomic_write(stem.with_suffix(".safetensors"), save(tensors))
+    cfg = asdict(net.config)
+    cfg["hidden"] = list(cfg["hidden"])
+    doc = {"format": FORMAT, "net": cfg, "meta": meta or {}}
+    _atomic_write(stem.with_suffix(".json"), (json.dumps(doc, indent=2) + "\n").encode())
+    return stem.with_suffix(".json")
+
+
+def is_strong_checkpoint(path: str | Path) -> bool:
+    """Whether ``path`` (``.json``, ``.safetensors`` or the stem) is a strong-agent model."""
+    stem = Path(path)
+    stem = stem.with_suffix("") if stem.suffix in (".json", ".safetensors") else stem
+    js = stem.with_suffix(".json")
+    if not js.is_file():
+        return False
+    try:
+        return json.loads(js.read_text()).get("format") == FORMAT
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> StrongPolicy:
+    """Load a strong model written by :func:`save_model` as a :class:`StrongPolicy`.
+
+    Args:
+        path: ``.json``, ``.safetensors`` or the common stem.
+        name: the policy's name (default: the file stem).
+        overrides: net-config fields to change at load time (only ``top_k`` is safe).
+    """
+    from safetensors.numpy import load_file
+
+    stem = Path(path)
+    stem = stem.with_suffix("") if stem.suffix in (".json", ".safetensors") else stem
+    js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
+    for p in (js, st):
+        if not p.is_file():
+            raise FileNotFoundError(f"strong model file {p} not found")
+    doc = json.loads(js.read_text())
+    if doc.get("format") != FORMAT:
+        raise ValueError(f"{js} is not a strong-agent model (format {doc.get('format')!r})")
+    cfg_d = dict(doc["net"])
+    cfg_d["hidden"] = tuple(cfg_d["hidden"])
+    for k, v in overrides.items():
+        if k not in ("top_k",):
+            raise ValueError(f"cannot override {k!r} at load time")
+        cfg_d[k] = v
+    cfg = StrongNetConfig(**cfg_d)
+    tensors = load_file(str(st))
+    n = len(cfg.hidden) + 1
+    weights = [(tensors[f"layers.{i}.weight"], tensors[f"layers.{i}.bias"]) for i in range(n)]
+    return StrongPolicy(ValueNet(cfg, weights), name=name or stem.name, meta=doc.get("meta", {}))
+
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+
+
+def shipped(name: str) -> Path | None:
+    """The JSON path of a shipped strong model (``"5x5"``), or ``None``."""
+    p = MODELS_DIR / f"{name}.json"
+    return p if p.is_file() and is_strong_checkpoint(p) else None

@@ -1,0 +1,393 @@
+"""Training the strong agent's afterstate value ``V`` (see :mod:`deeppack.agents.strong`).
+
+The loop, top to bottom:
+
+1. **Warm start.** Play ``warm_episodes`` episodes with max contact; regress ``V`` on the
+   returns that followed each afterstate (the area the rest of the episode placed).
+2. **Fitted value iteration.** Repeat: play ``episodes_per_iter`` episodes greedily with the
+   current ``V`` (epsilon-greedy over feasible placements), compute for every chosen afterstate
+   the Watkins lambda-return ``y_t = (1 - lam) q_{t+1} + lam (r_{t+1} + y_{t+1})``, cut to
+   ``q_{t+1}`` after an exploratory action, where ``q_{t+1}`` is the best lookahead score at the
+   next item under the weights that acted; add them to a replay of recent samples; take
+   ``updates_per_iter`` Adam steps on the squared error.
+3. **Validation** every ``val_every`` iterations on ``val_episodes`` held-out sequences (seeds
+   disjoint from the training seeds and from the shipped benchmarks); the best weights so far
+   are written atomically to ``out`` with the config, step and figures.
+
+Rewards are ``placed area / (W*H)`` per step, gamma = 1, so episode return = final PE.
+Simulation uses the grid functions directly (the same rules as :class:`~deeppack.env.DeepPackEnv`);
+the shipped figures are measured through the env by :func:`deeppack.evaluate.evaluate`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import grid as G
+from .agents.strong import (
+    StrongNetConfig,
+    ValueNet,
+    afterstate_features,
+    save_model,
+    score_placements,
+)
+from .generators import make_generator
+
+
+@dataclass
+class StrongTrainConfig:
+    """Everything the strong trainer reads."""
+
+    net: StrongNetConfig = field(default_factory=StrongNetConfig)
+    """Network shape and bin size."""
+    generator: str = "cut"
+    """Training item distribution (a :func:`deeppack.generators.make_generator` name)."""
+    warm_episodes: int = 3000
+    """Max-contact episodes for the warm start (0 = none: start from V = 0)."""
+    warm_updates: int = 3000
+    """Adam steps on the warm-start returns."""
+    iterations: int = 60
+    """Rounds of play + fit."""
+    episodes_per_iter: int = 500
+    """Episodes played per round."""
+    updates_per_iter: int = 400
+    """Adam steps per round."""
+    batch_size: int = 256
+    """Samples per Adam step."""
+    replay: int = 100_000
+    """Most recent afterstate samples kept."""
+    lam: float = 0.7
+    """Lambda of the lambda-return (1 = Monte Carlo, 0 = one-step TD)."""
+    eps_start: float = 0.1
+    """Exploration: chance of a uniformly random feasible placement, at the first round."""
+    eps_end: float = 0.01
+    """... decayed linearly to this at the last round."""
+    lr: float = 1e-3
+    """Adam learning rate (decayed by cosine to 10 % over the rounds)."""
+    val_every: int = 5
+    """Rounds between validations."""
+    val_episodes: int = 500
+    """Held-out validation sequences."""
+    seed: int = 12345
+    """Training seed (the shipped benchmarks use seeds < 1000)."""
+    val_seed: int = 99_000
+    """Seed of the validation sequences."""
+    time_budget_s: float = 0.0
+    """Stop after this many seconds of training (0 = no limit)."""
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict."""
+        d = asdict(self)
+        d["net"]["hidden"] = list(d["net"]["hidden"])
+        return d
+
+
+# ---------------------------------------------------------------------- simulation
+@dataclass
+class Episode:
+    """One simulated episode: per decision, the chosen afterstate and the lookahead scores."""
+
+    x: np.ndarray
+    """``(T, F)`` float32 afterstate features."""
+    r: np.ndarray
+    """``(T,)`` reward of the chosen action (placed area / bin area)."""
+    q: np.ndarray
+    """``(T,)`` best lookahead score at each decision (nan under the prior policy)."""
+    explored: np.ndarray
+    """``(T,)`` bool, whether the action was exploratory."""
+    pe: float
+
+
+def play(
+    net: ValueNet | None,
+    items: list[tuple[int, int]],
+    width: int,
+    height: int,
+    history: bool,
+    eps: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Episode:
+    """Play one episode; ``net=None`` plays max contact (the warm-start prior)."""
+    free = np.ones((height, width), np.uint8)
+    HW = width * height
+    xs, rs, qs, ex = [], [], [], []
+    discarded = 0
+    for t, (w, h) in enumerate(items):
+        feas = G.feasible_map(free, w, h)
+        explored = False
+        q = np.nan
+        if not feas.any():
+            pos = None
+        elif net is None:
+            score = np.where(feas, G.contact_map(free, w, h), -1)
+            pos = divmod(int(np.argmax(score)), width)
+        else:
+            dec = score_placements(net, free, w, h, t, discarded, feas)
+            best = int(np.argmax(dec.scores))
+            q = float(dec.scores[best])
+            if rng is not None and eps > 0 and rng.random() < eps:
+                best = int(rng.integers(dec.rows.size))  # random placement (not skip)
+                explored = True
+            pos = None if best == dec.rows.size else (int(dec.rows[best]), int(dec.cols[best]))
+        if pos is None:
+            discarded += w * h
+            rs.append(0.0)
+        else:
+            free[pos[0] : pos[0] + h, pos[1] : pos[1] + w] = 0
+            rs.append(w * h / HW)
+        xs.append(afterstate_features(free, t + 1, discarded, history))
+        qs.append(q)
+        ex.append(explored)
+        if not free.any():
+            break
+    return Episode(
+        np.stack(xs),
+        np.array(rs, np.float32),
+        np.array(qs, np.float32),
+        np.array(ex, bool),
+        G.packing_efficiency(free),
+    )
+
+
+def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
+    """Targets for ``V(x_t)``: Watkins lambda-returns (Monte Carlo returns when ``q`` is nan).
+
+    ``y_{T-1} = 0``; ``y_t = (1 - lam) q_{t+1} + lam (r_{t+1} + y_{t+1})``, or ``q_{t+1}`` when
+    the action at ``t+1`` was exploratory.
+    """
+    T = len(ep.r)
+    y = np.zeros(T, np.float32)
+    for t in range(T - 2, -1, -1):
+        mc = ep.r[t + 1] + y[t + 1]
+        q = ep.q[t + 1]
+        if np.isnan(q):
+            y[t] = mc
+        elif ep.explored[t + 1]:
+            y[t] = q
+        else:
+            y[t] = (1 - lam) * q + lam * mc
+    return y
+
+
+def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
+    """Mean PE of the greedy policy on ``sequences``."""
+    cfg = net.config
+    return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
+
+
+# ---------------------------------------------------------------------- the torch model
+def _torch_mlp(cfg: StrongNetConfig):
+    import torch
+    from torch import nn
+
+    sizes = [cfg.n_features, *cfg.hidden, 1]
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return torch.nn.Sequential(*layers)
+
+
+def _export(model, cfg: StrongNetConfig) -> ValueNet:
+    lin = [m for m in model if hasattr(m, "weight")]
+    return ValueNet(
+        cfg,
+        [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in lin],
+    )
+
+
+class _Replay:
+    def __init__(self, cap: int, n_features: int) -> None:
+        self.x = np.zeros((cap, n_features), np.float32)
+        self.y = np.zeros(cap, np.float32)
+        self.cap, self.n, self.i = cap, 0, 0
+
+    def add(self, x: np.ndarray, y: np.ndarray) -> None:
+        for k in range(len(y)):
+            self.x[self.i], self.y[self.i] = x[k], y[k]
+            self.i = (self.i + 1) % self.cap
+            self.n = min(self.n + 1, self.cap)
+
+    def sample(self, rng: np.random.Generator, b: int) -> tuple[np.ndarray, np.ndarray]:
+        idx = rng.integers(self.n, size=b)
+        return self.x[idx], self.y[idx]
+
+
+def train(
+    cfg: StrongTrainConfig,
+    out: str | Path,
+    log: str | Path | None = None,
+    verbose: bool = True,
+) -> dict:
+    """Train ``V`` and write the best validated model to ``out`` (``.json`` + ``.safetensors``).
+
+    Returns a summary: best validation PE, iterations, seconds, and the curve.
+    """
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    W, H, hist = cfg.net.width, cfg.net.height, cfg.net.history
+    gen = make_generator(cfg.generator)
+    val_gen = make_generator(cfg.generator)
+    val_rng = np.random.default_rng(cfg.val_seed)
+    val_seqs = [val_gen(val_rng, W, H).items for _ in range(cfg.val_episodes)]
+
+    def draw() -> list[tuple[int, int]]:
+        return gen(rng, W, H).items
+
+    model = _torch_mlp(cfg.net)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    replay = _Replay(cfg.replay, cfg.net.n_features)
+    t0 = time.time()
+    curve: list[dict] = []
+    best = {"val_pe": -1.0, "iteration": -1}
+    log_fh = None
+    writer = None
+    if log is not None:
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        log_fh = open(log, "w", newline="")  # noqa: SIM115 (closed at the end of train)
+        writer = csv.DictWriter(
+            log_fh, ["iteration", "seconds", "episodes", "train_pe", "loss", "val_pe"]
+        )
+        writer.writeheader()
+
+    def fit(steps: int, lr: float) -> float:
+        for g in opt.param_groups:
+            g["lr"] = lr
+        losses = []
+        for _ in range(steps):
+            xb, yb = replay.sample(rng, cfg.batch_size)
+            pred = model(torch.from_numpy(xb))[:, 0]
+            loss = torch.nn.functional.mse_loss(pred, torch.from_numpy(yb))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+        return float(np.mean(losses)) if losses else float("nan")
+
+    def record(it: int, episodes: int, train_pe: float, loss: float) -> None:
+        nonlocal best
+        net = _export(model, cfg.net)
+        val = validate(net, val_seqs)
+        row = {
+            "iteration": it,
+            "seconds": round(time.time() - t0, 1),
+            "episodes": episodes,
+            "train_pe": round(train_pe, 5),
+            "loss": round(loss, 6),
+            "val_pe": round(val, 5),
+        }
+        curve.append(row)
+        if writer is not None:
+            writer.writerow(row)
+            log_fh.flush()
+        if verbose:
+            print(json.dumps(row), flush=True)
+        if val > best["val_pe"]:
+            best = {"val_pe": val, "iteration": it}
+            save_model(
+                net,
+                out,
+                {
+                    "train": cfg.to_dict(),
+                    "iteration": it,
+                    "episodes": episodes,
+                    "val_pe": val,
+                    "val_episodes": cfg.val_episodes,
+                    "seconds": row["seconds"],
+                },
+            )
+
+    episodes = 0
+    # 1. warm start on max-contact returns
+    if cfg.warm_episodes:
+        pes = []
+        for _ in range(cfg.warm_episodes):
+            ep = play(None, draw(), W, H, hist)
+            replay.add(ep.x, lambda_targets(ep, 1.0))
+            pes.append(ep.pe)
+        episodes += cfg.warm_episodes
+        loss = fit(cfg.warm_updates, cfg.lr)
+        record(0, episodes, float(np.mean(pes)), loss)
+    # 2. fitted value iteration
+    for it in range(1, cfg.iterations + 1):
+        frac = (it - 1) / max(1, cfg.iterations - 1)
+        eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+        lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac)))
+        net = _export(model, cfg.net)
+        pes = []
+        for _ in range(cfg.episodes_per_iter):
+            ep = play(net, draw(), W, H, hist, eps=eps, rng=rng)
+            replay.add(ep.x, lambda_targets(ep, cfg.lam))
+            pes.append(ep.pe)
+        episodes += cfg.episodes_per_iter
+        loss = fit(cfg.updates_per_iter, lr)
+        if it % cfg.val_every == 0 or it == cfg.iterations:
+            record(it, episodes, float(np.mean(pes)), loss)
+        if cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s:
+            if it % cfg.val_every:
+                record(it, episodes, float(np.mean(pes)), loss)
+            break
+    if log_fh is not None:
+        log_fh.close()
+    return {"best": best, "seconds": time.time() - t0, "curve": curve}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m deeppack.train_strong --bin 5x5 --generator cut --out PATH [...]``."""
+    import argparse
+
+    import torch
+
+    torch.set_num_threads(1)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--bin", default="5x5", help="WxH")
+    p.add_argument("--generator", default="cut")
+    p.add_argument("--out", required=True)
+    p.add_argument("--log", default=None)
+    p.add_argument("--hidden", default="256,64")
+    p.add_argument("--no-history", action="store_true")
+    p.add_argument("--top-k", type=int, default=0)
+    for f in (
+        "warm_episodes",
+        "warm_updates",
+        "iterations",
+        "episodes_per_iter",
+        "updates_per_iter",
+        "batch_size",
+        "replay",
+        "val_every",
+        "val_episodes",
+        "seed",
+    ):
+        p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
+    for f in ("lam", "eps_start", "eps_end", "lr", "time_budget_s"):
+        p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
+    a = p.parse_args(argv)
+    W, H = (int(v) for v in a.bin.lower().split("x"))
+    net = StrongNetConfig(
+        width=W,
+        height=H,
+        hidden=tuple(int(v) for v in a.hidden.split(",")),
+        history=not a.no_history,
+        top_k=a.top_k,
+    )
+    cfg = StrongTrainConfig(net=net, generator=a.generator)
+    for k, v in vars(a).items():
+        if v is not None and hasattr(cfg, k) and k not in ("net", "generator"):
+            setattr(cfg, k, v)
+    res = train(cfg, a.out, a.log)
+    print(json.dumps({"best": res["best"], "seconds": round(res["seconds"], 1)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
