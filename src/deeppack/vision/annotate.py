@@ -60,8 +60,10 @@ def depth_panel(
     colour: tuple[int, int, int] = BLUE,
     size_px: int = 240,
     grid_lines: bool = True,
+    item: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """The depth frame cropped to the bin, the grid drawn over it, a dot at cell ``corner``.
+    """The depth frame cropped to the bin, the grid drawn over it, a dot at cell ``corner``
+    (and the ``item``'s cells outlined there, when given).
 
     ``corner`` is the chosen ``(row, col)``: the dot sits on that cell's top-left corner, where
     the item's top-left corner goes (the paper's Figs. 7-8).
@@ -98,6 +100,11 @@ def depth_panel(
             draw.line([to_px(0, k), to_px(H, k)], fill=(80, 200, 80), width=1)
         for k in range(H + 1):
             draw.line([to_px(k, 0), to_px(k, W)], fill=(80, 200, 80), width=1)
+    if corner is not None and item is not None:
+        r0, c0 = corner
+        w, h = item
+        quad = [to_px(r0, c0), to_px(r0, c0 + w), to_px(r0 + h, c0 + w), to_px(r0 + h, c0)]
+        draw.polygon(quad, outline=colour, width=2)
     if corner is not None:
         x, y = to_px(*corner)
         r = max(3.0, size_px / 45)
@@ -137,10 +144,17 @@ def grid_panel(
                 outline=colour,
                 width=2,
             )
+    m = max(3, cell // 5) + 2  # a white margin so a dot on the border shows whole
+    out = np.full((img.shape[0] + 2 * m, img.shape[1] + 2 * m, 3), 255, dtype=np.uint8)
+    out[m:-m, m:-m] = np.asarray(im)
+    if corner is not None:
         rad = max(3, cell // 5)
-        x, y = c0 * cell, r0 * cell
-        draw.ellipse([x - rad, y - rad, x + rad, y + rad], fill=colour, outline=(255, 255, 255))
-    return np.asarray(im)
+        x, y = corner[1] * cell + m, corner[0] * cell + m
+        ImageDraw.Draw(pil := Image.fromarray(out)).ellipse(
+            [x - rad, y - rad, x + rad, y + rad], fill=colour, outline=(255, 255, 255)
+        )
+        out = np.asarray(pil)
+    return out
 
 
 def item_panel(item: tuple[int, int], bin_cells: tuple[int, int], size_px: int = 240) -> np.ndarray:
@@ -195,7 +209,7 @@ def fig8(
     else:
         a = item_panel(item, bin_cells)
     a = _caption(a, f"(a) item {item[0]} x {item[1]} cells")
-    b = _caption(depth_panel(bin_depth, calibration, corner), "(b) depth frame")
+    b = _caption(depth_panel(bin_depth, calibration, corner, item=item), "(b) depth frame")
     where = "skip" if corner is None else f"row {corner[0]}, col {corner[1]}"
     c = _caption(
         grid_panel(reading.free, reading.unknown, corner, item), f"(c) grid, action: {where}"

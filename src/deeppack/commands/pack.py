@@ -1,0 +1,234 @@
+"""``deeppack pack``: one depth frame and one item in, one placement out (paper section IV)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HELP = "choose where to put an item from an overhead depth frame of the bin (and draw it)"
+
+AGENT_DEFAULT = "agent:6x6"
+FALLBACK_POLICY = "max-contact"
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        a, b = text.lower().replace("×", "x").split("x")
+        return float(a), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH like 600x600, got {text!r}") from None
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(";", ",").split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+    if len(vals) not in (4, 8):
+        raise argparse.ArgumentTypeError(
+            "region is x0,y0,x1,y1 (a rectangle) or 8 numbers: the TL, TR, BR, BL corners"
+        )
+    return vals
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..vision.depth import (
+        DEFAULT_MIN_VALID,
+        DEFAULT_OCCUPIED_FRACTION,
+        DEFAULT_THRESHOLD_MM,
+    )
+
+    g = parser.add_argument_group("input (default: the shipped example frames)")
+    g.add_argument("--example", action="store_true", help="use the shipped example frames")
+    g.add_argument("--depth", type=Path, help="depth frame of the bin (16-bit PNG in mm, or .npy)")
+    g.add_argument("--reference", type=Path, help="depth frame of the empty bin, same camera")
+    g.add_argument("--item", type=Path, help="depth frame of the item alone in the empty bin")
+    g.add_argument("--item-mm", type=_pair, metavar="WxH", help="the item's size in mm instead")
+    g.add_argument("--item-cells", type=_pair, metavar="WxH", help="the item's size in cells")
+    g.add_argument("--units", choices=("auto", "mm", "m"), default="auto", help="depth units")
+    c = parser.add_argument_group("calibration")
+    c.add_argument("--grid", default="6x6", help="grid WxH in cells (default 6x6)")
+    c.add_argument(
+        "--region",
+        type=_numbers,
+        help="the bin floor's corners in pixels: x0,y0,x1,y1 or TL,TR,BR,BL as 8 numbers "
+        "(default: detected in the reference frame)",
+    )
+    c.add_argument(
+        "--bin-mm", type=_pair, metavar="WxH", help="the floor's size in mm (reports positions)"
+    )
+    c.add_argument(
+        "--threshold-mm",
+        type=float,
+        default=DEFAULT_THRESHOLD_MM,
+        help=f"height above the floor that counts as occupied (default {DEFAULT_THRESHOLD_MM:g})",
+    )
+    c.add_argument(
+        "--occupied-fraction",
+        type=float,
+        default=DEFAULT_OCCUPIED_FRACTION,
+        help="a cell is occupied above this fraction of its pixels (default 0: any part)",
+    )
+    c.add_argument(
+        "--min-valid",
+        type=float,
+        default=DEFAULT_MIN_VALID,
+        help=f"cells with fewer valid pixels are unknown = occupied (default {DEFAULT_MIN_VALID})",
+    )
+    o = parser.add_argument_group("decision and output")
+    o.add_argument(
+        "--policy",
+        default=None,
+        help=f"policy name (default {AGENT_DEFAULT} when a trained model loads, else "
+        f"{FALLBACK_POLICY})",
+    )
+    o.add_argument("--json", action="store_true", help="print the result as JSON")
+    o.add_argument(
+        "--out",
+        type=Path,
+        default=Path("annotated.png"),
+        help="annotated picture, like the paper's Fig. 8 (default annotated.png)",
+    )
+    o.add_argument("--no-image", action="store_true", help="do not write the picture")
+
+
+def choose_policy(name: str | None, grid: tuple[int, int]) -> tuple[object, str, str]:
+    """``(policy, name, note)``: ``name`` or the default (the agent if it loads)."""
+    from .. import policies
+
+    if name is not None:
+        return policies.get(name), name, ""
+    if grid == (6, 6):
+        try:
+            return policies.get(AGENT_DEFAULT), AGENT_DEFAULT, ""
+        except Exception as exc:  # no model, no torch, or not built yet: fall back, say why
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            note = f"{AGENT_DEFAULT} not available ({reason[:120]}); using {FALLBACK_POLICY}"
+            return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, note
+    return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, f"no default agent for {grid}"
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .. import grid as G
+    from ..vision import Calibration, VisionError, item_from_depth, item_from_mm, observation
+    from ..vision import examples as ex
+    from ..vision.depth import parse_grid
+    from ..vision.io import read_depth
+
+    use_example = args.example or (args.depth is None and args.reference is None)
+    depth_path, ref_path, item_path = args.depth, args.reference, args.item
+    bin_mm = args.bin_mm
+    if use_example:
+        d = ex.data_dir()
+        depth_path = depth_path or d / ex.FILES["depth"]
+        ref_path = ref_path or d / ex.FILES["reference"]
+        if item_path is None and args.item_mm is None and args.item_cells is None:
+            item_path = d / ex.FILES["item"]
+        bin_mm = bin_mm or ex.BIN_MM
+    if depth_path is None or ref_path is None:
+        raise VisionError("give both --depth and --reference (or --example)")
+    n_items = sum(x is not None for x in (item_path, args.item_mm, args.item_cells))
+    if n_items != 1:
+        raise VisionError("give the item once: --item FRAME, --item-mm WxH or --item-cells WxH")
+    grid = parse_grid(args.grid)
+    region = None
+    if args.region is not None:
+        region = args.region if len(args.region) == 4 else np.reshape(args.region, (4, 2))
+
+    reference = read_depth(ref_path, units=args.units)
+    depth = read_depth(depth_path, units=args.units)
+    cal = Calibration(reference, grid=grid, region=region, bin_mm=bin_mm)
+    reading = cal.read(
+        depth,
+        threshold_mm=args.threshold_mm,
+        occupied_fraction=args.occupied_fraction,
+        min_valid=args.min_valid,
+    )
+    item_depth = None
+    if item_path is not None:
+        item_depth = read_depth(item_path, units=args.units)
+        item = item_from_depth(item_depth, cal, threshold_mm=args.threshold_mm)
+        item_src = str(item_path)
+    elif args.item_mm is not None:
+        if cal.cell_mm is None:
+            raise VisionError("--item-mm needs the bin's size: give --bin-mm WxH")
+        item = item_from_mm(args.item_mm, cal.cell_mm, grid)
+        item_src = f"{args.item_mm[0]:g} x {args.item_mm[1]:g} mm"
+    else:
+        w, h = args.item_cells
+        if w != int(w) or h != int(h):
+            raise VisionError("--item-cells takes whole cells, like 2x2")
+        item = (int(w), int(h))
+        item_src = "given in cells"
+    obs, mask = observation(reading.free, item)
+
+    policy, policy_name, note = choose_policy(args.policy, grid)
+    action = int(policy.act(obs, mask))  # type: ignore[attr-defined]
+    if not (0 <= action < mask.size) or not mask[action]:
+        raise VisionError(f"policy {policy_name} chose action {action}, not a feasible one")
+    cell = G.decode_action(action, *grid)
+
+    result: dict[str, object] = {
+        "action": action,
+        "skip": cell is None,
+        "cell": None if cell is None else {"row": cell[0], "col": cell[1]},
+        "pixel": None,
+        "mm": None,
+        "item_cells": list(item),
+        "item_source": item_src,
+        "policy": policy_name,
+        "policy_note": note or None,
+        "grid": reading.free.tolist(),
+        "unknown_cells": np.argwhere(reading.unknown).tolist(),
+        "region": cal.corners.round(2).tolist(),
+        "region_detected": region is None,
+        "depth": str(depth_path),
+        "reference": str(ref_path),
+        "annotated": None,
+    }
+    if cell is not None:
+        x, y = cal.cell_to_pixel(*cell)
+        result["pixel"] = [round(x, 1), round(y, 1)]
+        mm = cal.cell_to_mm(*cell)
+        result["mm"] = None if mm is None else [round(mm[0], 1), round(mm[1], 1)]
+    if not args.no_image:
+        from ..vision.annotate import fig8, save_png
+
+        title = f"{Path(depth_path).name}: {policy_name}"
+        img = fig8(depth, cal, reading, item, cell, item_depth=item_depth, title=title)
+        result["annotated"] = str(save_png(img, args.out))
+
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"bin: {depth_path}  (reference {ref_path}; grid {grid[0]}x{grid[1]})")
+    corners = " ".join(f"({x:g}, {y:g})" for x, y in cal.corners.round(1))
+    print(f"region: {corners}  ({'detected' if region is None else 'given'})")
+    print("grid seen (. free, # occupied, ? unknown = treated as occupied):")
+    for r in range(grid[1]):
+        row = [
+            "?" if reading.unknown[r, c] else ("." if reading.free[r, c] else "#")
+            for c in range(grid[0])
+        ]
+        print("  " + " ".join(row))
+    print(f"item: {item[0]} x {item[1]} cells ({item_src})")
+    print(f"policy: {policy_name}" + (f"  [{note}]" if note else ""))
+    if cell is None:
+        print("decision: skip (the item fits nowhere)")
+    else:
+        line = f"decision: place the item's top-left corner at cell row {cell[0]}, col {cell[1]}"
+        line += f"; image pixel (x {result['pixel'][0]}, y {result['pixel'][1]})"  # type: ignore[index]
+        if result["mm"] is not None:
+            line += (
+                f"; {result['mm'][0]:g} mm right, {result['mm'][1]:g} mm down "  # type: ignore[index]
+                "from the bin's top-left corner"
+            )
+        print(line)
+    if result["annotated"]:
+        print(f"picture: {result['annotated']}")
+    return 0
