@@ -1,0 +1,248 @@
+"""Training configuration: one typed dataclass per concern, and presets as named sets of values.
+
+Every field has a docstring and every field is read by the trainer (:mod:`deeppack.train`), the
+network builder (:mod:`deeppack.agents.networks`) or the Double-DQN update
+(:mod:`deeppack.agents.dqn`). The full :class:`TrainConfig` is saved, as JSON, next to every
+checkpoint, so a checkpoint says exactly how it was made.
+
+Variants of the learner are values here, never code paths elsewhere: action masking when acting
+(:attr:`ExplorationConfig.mask_actions`) and in the target's argmax (:attr:`DQNConfig.mask_target`),
+the network (:attr:`NetworkConfig.arch`, a key of :data:`deeppack.agents.networks.NETWORKS`), its
+input channels (:attr:`NetworkConfig.channels`, keys of :data:`deeppack.agents.networks.CHANNELS`),
+n-step returns (:attr:`DQNConfig.n_step`) and vectorised acting (:attr:`EnvConfig.num_envs`).
+
+A preset is a function of the bin size returning a :class:`TrainConfig`; :data:`PRESETS` maps
+names to them (``deeppack train --preset NAME``). :data:`DEFAULT_PRESET` is what the CLI uses when
+no preset is named.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+
+@dataclass
+class EnvConfig:
+    """The environment the agent is trained on."""
+
+    width: int = 5
+    """Bin width W in cells."""
+    height: int = 5
+    """Bin height H in cells."""
+    generator: str = "paper-random"
+    """Training item distribution, a name for :func:`deeppack.generators.make_generator`."""
+    reward: str = "deeppack"
+    """Reward name for :func:`deeppack.rewards.make_reward` (the paper's: ``"deeppack"``)."""
+    num_envs: int = 1
+    """Environments stepped side by side; one batched forward pass chooses all their actions."""
+
+
+@dataclass
+class NetworkConfig:
+    """The Q-network: a ``(B, 2, H, W)`` uint8 observation batch -> ``(B, W*H + 1)`` Q-values."""
+
+    arch: str = "paper"
+    """Network family, a key of :data:`deeppack.agents.networks.NETWORKS`."""
+    channels: tuple[str, ...] = ("bin", "item")
+    """Input channels computed from the observation, keys of
+    :data:`deeppack.agents.networks.CHANNELS` (``"bin"``: 1 = free; ``"item"``: 0 on the item)."""
+    layout: str = "side_by_side"
+    """``"side_by_side"``: the channels concatenated along the width into one ``(H, C*W)`` image,
+    as in the paper's Fig. 1; ``"stacked"``: a ``(C, H, W)`` multi-channel image."""
+    upscale: int = 4
+    """Nearest-neighbour upscaling factor of the input image, each cell becoming an
+    ``upscale x upscale`` block (the paper resizes its camera grid; without it, three poolings
+    leave a 5 x 5 bin almost nothing). 1 = no resizing."""
+    hidden: int = 64
+    """Width of the fully connected hidden layer (the paper's fc1: 64)."""
+
+
+@dataclass
+class DQNConfig:
+    """The Double-DQN update."""
+
+    gamma: float = 0.95
+    """Discount factor (paper: 0.95)."""
+    n_step: int = 1
+    """Steps of reward summed before bootstrapping (1 = the paper's one-step target)."""
+    double: bool = True
+    """Double DQN: the online net picks the next action, the target net values it. ``False``
+    gives the plain DQN target (max of the target net)."""
+    mask_target: bool = False
+    """Restrict the next-state argmax to feasible actions (the next state's action mask)."""
+    batch_size: int = 64
+    """Transitions per gradient step."""
+    train_frequency: int = 1
+    """Environment steps (summed over all envs) between gradient steps."""
+    learning_starts: int = 1000
+    """Environment steps of pure exploration before the first gradient step."""
+    target_update_interval: int = 500
+    """Environment steps between target-network updates."""
+    tau: float = 1.0
+    """Target update rate: 1.0 copies the online net; smaller values are Polyak averaging."""
+    huber_delta: float = 1.0
+    """Huber (smooth L1) loss threshold."""
+    max_grad_norm: float = 10.0
+    """Gradient-norm clipping threshold."""
+
+
+@dataclass
+class OptimConfig:
+    """Adam and its learning-rate schedule (linear decay from ``lr`` to ``lr_end``)."""
+
+    lr: float = 1e-3
+    """Initial learning rate."""
+    lr_end: float = 1e-4
+    """Learning rate at the last training step (linear decay in between)."""
+    adam_eps: float = 1e-8
+    """Adam's epsilon."""
+
+
+@dataclass
+class ReplayConfig:
+    """Experience replay."""
+
+    capacity: int = 20000
+    """Transitions kept (paper: 20000); the oldest are overwritten first."""
+
+
+@dataclass
+class ExplorationConfig:
+    """Epsilon-greedy exploration, epsilon decaying linearly."""
+
+    eps_start: float = 1.0
+    """Epsilon at step 0."""
+    eps_end: float = 0.0
+    """Epsilon at the end of the decay and after it (paper: 1 -> 0)."""
+    fraction: float = 0.9
+    """Share of the total steps over which epsilon decays from ``eps_start`` to ``eps_end``."""
+    mask_actions: bool = False
+    """Act only on feasible actions (random draws among them, argmax over them); the paper's
+    agent is unmasked and learns feasibility from the -5 penalty."""
+
+
+@dataclass
+class ScheduleConfig:
+    """How long to train and when to validate, log and checkpoint."""
+
+    total_steps: int = 100_000
+    """Environment steps to train for (summed over all envs)."""
+    seed: int = 0
+    """Seeds the network initialisation, the item sequences, exploration and replay sampling."""
+    eval_interval: int = 5000
+    """Environment steps between validations (0 = only at the end)."""
+    eval_benchmark: str = ""
+    """Validation benchmark name (held out: the training generator draws its own sequences);
+    empty: ``eval_episodes`` sequences of the training generator drawn with a fixed seed of
+    their own (``10**6 + seed``)."""
+    eval_episodes: int = 200
+    """Episodes of the validation benchmark used (its first N)."""
+    checkpoint_interval: int = 10000
+    """Environment steps between checkpoints (a final one is always written)."""
+    log_interval: int = 500
+    """Environment steps between rows of the metrics CSV."""
+    recent_episodes: int = 100
+    """Finished training episodes averaged for the "recent PE" figure."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run."""
+
+    preset: str = "paper"
+    """Name of the preset these values came from (informational)."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (tuples become lists)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """The inverse of :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
+        return _from_dict(cls, data)
+
+    def replace(self, **sections: dict[str, Any]) -> TrainConfig:
+        """A copy with some fields changed: ``cfg.replace(schedule={"total_steps": 500})``."""
+        out = TrainConfig.from_dict(self.to_dict())
+        for name, values in sections.items():
+            if not hasattr(out, name) or name == "preset":
+                raise ValueError(f"unknown config section {name!r}")
+            setattr(out, name, dataclasses.replace(getattr(out, name), **values))
+        return out
+
+
+def _from_dict(cls: type, data: dict[str, Any]) -> Any:
+    known = {f.name: f for f in fields(cls)}
+    unknown = set(data) - set(known)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields: {', '.join(sorted(unknown))}")
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        default = getattr(cls(), name)
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _from_dict(type(default), value)
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------- presets
+
+
+def paper(width: int, height: int) -> TrainConfig:
+    """The paper's agent (section III.B and IV): Fig. 4 network on the side-by-side image,
+    Double DQN, replay 20000, gamma 0.95, Adam with a learning rate decaying from 10e-4 (= 1e-3),
+    epsilon linear 1 -> 0, K = 2 (the env's reward), no action mask.
+
+    Values the paper does not give are ours: the input resized (nearest neighbour) to at least
+    10 rows, ``upscale = ceil(10 / H)``, so three poolings leave a 2 x 3 map on every bin up to
+    10 x 10; batch 32, one gradient step per 4 env steps, 8 envs acting in one batch, target
+    copied every 2000 env steps. ``total_steps`` is sized so one run takes about 15 minutes on one
+    shared CPU core of the development machine, far below the paper's 300k-350k iterations.
+    """
+    from ..benchmarks import BENCHMARKS
+
+    bench = f"paper-{width}x{height}"
+    steps = {3: 60_000, 4: 70_000, 5: 80_000}.get(max(width, height), 80_000)
+    return TrainConfig(
+        preset="paper",
+        env=EnvConfig(width=width, height=height, num_envs=8),
+        network=NetworkConfig(upscale=max(1, math.ceil(10 / height))),
+        dqn=DQNConfig(
+            batch_size=32, train_frequency=4, learning_starts=2000, target_update_interval=2000
+        ),
+        optim=OptimConfig(lr=1e-3, lr_end=1e-4),
+        schedule=ScheduleConfig(
+            total_steps=steps,
+            eval_interval=5000,
+            eval_benchmark=bench if bench in BENCHMARKS else "",
+            checkpoint_interval=10000,
+        ),
+    )
+
+
+PRESETS: dict[str, Callable[[int, int], TrainConfig]] = {"paper": paper}
+"""Preset name -> ``f(width, height) -> TrainConfig``. Issue 6 adds ``"strong"``."""
+
+DEFAULT_PRESET = "paper"
+"""The preset ``deeppack train`` uses without ``--preset`` (``"strong"`` once it exists)."""
+
+
+def make_config(preset: str, width: int, height: int) -> TrainConfig:
+    """The named preset's config for a ``width x height`` bin."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; known: {', '.join(sorted(PRESETS))}")
+    return PRESETS[preset](width, height)

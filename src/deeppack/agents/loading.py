@@ -1,0 +1,152 @@
+"""Trained agents as policies: :func:`load` and :class:`AgentPolicy`.
+
+``load("paper-5x5")`` reads a model shipped in ``deeppack/models/``; ``load(PATH)`` reads a model
+file pair (``.json`` / ``.safetensors`` / their common stem) or a training run directory (its
+latest checkpoint). Weights are read with safetensors only.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .checkpoint import check_compatible, model_files, read_tensors
+from .config import TrainConfig
+from .dqn import masked_argmax
+from .networks import build_network
+
+
+class AgentPolicy:
+    """A Q-network acting greedily, in the policy protocol.
+
+    Args:
+        net: maps ``(B, 2, H, W)`` uint8 to ``(B, W*H + 1)`` Q-values.
+        width, height: the bin it was trained for.
+        masked: argmax over feasible actions only (the action mask) instead of all actions.
+        name: the policy's name in tables.
+        meta: the model's JSON metadata (config, figures), kept for inspection.
+    """
+
+    description = "trained Q-network, greedy"
+
+    def __init__(
+        self,
+        net: nn.Module,
+        width: int,
+        height: int,
+        masked: bool = False,
+        name: str = "agent",
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        self.net = net.eval()
+        self.width, self.height = int(width), int(height)
+        self.n_actions = self.width * self.height + 1
+        self.masked = bool(masked)
+        self.name = name
+        self.meta = meta or {}
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to reset: the policy is stateless and deterministic."""
+
+    def _check(self, obs: np.ndarray, batched: bool) -> np.ndarray:
+        obs = np.asarray(obs)
+        want = (2, self.height, self.width)
+        got = obs.shape[1:] if batched else obs.shape
+        if obs.ndim != (4 if batched else 3) or tuple(got) != want:
+            lead = "(B, " if batched else "("
+            raise ValueError(
+                f"{self.name} takes observations of shape {lead}2, {self.height}, {self.width}) "
+                f"(a {self.width} x {self.height} bin), got {obs.shape}"
+            )
+        return np.ascontiguousarray(obs, dtype=np.uint8)
+
+    def q_values(self, observations: np.ndarray) -> np.ndarray:
+        """Q-values ``(B, W*H + 1)`` float32 for a ``(B, 2, H, W)`` batch."""
+        obs = self._check(observations, batched=True)
+        with torch.inference_mode():
+            return self.net(torch.from_numpy(obs)).numpy()
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        """The greedy action for one ``(2, H, W)`` observation."""
+        obs = self._check(observation, batched=False)
+        with torch.inference_mode():
+            q = self.net(torch.from_numpy(obs)[None])[0]  # (A,)
+            if self.masked and action_mask is not None:
+                q = q.masked_fill(torch.from_numpy(np.asarray(action_mask) == 0), float("-inf"))
+            return int(q.argmax())
+
+    def act_batch(
+        self, observations: np.ndarray, action_masks: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Greedy actions ``(B,)`` int64 for ``(B, 2, H, W)`` observations and ``(B, A)`` masks."""
+        obs = self._check(observations, batched=True)
+        with torch.inference_mode():
+            q = self.net(torch.from_numpy(obs))  # (B, A)
+            mask = None
+            if self.masked and action_masks is not None:
+                mask = torch.from_numpy(np.asarray(action_masks) != 0)
+            return masked_argmax(q, mask).numpy()
+
+    def __repr__(self) -> str:
+        return f"<agent {self.name}: {self.width} x {self.height}>"
+
+
+def shipped_models() -> list[str]:
+    """Names of the models shipped in ``deeppack/models/``."""
+    root = resources.files("deeppack") / "models"
+    if not root.is_dir():
+        return []
+    return sorted(p.name[: -len(".json")] for p in root.iterdir() if p.name.endswith(".json"))
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
+    if path.exists() or path.with_suffix(".json").exists():
+        return path
+    if isinstance(name_or_path, str) and "/" not in name_or_path:
+        root = resources.files("deeppack") / "models"
+        candidate = root / f"{name_or_path}.json"
+        if candidate.is_file():
+            return Path(str(candidate))
+        known = ", ".join(shipped_models()) or "none"
+        raise ValueError(
+            f"no model named {name_or_path!r} and no such path; shipped models: {known}"
+        )
+    raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
+
+
+def load(name_or_path: str | Path, masked: bool | None = None, device: str = "cpu") -> AgentPolicy:
+    """A trained agent as a policy.
+
+    Args:
+        name_or_path: a shipped model's name (``"paper-5x5"``), a model file (``.json``,
+            ``.safetensors`` or their stem) or a training run directory.
+        masked: override the model's own acting rule (its config's
+            ``exploration.mask_actions``): ``True`` takes the argmax over feasible actions only.
+        device: torch device for inference.
+
+    Raises:
+        ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
+    """
+    path = _resolve(name_or_path)
+    meta, weights_path = model_files(path)
+    cfg = TrainConfig.from_dict(meta["config"])
+    W, H = meta["bin"]
+    meta = {**meta, "source": str(path)}
+    check_compatible(meta, cfg.env.width, cfg.env.height, cfg.to_dict()["network"])
+    net = build_network(cfg.network, W, H)
+    weights = read_tensors(weights_path)
+    try:
+        net.load_state_dict(weights)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0]
+        raise ValueError(f"{weights_path} does not fit the network in its JSON: {first}") from None
+    net.to(device)
+    name = meta.get("name") or Path(path).with_suffix("").name
+    use_mask = cfg.exploration.mask_actions if masked is None else masked
+    return AgentPolicy(net, W, H, masked=use_mask, name=f"agent:{name}", meta=meta)
