@@ -1,0 +1,154 @@
+"""The strong agent: fast scoring = plain forward pass, masking, save/load, a real tiny training."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from deeppack import benchmarks as B
+from deeppack import grid as G
+from deeppack.agents.strong import (
+    StrongNetConfig,
+    StrongPolicy,
+    ValueNet,
+    afterstate_features,
+    load_model,
+    save_model,
+    score_placements,
+    shipped,
+)
+from deeppack.env import DeepPackEnv
+from deeppack.evaluate import evaluate, summarize
+from deeppack.generators import GuillotineCut, PaperRandom
+from deeppack.train_strong import Episode, StrongTrainConfig, lambda_targets, train
+
+
+def _random_net(width: int, height: int, history: bool = True, seed: int = 0) -> ValueNet:
+    cfg = StrongNetConfig(width=width, height=height, hidden=(16, 8), history=history)
+    rng = np.random.default_rng(seed)
+    sizes = [cfg.n_features, *cfg.hidden, 1]
+    weights = [
+        (
+            rng.normal(size=(sizes[i], sizes[i + 1])).astype(np.float32),
+            rng.normal(size=sizes[i + 1]).astype(np.float32),
+        )
+        for i in range(len(sizes) - 1)
+    ]
+    return ValueNet(cfg, weights)
+
+
+@pytest.mark.parametrize("history", [True, False], ids=["history", "no-history"])
+def test_score_placements__prefix_sum_path_equals_plain_forward(history: bool) -> None:
+    net = _random_net(6, 4, history=history)
+    free = np.ones((4, 6), np.uint8)
+    free[0, :3] = 0
+    free[2:, 5] = 0
+    w, h, t, d = 2, 2, 3, 4
+    dec = score_placements(net, free, w, h, t, d)
+    feas = G.feasible_map(free, w, h)
+    assert sorted(zip(dec.rows, dec.cols, strict=True)) == sorted(
+        zip(*np.nonzero(feas), strict=True)
+    )
+    feats = [
+        afterstate_features(G.place(free, w, h, r, c), t + 1, d, history)
+        for r, c in zip(dec.rows, dec.cols, strict=True)
+    ]
+    feats.append(afterstate_features(free, t + 1, d + w * h, history))
+    expected = net.values(np.stack(feats))
+    expected[:-1] += w * h / free.size
+    np.testing.assert_allclose(dec.scores, expected, rtol=1e-4, atol=1e-4)
+
+
+def test_strong_policy__only_takes_actions_the_mask_allows() -> None:
+    net = _random_net(5, 5, seed=3)
+    policy = StrongPolicy(net)
+    env = DeepPackEnv(5, 5, generator=PaperRandom())
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        policy.reset(seed)
+        done = False
+        while not done:
+            a = policy.act(obs, info["action_mask"])
+            assert info["action_mask"][a] == 1
+            obs, _, done, _, info = env.step(a)
+        assert info["invalid"] == 0
+
+
+def test_strong_policy__restricted_mask_is_obeyed() -> None:
+    net = _random_net(5, 5, seed=4)
+    policy = StrongPolicy(net)
+    obs = np.stack([np.ones((5, 5), np.uint8), G.item_image(2, 1, 5, 5)])
+    mask = np.zeros(26, np.int8)
+    mask[[7, 18, 25]] = 1
+    for _ in range(5):
+        policy.reset()
+        assert policy.act(obs, mask) in (7, 18, 25)
+    only_skip = np.zeros(26, np.int8)
+    only_skip[-1] = 1
+    assert policy.act(obs, only_skip) == 25
+
+
+def test_strong_policy__other_bin_size_is_refused() -> None:
+    policy = StrongPolicy(_random_net(5, 5))
+    obs = np.stack([np.ones((4, 4), np.uint8), G.item_image(1, 1, 4, 4)])
+    with pytest.raises(ValueError, match="5 x 5 bin"):
+        policy.act(obs)
+
+
+def test_lambda_targets__hand_computed() -> None:
+    ep = Episode(
+        x=np.zeros((3, 1), np.float32),
+        r=np.array([0.1, 0.2, 0.3], np.float32),
+        q=np.array([np.nan, 0.6, 0.5], np.float32),
+        explored=np.array([False, False, False]),
+        pe=0.6,
+    )
+    y = lambda_targets(ep, 0.5)
+    # y2 = 0; y1 = 0.5 * q2 + 0.5 * (r2 + y2) = 0.4; y0 = 0.5 * 0.6 + 0.5 * (0.2 + 0.4) = 0.6
+    np.testing.assert_allclose(y, [0.6, 0.4, 0.0], atol=1e-6)
+    ep.explored[2] = True  # an exploratory action at t = 2 cuts the trace: y1 = q2
+    np.testing.assert_allclose(lambda_targets(ep, 0.5)[1], 0.5, atol=1e-6)
+
+
+def test_train__tiny_real_run_saves_a_model_that_loads_with_identical_actions(tmp_path) -> None:
+    cfg = StrongTrainConfig(
+        net=StrongNetConfig(width=3, height=3, hidden=(32, 16)),
+        generator="cut",
+        warm_episodes=200,
+        warm_updates=100,
+        iterations=4,
+        episodes_per_iter=100,
+        updates_per_iter=100,
+        val_every=2,
+        val_episodes=100,
+    )
+    res = train(cfg, tmp_path / "m", log=tmp_path / "m.csv", verbose=False)
+    assert (tmp_path / "m.safetensors").is_file() and (tmp_path / "m.json").is_file()
+    assert len(res["curve"]) == 3 and res["best"]["val_pe"] > 0.5
+    a = load_model(tmp_path / "m.json")
+    save_model(a.net, tmp_path / "copy", a.meta)
+    b = load_model(tmp_path / "copy")
+    env = DeepPackEnv(3, 3, generator=GuillotineCut())
+    for seed in range(10):
+        obs, info = env.reset(seed=seed)
+        a.reset(), b.reset()
+        done = False
+        while not done:
+            act = a.act(obs, info["action_mask"])
+            assert act == b.act(obs, info["action_mask"])
+            obs, _, done, _, info = env.step(act)
+
+
+def test_load_model__missing_file_is_a_clear_error(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="not found"):
+        load_model(tmp_path / "nope.json")
+
+
+def test_shipped_5x5__beats_max_contact_on_paper_5x5_sample() -> None:
+    path = shipped("5x5")
+    assert path is not None
+    seqs = B.get("paper-5x5").sequences(300)
+    strong = summarize(evaluate(load_model(path), 5, 5, seqs))
+    base = summarize(evaluate("max-contact", 5, 5, seqs))
+    assert strong.mean_invalid == 0
+    assert strong.mean_pe > base.mean_pe
