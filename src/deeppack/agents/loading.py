@@ -134,6 +134,10 @@ def load(name_or_path: str | Path, masked: bool | None = None, device: str = "cp
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
     """
     path = _resolve(name_or_path)
+    from .strong import is_strong_checkpoint, load_model
+
+    if is_strong_checkpoint(path):  # the strong agent's afterstate-value model (issue 6)
+        return load_model(path, name=f"agent:{Path(path).with_suffix('').name}")
     meta, weights_path = model_files(path)
     cfg = TrainConfig.from_dict(meta["config"])
     W, H = meta["bin"]

@@ -1,0 +1,93 @@
+"""Decision latency of the shipped strong models: median / p90 / p99 per decision, one item.
+
+Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N]``. Timed is
+``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
+benchmark episodes (so the bins are as full as they are in use), one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from deeppack import benchmarks as B
+from deeppack.agents.strong import load_model, shipped
+from deeppack.env import DeepPackEnv
+
+MODELS = {
+    "3x3": "paper-3x3",
+    "4x4": "paper-4x4",
+    "5x5": "paper-5x5",
+    "random-5x5": "random-5x5",
+    "6x6": None,
+    "8x5": "cut-8x5",
+    "10x10": "strip-10x10",
+    "20x20": "strip-20x20",
+    "40x40": "strip-40x40",
+}
+
+
+def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """``(observation, mask, new_episode)`` triples played by ``policy`` on ``bench``."""
+    b = B.get(bench)
+    env = DeepPackEnv(b.width, b.height)
+    out = []
+    for items in b.sequences(2000):
+        obs, info = env.reset(options={"items": items})
+        policy.reset()
+        first, done = True, False
+        while not done:
+            out.append((obs, info["action_mask"], first))
+            first = False
+            obs, _, done, _, info = env.step(policy.act(obs, info["action_mask"]))
+        if len(out) >= n:
+            break
+    return out[:n]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--decisions", type=int, default=3000)
+    a = p.parse_args()
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"python {platform.python_version()}, numpy {np.__version__}"
+    )
+    print("| model | benchmark | decisions | median µs | p90 µs | p99 µs |")
+    print("| --- | --- | ---: | ---: | ---: | ---: |")
+    for name, bench in MODELS.items():
+        path = shipped(name)
+        if path is None:
+            continue
+        policy = load_model(path)
+        c = policy.config
+        bench = bench or f"file:{path}"
+        if bench.startswith("file:"):
+            continue
+        steps = record(policy, bench, a.decisions)
+        times = []
+        for obs, mask, first in steps:
+            if first:
+                policy.reset()
+            t0 = time.perf_counter()
+            policy.act(obs, mask)
+            times.append(time.perf_counter() - t0)
+        us = 1e6 * np.array(times)
+        print(
+            f"| {name} ({c.width}x{c.height}) | {bench} | {len(us)} | {np.median(us):.0f} "
+            f"| {np.percentile(us, 90):.0f} | {np.percentile(us, 99):.0f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
