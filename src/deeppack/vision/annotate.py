@@ -61,9 +61,11 @@ def depth_panel(
     size_px: int = 240,
     grid_lines: bool = True,
     item: tuple[int, int] | None = None,
+    span_mm: float = 250.0,
 ) -> np.ndarray:
     """The depth frame cropped to the bin, the grid drawn over it, a dot at cell ``corner``
-    (and the ``item``'s cells outlined there, when given).
+    (and the ``item``'s cells outlined there, when given). Grey levels run from the floor
+    (dark) to ``span_mm`` above it (white), the same in every frame.
 
     ``corner`` is the chosen ``(row, col)``: the dot sits on that cell's top-left corner, where
     the item's top-left corner goes (the paper's Figs. 7-8).
@@ -77,13 +79,8 @@ def depth_panel(
     x1 = int(min(np.ceil(c[:, 0].max() + pad), cols))
     y1 = int(min(np.ceil(c[:, 1].max() + pad), rows))
     crop = depth[y0:y1, x0:x1]
-    inside = np.asarray(depth).reshape(-1)[calibration._index]
-    ok = np.isfinite(inside)
-    lo, hi = (
-        (float(np.percentile(inside[ok], 0.5)), float(np.percentile(inside[ok], 99.9)))
-        if ok.any()
-        else (None, None)
-    )
+    hi = float(np.median(calibration._ref)) + 5.0  # the floor, dark; span_mm above it, white
+    lo = hi - span_mm
     s = size_px / max(crop.shape)
     im = Image.fromarray(depth_to_rgb(crop, lo, hi)).resize(
         (max(1, round(crop.shape[1] * s)), max(1, round(crop.shape[0] * s))), Image.NEAREST
@@ -218,13 +215,16 @@ def fig8(
     return _caption(row, title, size=15) if title else row
 
 
-def save_png(image: np.ndarray, path: str | Path) -> Path:
-    """Write an RGB array as PNG; returns the path."""
+def save_png(image: np.ndarray, path: str | Path, colours: int | None = None) -> Path:
+    """Write an RGB array as PNG, as a palette of ``colours`` when given; returns the path."""
     from PIL import Image
 
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(np.ascontiguousarray(image[..., :3])).save(p, optimize=True)
+    im = Image.fromarray(np.ascontiguousarray(image[..., :3]))
+    if colours:
+        im = im.quantize(colours, method=Image.Quantize.MEDIANCUT)
+    im.save(p, optimize=True)
     return p
 
 
