@@ -291,7 +291,7 @@ def train(
             log_fh.flush()
         if verbose:
             print(json.dumps(row), flush=True)
-        if val > best["val_pe"]:
+        if val >= best["val_pe"]:
             best = {"val_pe": val, "iteration": it}
             save_model(
                 net,
