@@ -279,8 +279,9 @@ class Calibration:
             reference frame (:func:`detect_region`).
         bin_mm: the floor's ``(width, height)`` in mm, when known: positions are then also
             reported in mm.
-        principal_point: ``(x, y)`` pixel below which the camera's nadir is assumed; default
-            the image centre.
+        nadir_px: ``(x, y)``, the pixel that sees the floor point straight below the camera;
+            default the image centre, exact for a camera looking straight down (under a tilt
+            the parallax correction is then off by about ``height * tan(tilt)``).
         image_shape: ``(rows, cols)``, needed when ``reference`` is not a frame.
         units: ``"mm"`` or ``"m"`` for the reference.
     """
@@ -291,7 +292,7 @@ class Calibration:
         grid: object = (6, 6),
         region: object = None,
         bin_mm: Sequence[float] | None = None,
-        principal_point: Sequence[float] | None = None,
+        nadir_px: Sequence[float] | None = None,
         image_shape: tuple[int, int] | None = None,
         units: str = "mm",
         rim_mm: float = DEFAULT_RIM_MM,
@@ -340,11 +341,11 @@ class Calibration:
                 "larger region)"
             )
         self._ref = self._fill_reference(ref)
-        pp = (cols / 2.0, rows / 2.0) if principal_point is None else principal_point
+        pp = (cols / 2.0, rows / 2.0) if nadir_px is None else nadir_px
         try:
             px, py = (float(p) for p in pp)
         except (TypeError, ValueError):
-            raise VisionError(f"principal_point must be (x, y), got {principal_point!r}") from None
+            raise VisionError(f"nadir_px must be (x, y), got {nadir_px!r}") from None
         nu, nv = _apply(self._to_cells, np.array(px), np.array(py))
         self.nadir: tuple[float, float] = (float(nu), float(nv))
 

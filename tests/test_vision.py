@@ -1,0 +1,424 @@
+"""Perception end to end: depth frame -> grid, item footprint, the env's observation, the CLI.
+
+Pins: at the camera's defaults the recovered grid equals the true one on every cell for aligned
+boxes; the missing-depth rule; item rounding; every bad input is one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from deeppack import grid as G
+from deeppack.cli import main
+from deeppack.env import DeepPackEnv
+from deeppack.vision import (
+    Calibration,
+    DepthCamera,
+    Scene,
+    VisionError,
+    bin_grid,
+    detect_region,
+    item_from_depth,
+    item_from_mask,
+    item_from_mm,
+    observation,
+    parse_grid,
+)
+from deeppack.vision import examples as ex
+from deeppack.vision.sim import measure, random_scene, run_episode
+
+pytest.importorskip("PIL")
+
+CAM = DepthCamera()  # the defaults: 640 x 480, 1 mm noise, 1 % dropouts, level
+SMALL = DepthCamera(resolution=(320, 240))
+
+
+def flat_frame(rows: int = 60, cols: int = 80, floor: float = 1000.0) -> np.ndarray:
+    return np.full((rows, cols), floor, dtype=np.float32)
+
+
+# A hand-made orthographic set-up: region = pixels [10, 70) x [0, 60), 6 x 6 grid of 10 px
+# cells, floor at 1000 mm, nadir in the middle; a raised pixel at depth 900 stands 100 mm up
+# and, 100 mm of 1000, moves 10 % towards the nadir (parallax), so use raised blocks.
+RECT = (10, 0, 70, 60)
+
+
+def hand_cal(**kw: object) -> Calibration:
+    return Calibration(flat_frame(), grid=(6, 6), region=RECT, **kw)
+
+
+@pytest.mark.parametrize("detect", [True, False], ids=["region-detected", "region-given"])
+@pytest.mark.parametrize("grid", ["6x6", "10x10", "5x3"])
+def test_camera_defaults__aligned_boxes_recovered_on_every_cell(detect: bool, grid: str) -> None:
+    acc = measure(CAM, n_scenes=4, grid=grid, seed=7, detect=detect)
+    assert acc.cells > 0
+    assert acc.correct == acc.cells, acc
+
+
+def test_camera__tilt_exact_when_nadir_known() -> None:
+    cam = DepthCamera(resolution=(320, 240), tilt_deg=3.0)
+    rng = np.random.default_rng(3)
+    empty = Scene()
+    cal = Calibration(cam.render(empty, rng), "6x6", nadir_px=cam.nadir_pixel(empty))
+    for _ in range(4):
+        scene = random_scene(rng)
+        assert (cal.read(cam.render(scene, rng)).free == scene.true_grid()).all()
+
+
+def test_camera__detected_region_within_a_pixel_of_the_true_corners() -> None:
+    empty = Scene()
+    found = detect_region(CAM.render(empty, rng=1))
+    assert np.abs(found - CAM.floor_corners(empty)).max() <= 1.0
+
+
+def test_observation__equals_the_env_observation_for_the_same_bin() -> None:
+    env = DeepPackEnv(6, 6, generator="cut")
+    obs, info = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    cal = Calibration(SMALL.render(Scene(), rng), "6x6")
+    placements: list[tuple[int, int, int, int]] = []
+    for _ in range(4):
+        a = int(np.flatnonzero(info["action_mask"])[0])
+        item = env.current_item
+        obs, _, done, _, info = env.step(a)
+        if info["placement"]:
+            p = info["placement"]
+            placements.append((p["row"], p["col"], p["width"], p["height"]))
+        if done:
+            break
+    scene = Scene.from_placements(placements, "6x6", rng=rng)
+    seen, mask = observation(cal.read(SMALL.render(scene, rng)).free, env.current_item)
+    assert seen.dtype == obs.dtype == np.uint8 and seen.shape == obs.shape
+    np.testing.assert_array_equal(seen, obs)
+    np.testing.assert_array_equal(mask, info["action_mask"])
+    assert item is not None
+
+
+def test_depth__any_part_marks_a_cell_and_fraction_option_ignores_it() -> None:
+    depth = flat_frame()
+    depth[33:35, 43:45] = 980  # 2 x 2 pixels, 20 mm up, inside cell (row 3, col 3)
+    cal = hand_cal()
+    r = cal.read(depth)
+    expect = np.ones((6, 6), np.uint8)
+    expect[3, 3] = 0
+    np.testing.assert_array_equal(r.free, expect)
+    assert cal.read(depth, occupied_fraction=0.1).free.all()  # 4 of 100 pixels
+    assert cal.read(depth, threshold_mm=25).free.all()  # 20 mm is below the threshold
+
+
+def test_depth__parallax_moves_a_tall_box_top_onto_its_footprint() -> None:
+    # Nadir at the image centre = bin point (3, 3). A box on cell (row 4, col 4), 200 mm high
+    # under a floor at 1000 mm: its top (t = 800 / 1000) appears enlarged away from the nadir,
+    # over bin points [4.25, 5.5) on both axes, i.e. reaching into cells 5. Its feet are back in
+    # [4, 5): only cell (4, 4) is occupied.
+    depth = flat_frame()
+    depth[43:55, 53:65] = 800.0
+    expect = np.ones((6, 6), np.uint8)
+    expect[4, 4] = 0
+    np.testing.assert_array_equal(hand_cal().read(depth).free, expect)
+    raw = (flat_frame() - depth > 15)[0:60, 10:70].reshape(6, 10, 6, 10).any(axis=(1, 3))
+    assert raw[5, 5] and raw[4, 5] and raw[5, 4]  # what reading pixels in place would say
+
+
+def test_depth__missing_rule_unknown_cells_are_occupied_and_flagged() -> None:
+    depth = flat_frame()
+    depth[0:10, 10:20] = np.nan  # cell (0, 0) all missing
+    depth[10:20, 20:25] = 0  # cell (1, 1) half missing: 50 % valid, not below min_valid
+    r = hand_cal().read(depth)
+    assert r.unknown[0, 0] and r.free[0, 0] == 0
+    assert not r.unknown[1, 1] and r.free[1, 1] == 1
+    assert r.unknown.sum() == 1
+    assert math.isclose(float(r.valid_fraction[1, 1]), 0.5)
+    r2 = hand_cal().read(depth, min_valid=0.6)
+    assert r2.unknown[1, 1] and r2.free[1, 1] == 0
+
+
+def test_depth__reference_holes_are_filled_from_the_floor_plane() -> None:
+    ref = flat_frame()
+    ref[20:40, 30:50] = np.nan
+    cal = Calibration(ref, grid=(6, 6), region=RECT)
+    assert cal.read(flat_frame()).free.all()
+
+
+def test_depth__floor_depth_and_plane_references() -> None:
+    depth = flat_frame()
+    depth[5:8, 12:15] = 950
+    a = Calibration(1000.0, "6x6", region=RECT, image_shape=(60, 80)).read(depth).free
+    b = Calibration((0.0, 0.0, 1.0), "6x6", region=RECT, image_shape=(60, 80), units="m")
+    np.testing.assert_array_equal(a, b.read(depth).free)
+    assert a[0, 0] == 0 and a.sum() == 35
+
+
+def test_depth__metres_and_integer_frames_read_the_same() -> None:
+    depth = flat_frame()
+    depth[33:35, 43:45] = 900
+    cal = hand_cal()
+    np.testing.assert_array_equal(cal.read(depth).free, cal.read(depth / 1000.0, units="m").free)
+    np.testing.assert_array_equal(cal.read(depth).free, cal.read(depth.astype(np.uint16)).free)
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: np.zeros((60, 80, 3)), "2-D"),
+        (lambda: np.ones((60, 80), dtype=bool), "dtype"),
+        (lambda: np.full((60, 80), "x"), "dtype"),
+        (lambda: flat_frame(40, 80), "reference is 80 x 60"),
+        (lambda: np.zeros((60, 80)), "all missing"),
+        (lambda: np.full((60, 80), np.nan), "all missing"),
+        (lambda: -flat_frame(), "negative"),
+    ],
+    ids=["colour", "bool", "strings", "other-size", "all-zero", "all-nan", "negative"],
+)
+def test_depth__bad_frames_raise_one_clear_error(make, message: str) -> None:  # noqa: ANN001
+    with pytest.raises(VisionError, match=message):
+        hand_cal().read(make())
+
+
+@pytest.mark.parametrize(
+    "region, message",
+    [
+        ((10, 0, 90, 60), "outside"),
+        ((-5, 0, 70, 60), "outside"),
+        ([[10, 0], [70, 60], [70, 0], [10, 60]], "convex"),
+        ((1, 2, 3), "corners"),
+        ((10, 0, 12, 60), "too small"),
+        ([[0, 0], [np.nan, 0], [1, 1], [0, 1]], "finite"),
+    ],
+    ids=["right", "left", "crossed", "three", "thin", "nan"],
+)
+def test_region__bad_regions_raise_one_clear_error(region: object, message: str) -> None:
+    with pytest.raises(VisionError, match=message):
+        Calibration(flat_frame(), grid=(6, 6), region=region)
+
+
+def test_region__detection_needs_a_rim() -> None:
+    with pytest.raises(VisionError, match="border"):
+        detect_region(flat_frame())
+    with pytest.raises(VisionError, match="all missing"):
+        detect_region(np.zeros((60, 80)))
+
+
+def test_bin_grid__one_shot_equals_calibration() -> None:
+    depth = flat_frame()
+    depth[50:60, 60:70] = 800
+    np.testing.assert_array_equal(
+        bin_grid(depth, flat_frame(), "6x6", RECT).free, hand_cal().read(depth).free
+    )
+
+
+@pytest.mark.parametrize(
+    "size_mm, cells",
+    [
+        ((200, 200), (2, 2)),
+        ((204, 100), (2, 1)),
+        ((206, 100), (3, 1)),
+        ((1, 1), (1, 1)),
+        ((600, 90), (6, 1)),
+        ((99.9, 300.1), (1, 3)),
+    ],
+)
+def test_item__mm_round_up_within_tolerance(size_mm: tuple[float, float], cells: tuple) -> None:
+    assert item_from_mm(size_mm, (100, 100), (6, 6)) == cells
+
+
+def test_item__larger_than_the_bin_is_an_error() -> None:
+    with pytest.raises(VisionError, match="larger than the bin"):
+        item_from_mm((700, 100), (100, 100), (6, 6))
+    with pytest.raises(VisionError, match="does not fit"):
+        observation(np.ones((6, 6), np.uint8), (7, 1))
+
+
+def test_item__mask_extent_in_cells() -> None:
+    mask = np.zeros((50, 50), bool)
+    mask[10:30, 5:45] = True  # 40 x 20 px at 5 mm/px = 200 x 100 mm
+    assert item_from_mask(mask, 5.0, (100, 100), (6, 6)) == (2, 1)
+    assert item_from_mask(mask.astype(np.uint8) * 255, (5.0, 10.0), (100, 100), (6, 6)) == (2, 2)
+    with pytest.raises(VisionError, match="empty"):
+        item_from_mask(np.zeros((5, 5)), 1.0, (100, 100), (6, 6))
+
+
+@pytest.mark.parametrize(
+    "w_mm, h_mm, cells",
+    [(200, 200, (2, 2)), (100, 300, (1, 3)), (600, 100, (6, 1)), (150, 250, (2, 3))],
+)
+def test_item__from_depth_on_the_camera(w_mm: float, h_mm: float, cells: tuple) -> None:
+    from deeppack.vision import Box
+
+    rng = np.random.default_rng(1)
+    cal = Calibration(CAM.render(Scene(), rng), "6x6")
+    frame = CAM.render(Scene(boxes=[Box(300, 300, w_mm, h_mm, 90)]), rng)
+    assert item_from_depth(frame, cal) == cells
+
+
+def test_item__turned_item_gets_the_cells_that_hold_it() -> None:
+    from deeppack.vision import Box
+
+    rng = np.random.default_rng(2)
+    cal = Calibration(SMALL.render(Scene(), rng), "6x6")
+    frame = SMALL.render(Scene(boxes=[Box(300, 300, 190, 190, 100, yaw_deg=20)]), rng)
+    assert item_from_depth(frame, cal) == (3, 3)  # 190 mm turned 20 deg spans 243 mm
+
+
+def test_item__no_item_in_the_frame_is_an_error() -> None:
+    with pytest.raises(VisionError, match="no item"):
+        item_from_depth(flat_frame(), hand_cal())
+
+
+def test_grid_spec_parsing() -> None:
+    assert parse_grid("6x6") == (6, 6) and parse_grid("10x4") == (10, 4) and parse_grid(5) == (5, 5)
+    for bad in ("6x", "axb", "0x3", (1, 2, 3), True, None):
+        with pytest.raises(VisionError):
+            parse_grid(bad)
+
+
+def test_io__png_round_trip_and_errors(tmp_path) -> None:  # noqa: ANN001
+    from PIL import Image
+
+    from deeppack.vision.io import read_depth, write_depth_png
+
+    d = flat_frame()
+    d[3, 4] = np.nan
+    p = write_depth_png(tmp_path / "d.png", d)
+    back = read_depth(p)
+    assert back.dtype == np.float32 and np.isnan(back[3, 4])
+    np.testing.assert_array_equal(np.nan_to_num(back), np.nan_to_num(d))
+    np.save(tmp_path / "m.npy", d / 1000.0)
+    np.testing.assert_allclose(np.nan_to_num(read_depth(tmp_path / "m.npy")), np.nan_to_num(d))
+    (tmp_path / "junk.png").write_bytes(b"not an image at all")
+    with pytest.raises(VisionError, match="cannot read"):
+        read_depth(tmp_path / "junk.png")
+    Image.new("RGB", (8, 8)).save(tmp_path / "rgb.png")
+    with pytest.raises(VisionError, match="one channel"):
+        read_depth(tmp_path / "rgb.png")
+    with pytest.raises(FileNotFoundError):
+        read_depth(tmp_path / "missing.png")
+
+
+def test_examples__shipped_frames_are_the_regenerated_ones() -> None:
+    from deeppack.vision.io import read_depth
+
+    for kind, frame in ex.frames().items():
+        shipped = read_depth(ex.data_dir() / ex.FILES[kind])
+        np.testing.assert_array_equal(np.nan_to_num(shipped), np.nan_to_num(np.rint(frame)))
+
+
+def test_examples__perceived_grid_is_the_true_one() -> None:
+    frames, scenes = ex.frames(), ex.scenes()
+    cal = Calibration(frames["reference"], ex.GRID, bin_mm=ex.BIN_MM)
+    np.testing.assert_array_equal(cal.read(frames["depth"]).free, scenes["depth"].true_grid())
+    assert item_from_depth(frames["item"], cal) == (2, 2)
+
+
+def test_camera_episode__policy_sees_the_true_bin_at_defaults() -> None:
+    from deeppack.policies import get
+
+    ep = run_episode(get("max-contact"), camera=SMALL, seed=3)
+    assert ep.steps
+    for s in ep.steps:
+        assert s.item_seen == s.item
+        np.testing.assert_array_equal(s.reading.free, s.free_true)
+        assert not s.invalid
+    assert ep.pe == G.packing_efficiency(ep.final_free)
+
+
+# ---------------------------------------------------------------------------- command line
+def test_cli_pack__example_text_and_json(tmp_path, capsys) -> None:  # noqa: ANN001
+    out = tmp_path / "a.png"
+    assert main(["pack", "--example", "--policy", "max-contact", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "decision: place" in text and "row 0, col 4" in text and "400 mm right" in text
+    assert out.stat().st_size > 1000
+    assert main(["pack", "--json", "--no-image", "--policy", "first-fit"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["cell"] == {"row": 0, "col": 4} and res["item_cells"] == [2, 2]
+    assert res["grid"] == ex.scenes()["depth"].true_grid().tolist()
+    assert res["mm"] == [400.0, 0.0] and res["annotated"] is None
+
+
+def test_cli_pack__skip_when_nothing_fits(capsys) -> None:  # noqa: ANN001
+    assert main(["pack", "--example", "--item-cells", "5x5", "--no-image", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["skip"] is True and res["cell"] is None
+
+
+def test_cli_pack__default_policy_is_named() -> None:
+    from deeppack.commands.pack import choose_policy
+
+    _policy, name, note = choose_policy(None, (6, 6))
+    assert name in ("agent:6x6", "max-contact")
+    assert (name == "max-contact") == bool(note)
+
+
+def _bad_inputs(tmp_path) -> dict[str, list[str]]:  # noqa: ANN001
+    from PIL import Image
+
+    from deeppack.vision.io import write_depth_png
+
+    d = ex.data_dir()
+    ref, dep = str(d / "empty.png"), str(d / "bin.png")
+    (tmp_path / "junk.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    Image.new("RGB", (32, 24)).save(tmp_path / "rgb.png")
+    write_depth_png(tmp_path / "small.png", np.full((120, 160), 1500.0))
+    write_depth_png(tmp_path / "none.png", np.zeros((240, 320)))
+    np.save(tmp_path / "cube.npy", np.ones((4, 4, 4)))
+    np.save(tmp_path / "text.npy", np.array([["a", "b"], ["c", "d"]]))
+    t = str(tmp_path)
+    base = ["pack", "--no-image", "--reference", ref, "--item-cells", "2x2"]
+    return {
+        "missing-file": [*base, "--depth", f"{t}/nope.png"],
+        "unreadable": [*base, "--depth", f"{t}/junk.png"],
+        "colour-image": [*base, "--depth", f"{t}/rgb.png"],
+        "3-d-npy": [*base, "--depth", f"{t}/cube.npy"],
+        "string-npy": [*base, "--depth", f"{t}/text.npy"],
+        "other-size": [*base, "--depth", f"{t}/small.png"],
+        "all-missing": [*base, "--depth", f"{t}/none.png"],
+        "region-outside": [*base, "--depth", dep, "--region", "10,10,400,200"],
+        "item-too-large": ["pack", "--example", "--item-cells", "7x1", "--no-image"],
+        "item-mm-too-large": ["pack", "--example", "--item-mm", "650x100", "--no-image"],
+        "bad-grid": ["pack", "--example", "--grid", "0x6", "--no-image"],
+        "no-reference": ["pack", "--depth", dep, "--item-cells", "1x1"],
+        "bad-policy": ["pack", "--example", "--policy", "nope", "--no-image"],
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing-file",
+        "unreadable",
+        "colour-image",
+        "3-d-npy",
+        "string-npy",
+        "other-size",
+        "all-missing",
+        "region-outside",
+        "item-too-large",
+        "item-mm-too-large",
+        "bad-grid",
+        "no-reference",
+        "bad-policy",
+    ],
+)
+def test_cli_pack__bad_input_is_one_line_and_exit_2(case: str, tmp_path, capsys) -> None:  # noqa: ANN001
+    assert main(_bad_inputs(tmp_path)[case]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("deeppack pack: error: ")
+    assert "Traceback" not in err
+
+
+def test_cli_demo__writes_strip_gif_and_steps(tmp_path, capsys) -> None:  # noqa: ANN001
+    args = ["demo", "--out", str(tmp_path), "--resolution", "160x120", "--max-steps", "3"]
+    assert main([*args, "--policy", "max-contact"]) == 0
+    assert "cells read right" in capsys.readouterr().out
+    from PIL import Image
+
+    with Image.open(tmp_path / "demo.gif") as im:
+        assert im.n_frames == 3
+    assert (tmp_path / "strip.png").stat().st_size > 1000
+    steps = json.loads((tmp_path / "steps.json").read_text())
+    assert len(steps["steps"]) == 3 and steps["policy"] == "max-contact"
