@@ -18,6 +18,13 @@ _REGISTRY: dict[str, str] = {
     "first-fit": "deeppack.policies.simple:FirstFit",
     "max-contact": "deeppack.policies.simple:MaxContact",
     "random": "deeppack.policies.simple:RandomPolicy",
+    "shelf": "deeppack.policies.shelf:ShelfFirstFit",
+    "shelf-next-fit": "deeppack.policies.shelf:ShelfNextFit",
+    "skyline": "deeppack.policies.skyline:SkylineBL",
+    "maxrects-bssf": "deeppack.policies.maxrects:MaxRectsBSSF",
+    "maxrects-bl": "deeppack.policies.maxrects:MaxRectsBL",
+    "maxrects-cp": "deeppack.policies.maxrects:MaxRectsCP",
+    "guillotine-bssf-sas": "deeppack.policies.guillotine:GuillotineBssfSas",
 }
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import grid as G
 from .base import Policy
 
 
@@ -21,6 +20,42 @@ class FirstFit(Policy):
         return int(feasible[0]) if feasible.size else free.size
 
 
+def contact_scores(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:
+    """:func:`deeppack.grid.contact_map` at the feasible positions, faster.
+
+    Args:
+        free: ``(H, W)`` uint8, 1 = free.
+        item_width, item_height: the item's size, at most the bin's.
+
+    Returns:
+        ``(H - h + 1, W - w + 1)`` int32: at top-left ``(r, c)``, the occupied or wall cells in the
+        ring around the item (its ``(h + 2) x (w + 2)`` box minus the four corners and the item).
+        Equal to ``contact_map`` wherever the item fits (the item's own cells are then free);
+        meaningless elsewhere.
+    """
+    H, W = free.shape
+    w, h = item_width, item_height
+    blocked = np.ones((H + 2, W + 2), dtype=np.int32)  # walls count as blocked
+    np.subtract(1, free, out=blocked[1:-1, 1:-1], casting="unsafe")
+    sat = np.zeros((H + 3, W + 3), dtype=np.int32)
+    np.cumsum(blocked, axis=0, out=sat[1:, 1:])
+    np.cumsum(sat[1:, 1:], axis=1, out=sat[1:, 1:])
+    nr, nc = H - h + 1, W - w + 1
+    box = (
+        sat[h + 2 : h + 2 + nr, w + 2 : w + 2 + nc]
+        - sat[:nr, w + 2 : w + 2 + nc]
+        - sat[h + 2 : h + 2 + nr, :nc]
+        + sat[:nr, :nc]
+    )
+    corners = (
+        blocked[:nr, :nc]
+        + blocked[:nr, w + 1 : w + 1 + nc]
+        + blocked[h + 1 : h + 1 + nr, :nc]
+        + blocked[h + 1 : h + 1 + nr, w + 1 : w + 1 + nc]
+    )
+    return box - corners
+
+
 class MaxContact(Policy):
     """The feasible placement whose item edges touch the most occupied cells or bin walls.
 
@@ -33,11 +68,17 @@ class MaxContact(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
-        feasible = mask[:-1].astype(bool)
+        H, W = free.shape
+        if w == 0:
+            return free.size
+        nr, nc = H - h + 1, W - w + 1
+        feasible = mask[:-1].reshape(H, W)[:nr, :nc].astype(bool)
         if not feasible.any():
             return free.size
-        score = np.where(feasible, G.contact_map(free, w, h).ravel(), -1)
-        return int(np.argmax(score))
+        # Row-major argmax over (nr, nc) = lowest action index among the best.
+        k = int(np.argmax(np.where(feasible, contact_scores(free, w, h), -1)))
+        r, c = divmod(k, nc)
+        return r * W + c
 
 
 class RandomPolicy(Policy):

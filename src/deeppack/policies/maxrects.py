@@ -1,0 +1,206 @@
+"""MaxRects packers (Jylanki, "A Thousand Ways to Pack the Bin", 2010): BSSF, BL and CP.
+
+The free space is kept as the list of all *maximal* free rectangles (free rectangles not inside
+another free rectangle). An item goes to the corner of the free rectangle its rule scores best;
+every free rectangle the item overlaps is then split into up to four maximal pieces (left,
+right, below, above) and rectangles contained in another are pruned. The list is exactly the set
+of maximal free rectangles of the grid, so a MaxRects packer always places an item when it fits
+anywhere; it skips only when nothing fits.
+
+Orientation. ``rectpack`` and Jylanki use a y-up frame with the origin at the bottom-left and put
+an item at a free rectangle's bottom-left corner. Here row 0 is the top: a rectangle is
+``(x, y, w, h)`` with ``x`` its first column and ``y`` its first **row**, i.e. the y-up frame
+mirrored top to bottom. Their "bottom-left" is our top-left, their "bottom-most" our top-most;
+the mirror maps every packing to a packing with the same PE, and the placements here are the
+mirror images of ``rectpack``'s, position by position.
+
+Tie-breaking. ``rectpack`` 0.2.2 (``newPacker(mode=PackingMode.Online, bin_algo=PackingBin.BFF,
+pack_algo=MaxRectsBssf / MaxRectsBl, rotation=False)``) takes ``min`` over its free list, so a
+tie goes to the first free rectangle **in list order**, and that order depends on the history:
+a split replaces a rectangle in place by its pieces in the order left, right, top, bottom
+(y-up), pruning keeps the survivors' order. This module keeps the same ordered list (built from
+its own placements; rebuilt from the grid when the grid is not the one it predicted), so the
+placements of BSSF and BL are ``rectpack``'s exactly (``tests/test_baselines.py`` pins it).
+Jylanki's C++ ``MaxRectsBinPack`` differs: he breaks BSSF ties by the long-side leftover and BL
+ties by the smaller x, and appends split pieces at the end of his list; ``rectpack`` does
+neither, and neither do BSSF and BL here. ``rectpack`` has no Contact Point rule, so
+:class:`MaxRectsCP` follows Jylanki, list order included.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .simple import contact_scores
+from .stateful import Position, StatefulHeuristic, occupied_runs
+
+Rect = tuple[int, int, int, int]
+"""``(x, y, w, h)``: first column, first row, width, height."""
+
+
+def split_free_rects(
+    rects: list[Rect], x: int, y: int, w: int, h: int, order: str = "rectpack"
+) -> list[Rect]:
+    """The maximal free rectangles after placing the item ``(x, y, w, h)``, in list order.
+
+    Args:
+        rects: the current maximal free rectangles, in list order (no one inside another).
+        x, y, w, h: the placed item (first column, first row, width, height).
+        order: ``"rectpack"``: a rectangle the item overlaps is replaced, in place, by its pieces
+            left of, right of, past the far row of and before the near row of the item
+            (``rectpack``'s left, right, top, bottom). ``"jylanki"``: the rectangles the item
+            does not overlap come first, in order, then the pieces of each overlapped one, in
+            order: before the near row, past the far row, left, right (Jylanki's C++
+            ``PlaceRect``).
+
+    Returns:
+        The new list, less every piece contained in another rectangle of it (survivors keep
+        their order). As in ``rectpack``, two equal pieces would both go; splitting maximal
+        rectangles never makes any. Only pieces need the test: a rectangle the item does not
+        overlap was maximal and stays so.
+    """
+    if order not in ("rectpack", "jylanki"):
+        raise ValueError(f"order must be 'rectpack' or 'jylanki', got {order!r}")
+    x2, y2 = x + w, y + h
+    out: list[Rect] = []
+    is_piece: list[bool] = []
+    tail: list[Rect] = []  # jylanki: pieces go after every untouched rectangle
+    for r in rects:
+        rx, ry, rw, rh = r
+        rr, rb = rx + rw, ry + rh
+        if rx >= x2 or rr <= x or ry >= y2 or rb <= y:
+            out.append(r)
+            is_piece.append(False)
+            continue
+        left = (rx, ry, x - rx, rh) if x > rx else None
+        right = (x2, ry, rr - x2, rh) if x2 < rr else None
+        far = (rx, y2, rw, rb - y2) if y2 < rb else None
+        near = (rx, ry, rw, y - ry) if y > ry else None
+        pieces = (left, right, far, near) if order == "rectpack" else (near, far, left, right)
+        dest = out if order == "rectpack" else tail
+        for p in pieces:
+            if p is not None:
+                dest.append(p)
+                if order == "rectpack":
+                    is_piece.append(True)
+    if tail:
+        out += tail
+        is_piece += [True] * len(tail)
+    boxes = [(rx, ry, rx + rw, ry + rh) for rx, ry, rw, rh in out]
+    keep = []
+    for j, (r, piece) in enumerate(zip(out, is_piece, strict=True)):
+        if piece:
+            px, py, pr, pb = boxes[j]
+            if any(
+                i != j and ox <= px and oy <= py and orr >= pr and ob >= pb
+                for i, (ox, oy, orr, ob) in enumerate(boxes)
+            ):
+                continue
+        keep.append(r)
+    return keep
+
+
+def maximal_free_rects(free: np.ndarray, order: str = "rectpack") -> list[Rect]:
+    """All maximal free rectangles of a ``(H, W)`` grid (1 = free).
+
+    Built by splitting the whole bin by the grid's occupied runs, row by row (the list order is
+    this construction's, not any packing history's).
+    """
+    H, W = free.shape
+    rects: list[Rect] = [(0, 0, W, H)]
+    if free.all():
+        return rects
+    for r, c, length in occupied_runs(free):
+        rects = split_free_rects(rects, c, r, length, 1, order)
+    return rects
+
+
+class MaxRects(StatefulHeuristic):
+    """Base class: the ordered list of maximal free rectangles; subclasses score them."""
+
+    name = "maxrects"
+    description = ""
+    order = "rectpack"
+    """Free-list order, which decides ties: see :func:`split_free_rects`."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._rects: list[Rect] = []
+
+    def _resync(self, free: np.ndarray) -> None:
+        self._rects = maximal_free_rects(free, self.order)
+
+    def _choose(self, free: np.ndarray, w: int, h: int) -> Position | None:
+        fits = [r for r in self._rects if r[2] >= w and r[3] >= h]
+        if not fits:
+            return None
+        x, y, _, _ = fits[self._pick(fits, free, w, h)]
+        return y, x
+
+    def _commit(self, row: int, col: int, w: int, h: int) -> None:
+        self._rects = split_free_rects(self._rects, col, row, w, h, self.order)
+
+    def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
+        """Index into ``fits`` (the rectangles the item fits, in list order, at least one)."""
+        raise NotImplementedError
+
+
+class MaxRectsBSSF(MaxRects):
+    """MaxRects, Best Short Side Fit: the free rectangle whose shorter leftover side is smallest.
+
+    Score ``min(rect_w - w, rect_h - h)``; ties go to the first rectangle in list order
+    (``rectpack``'s ``MaxRectsBssf``; Jylanki breaks ties by the longer leftover side first).
+    The item goes to the rectangle's top-left cell (``rectpack``'s bottom-left, mirrored).
+    """
+
+    name = "maxrects-bssf"
+    description = "MaxRects, best short side fit (rectpack MaxRectsBssf, no rotation)"
+
+    def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
+        scores = [min(rw - w, rh - h) for _, _, rw, rh in fits]
+        return scores.index(min(scores))
+
+
+class MaxRectsBL(MaxRects):
+    """MaxRects, Bottom-Left (mirrored: top-left): the placement whose far edge is nearest row 0.
+
+    ``rectpack``'s ``MaxRectsBl`` minimises ``y + h`` (y-up: the top side lowest); with the item's
+    ``h`` fixed that is the smallest first row ``y``. Ties go to the first rectangle in list
+    order: ``rectpack`` keys its ``min`` on ``y + h`` alone, although its docstring says "smallest
+    x" (Jylanki's C++ does break ties by the smaller x). We follow ``rectpack``'s code.
+    """
+
+    name = "maxrects-bl"
+    description = "MaxRects, bottom-left (mirrored to top-left; rectpack MaxRectsBl)"
+
+    def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
+        rows = [ry for _, ry, _, _ in fits]
+        return rows.index(min(rows))
+
+
+class MaxRectsCP(MaxRects):
+    """MaxRects, Contact Point: the placement touching the most occupied cells and bin walls.
+
+    Candidates are the corners of the maximal free rectangles the item fits (Jylanki's
+    ``RectContactPointRule``); the score is the number of unit edges of the item's boundary
+    against an occupied cell or a wall (:func:`~deeppack.policies.simple.contact_scores`, i.e.
+    :func:`deeppack.grid.contact_map`). Jylanki counts a wall once when the item spans the bin
+    from wall to wall; with the item's size fixed that shifts every candidate's score alike.
+
+    ``rectpack`` has no contact point rule; Jylanki's C++ ``MaxRectsBinPack`` is the reference,
+    so this class keeps *his* free-list order (``order = "jylanki"``: untouched rectangles first,
+    pieces appended) and breaks ties, as he does, to the first rectangle in that list. The order
+    matters: with ``rectpack``'s order the same rule scores 93.0 % instead of 93.7 % on
+    ``paper-5x5`` (ties are frequent on small grids).
+    """
+
+    name = "maxrects-cp"
+    description = "MaxRects, contact point: corner touching the most items and walls (Jylanki)"
+    order = "jylanki"
+
+    def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
+        if len(fits) == 1:
+            return 0
+        scores = contact_scores(free, w, h)  # (H-h+1, W-w+1); every fitting corner is inside
+        s = [int(scores[ry, rx]) for rx, ry, _, _ in fits]
+        return s.index(max(s))
