@@ -1,8 +1,10 @@
 """Reproduce the paper's evaluation: Table I, Table II, Table II(c), Fig. 6, and the limit.
 
-:func:`reproduce` runs every registered heuristic (and the trained agent ``agent:paper-WxW``
-for each bin size where :func:`deeppack.load` can load one) on the very same benchmark sequences
-and writes, in the output folder:
+:func:`reproduce` runs every registered heuristic, and the trained agents of each family in
+:data:`AGENT_FAMILIES` (the paper preset ``agent:paper-WxH``, the strong agent ``agent:WxH``)
+wherever :func:`deeppack.load` can load one for the bin, on the very same benchmark sequences.
+A section beyond the paper adds the strip-cut benchmarks, a rectangular bin and, when given, the
+published strip-cut files. It writes, in the output folder:
 
 - ``reproduce.md``: the tables, each with the paper's own figure in a column beside ours;
 - ``reproduce.json``: the configuration, machine, timings and every summary
@@ -43,6 +45,17 @@ FIG6_LINES: dict[str, str] = {
     "squares": "paper-squares-{s}x{s}",
     "rectangles": "paper-{s}x{s}",
 }
+# Agent column -> model spec pattern, formatted with the bin's width w and height h.
+AGENT_FAMILIES: dict[str, str] = {
+    "paper agent": "agent:paper-{w}x{h}",
+    "strong agent": "agent:{w}x{h}",
+}
+# Beyond the paper: benchmarks every learned packer is also judged on.
+BEYOND = ("strip-10x10", "strip-20x20", "strip-40x40", "cut-8x5")
+# The published strip-cut files (JeepWay/PaT test data) and that project's figures (masked PPO
+# with a transformer, thesis abstract), read when ReproduceConfig.pat names their folder.
+PAT_FILES = {s: f"strip-{s}x{s}.jsonl" for s in (10, 20, 40)}
+PAT_PUBLISHED: dict[int, float] = {20: 0.872, 40: 0.831}
 _FIG6_TITLES = {
     "unit": "unit items (W² of 1 x 1)",
     "squares": "squares only (tilings)",
@@ -68,7 +81,11 @@ class ReproduceConfig:
     include_random: bool = False
     """Also run ``random`` (slowest to evaluate: it cannot be deduplicated)."""
     agent: bool = True
-    """Add ``agent:paper-WxW`` wherever it loads."""
+    """Add the trained agents (:data:`AGENT_FAMILIES`) wherever one loads for the bin."""
+    beyond: bool = True
+    """Add the section beyond the paper (strip cuts, a rectangular bin)."""
+    pat: Path | None = None
+    """Folder with the published strip-cut files (``strip-10x10.jsonl`` ...), or ``None``."""
     optimum_time_limit: float = 10.0
     """CP-SAT seconds per sequence for the offline optimum."""
     plot: bool = True
@@ -94,28 +111,32 @@ def heuristics(include_random: bool = False) -> list[str]:
     return [n for n in _FIRST if n in names] + sorted(n for n in names if n not in _FIRST)
 
 
-def load_agents(sides: tuple[int, ...] = SIDES) -> tuple[dict[int, str], dict[int, str]]:
-    """``({side: "agent:paper-SxS"} for loadable agents, {side: why not} for the others)``."""
+def load_agents(
+    bins: list[tuple[int, int]],
+) -> tuple[dict[str, dict[tuple[int, int], str]], dict[str, str]]:
+    """Which agents load: ``({family: {(w, h): spec}}, {spec: why not})``."""
     from . import policies
 
-    found, missing = {}, {}
-    for s in sides:
-        spec = f"agent:paper-{s}x{s}"
-        try:
-            policies.get(spec)
-        except Exception as exc:  # any failure to load means "no agent column"
-            missing[s] = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        else:
-            found[s] = spec
+    found: dict[str, dict[tuple[int, int], str]] = {f: {} for f in AGENT_FAMILIES}
+    missing: dict[str, str] = {}
+    for family, pattern in AGENT_FAMILIES.items():
+        for w, h in bins:
+            spec = pattern.format(w=w, h=h)
+            try:
+                policies.get(spec)
+            except Exception as exc:  # any failure to load means "no agent column"
+                missing[spec] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            else:
+                found[family][(w, h)] = spec
     return found, missing
 
 
 def _deterministic(spec: str) -> bool:
-    from . import policies
+    from .evaluate import _policy
 
     if spec == "random":
         return False
-    return bool(getattr(policies.get(spec), "deterministic", True))
+    return bool(getattr(_policy(spec), "deterministic", True))
 
 
 def _pct(x: float | None, digits: int = 1) -> str:
@@ -147,21 +168,41 @@ def reproduce(cfg: ReproduceConfig) -> Report:
     names = list(cfg.policies) if cfg.policies else heuristics(cfg.include_random)
     for n in names:
         policies.get(n)  # unknown name: ValueError before any work
-    agents, agent_missing = load_agents() if cfg.agent else ({}, {})
 
     table1 = [B.BENCHMARKS[f"table1-{k}"] for k in TABLE1]
     table2 = [B.BENCHMARKS[f"paper-{s}x{s}"] for s in SIDES]
     fig6 = {line: [B.BENCHMARKS[p.format(s=s)] for s in SIDES] for line, p in FIG6_LINES.items()}
-    limit = [B.BENCHMARKS["random-5x5"]]
-    benches = {b.name: b for b in table1 + table2 + [b for v in fig6.values() for b in v] + limit}
+    limit = B.BENCHMARKS["random-5x5"]
+    beyond = [B.BENCHMARKS[n] for n in BEYOND] if cfg.beyond else []
+    pat: dict[int, B.Benchmark] = {}
+    if cfg.pat is not None:
+        for side, fname in PAT_FILES.items():
+            path = Path(cfg.pat) / fname
+            if not path.exists():
+                raise FileNotFoundError(f"--pat {cfg.pat}: no {fname} there")
+            pat[side] = B.from_file(path)
+    all_benches = [*table1, *table2, *(b for v in fig6.values() for b in v), limit, *beyond]
+    all_benches += list(pat.values())
+    benches = {b.name: b for b in all_benches}
+
+    bins = sorted({(b.width, b.height) for b in benches.values()})
+    agents, agent_missing = (
+        load_agents(bins) if cfg.agent else ({f: {} for f in AGENT_FAMILIES}, {})
+    )
+    agent_specs = sorted({spec for fam in agents.values() for spec in fam.values()})
+
+    def specs_for(b: B.Benchmark) -> list[str]:
+        return names + [
+            fam[(b.width, b.height)] for fam in agents.values() if (b.width, b.height) in fam
+        ]
 
     seqs = {name: b.sequences(cfg.episodes) for name, b in benches.items()}
-    det = {n: _deterministic(n) for n in names + list(agents.values())}
-    jobs = []
-    for name, b in benches.items():
-        specs = names + ([agents[b.width]] if b.width == b.height and b.width in agents else [])
-        for spec in specs:
-            jobs.append(Job((name, spec), spec, b.width, b.height, seqs[name], dedupe=det[spec]))
+    det = {n: _deterministic(n) for n in names + agent_specs}
+    jobs = [
+        Job((name, spec), spec, b.width, b.height, seqs[name], dedupe=det[spec])
+        for name, b in benches.items()
+        for spec in specs_for(b)
+    ]
     t0 = time.perf_counter()
     results = evaluate_many(jobs, workers=cfg.workers, progress=cfg.progress, desc="reproduce")
     t_eval = time.perf_counter() - t0
@@ -181,31 +222,30 @@ def reproduce(cfg: ReproduceConfig) -> Report:
             "proven": proven,
         }
         summaries[name] = {
-            spec: summarize(results[(name, spec)], opt, proven)
-            for spec in names + list(agents.values())
-            if (name, spec) in results
+            spec: summarize(results[(name, spec)], opt, proven) for spec in specs_for(b)
         }
     cache.save()
     t_opt = time.perf_counter() - t0
 
-    def agent_col(b: B.Benchmark) -> str:
-        spec = agents.get(b.width)
-        return _pct(summaries[b.name][spec].mean_pe) if spec else "—"
+    def agent_cells(b: B.Benchmark) -> list[str]:
+        out = []
+        for fam in agents.values():
+            spec = fam.get((b.width, b.height))
+            out.append(_pct(summaries[b.name][spec].mean_pe) if spec else "—")
+        return out
 
     def cells(b: B.Benchmark) -> list[str]:
         return [_pct(summaries[b.name][n].mean_pe) for n in names]
 
-    def _count(bs: list[B.Benchmark]) -> str:
+    def count(bs: list[B.Benchmark]) -> str:
         return "/".join(sorted({str(len(seqs[b.name])) for b in bs}))
 
-    md: list[str] = []
-    policy_cols = [f"`{n}`" for n in names]
-    md += [
-        f"### Table I: fixed item sets, {_count(table1)} random orders each (mean PE, %)",
+    fam_cols = list(AGENT_FAMILIES)
+    cols = fam_cols + [f"`{n}`" for n in names]
+    md: list[str] = [
+        f"### Table I: fixed item sets, {count(table1)} random orders each (mean PE, %)",
         "",
-        *_header(
-            ["bin", "sequence (count – w x h)", "paper (DRL)", "optimum", "agent"], policy_cols
-        ),
+        *_header(["bin", "sequence (count – w x h)", "paper (DRL)", "optimum"], cols),
     ]
     for b in table1:
         key = b.name[len("table1-") :]
@@ -216,20 +256,20 @@ def reproduce(cfg: ReproduceConfig) -> Report:
                     _sequence_text(key),
                     _pct(b.paper_pe),
                     _pct(opt_info[b.name]["mean"]),
-                    agent_col(b),
+                    *agent_cells(b),
                     *cells(b),
                 ]
             )
         )
     md += [
         "",
-        f"### Table II: guillotine-cut rectangles and squares, {_count(table2)} sequences per bin "
+        f"### Table II: guillotine-cut rectangles and squares, {count(table2)} sequences per bin "
         "(mean PE, %)",
         "",
-        *_header(["bin", "paper (DRL)", "agent"], policy_cols),
+        *_header(["bin", "paper (DRL)"], cols),
     ]
     for b in table2:
-        md.append(_row([f"{b.width}x{b.height}", _pct(b.paper_pe), agent_col(b), *cells(b)]))
+        md.append(_row([f"{b.width}x{b.height}", _pct(b.paper_pe), *agent_cells(b), *cells(b)]))
     b5 = B.BENCHMARKS["paper-5x5"]
     md += [
         "",
@@ -238,11 +278,14 @@ def reproduce(cfg: ReproduceConfig) -> Report:
         "| method | paper | ours: mean PE | 95 % CI | perfect | µs / decision |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
-    rows = [(n, PAPER_TABLE2C.get(n)) for n in names]
-    rows.append((agents.get(5, "agent:paper-5x5"), PAPER_TABLE2C_AGENT))
-    for spec, paper in rows:
+    rows = [(f"`{n}`", n, PAPER_TABLE2C.get(n)) for n in names]
+    for family, pattern in AGENT_FAMILIES.items():
+        spec = pattern.format(w=5, h=5)
+        paper = PAPER_TABLE2C_AGENT if family == "paper agent" else None
+        note = " (the paper's method)" if family == "paper agent" else ""
+        rows.append((f"{family} `{spec}`{note}", spec, paper))
+    for label, spec, paper in rows:
         s = summaries[b5.name].get(spec)
-        label = f"`{spec}`" + (" (the paper's method)" if spec.startswith("agent:") else "")
         if s is None:
             md.append(_row([label, _pct(paper, 0), "—", "—", "—", "—"]))
             continue
@@ -262,7 +305,7 @@ def reproduce(cfg: ReproduceConfig) -> Report:
         "",
         "### Fig. 6: mean PE (%) against the bin side W, by item type",
         "",
-        *_header(["items", "W", "episodes", "paper (DRL)", "agent"], policy_cols),
+        *_header(["items", "W", "episodes", "paper (DRL)"], cols),
     ]
     for line, bs in fig6.items():
         for b in bs:
@@ -273,29 +316,58 @@ def reproduce(cfg: ReproduceConfig) -> Report:
                         str(b.width),
                         str(len(seqs[b.name])),
                         _pct(b.paper_pe),
-                        agent_col(b),
+                        *agent_cells(b),
                         *cells(b),
                     ]
                 )
             )
     md += ["", "![Fig. 6](fig6.png)", ""]
-    rb = limit[0]
     md.append(
         markdown_table(
-            list(summaries[rb.name].values()),
-            f"Distance to the limit: {rb.name} ({len(seqs[rb.name])} sequences of 25 random items "
-            "on 5 x 5) against each sequence's offline optimum",
+            list(summaries[limit.name].values()),
+            f"Distance to the limit: {limit.name} ({len(seqs[limit.name])} sequences of 25 random "
+            "items on 5 x 5) against each sequence's offline optimum",
         )
     )
-    md += [
-        "",
-        "Agent columns: "
-        + (", ".join(agents.values()) if agents else "none loadable")
-        + "".join(f"; paper-{s}x{s}: {why}" for s, why in agent_missing.items()),
-    ]
+    if beyond or pat:
+        md += [
+            "",
+            "### Beyond the paper: strip cuts, a rectangular bin, the published strip-cut files "
+            "(mean PE, %; every sequence perfectly packable)",
+            "",
+            *_header(["benchmark", "bin", "episodes", "published"], cols),
+        ]
+        for b in beyond:
+            md.append(
+                _row(
+                    [
+                        b.name,
+                        f"{b.width}x{b.height}",
+                        str(len(seqs[b.name])),
+                        "—",
+                        *agent_cells(b),
+                        *cells(b),
+                    ]
+                )
+            )
+        for side, b in pat.items():
+            md.append(
+                _row(
+                    [
+                        f"published {PAT_FILES[side]}",
+                        f"{b.width}x{b.height}",
+                        str(len(seqs[b.name])),
+                        _pct(PAT_PUBLISHED.get(side)),
+                        *agent_cells(b),
+                        *cells(b),
+                    ]
+                )
+            )
+    loaded = ", ".join(agent_specs) if agent_specs else "none"
+    md += ["", f"Agents loaded: {loaded}."]
     text = "\n".join(md) + "\n"
 
-    files = []
+    files = [cfg.out / "reproduce.md", cfg.out / "reproduce.json", cache.path]
     if cfg.plot:
         files.append(plot_fig6(cfg.out / "fig6.png", summaries, fig6, names, agents))
     seconds = time.perf_counter() - t_start
@@ -308,8 +380,8 @@ def reproduce(cfg: ReproduceConfig) -> Report:
         },
         "seconds": {"total": seconds, "episodes": t_eval, "optimum": t_opt},
         "policies": names,
-        "agents": agents,
-        "agents_missing": {str(k): v for k, v in agent_missing.items()},
+        "agents": {f: {f"{w}x{h}": s for (w, h), s in fam.items()} for f, fam in agents.items()},
+        "agents_missing": agent_missing,
         "benchmarks": {
             name: {
                 "bin": [b.width, b.height],
@@ -322,10 +394,10 @@ def reproduce(cfg: ReproduceConfig) -> Report:
             for name, b in benches.items()
         },
         "paper_table2c": {**PAPER_TABLE2C, "agent": PAPER_TABLE2C_AGENT},
+        "pat_published": {f"{s}x{s}": v for s, v in PAT_PUBLISHED.items()},
     }
     (cfg.out / "reproduce.md").write_text(text)
     (cfg.out / "reproduce.json").write_text(json.dumps(data, indent=1) + "\n")
-    files = [cfg.out / "reproduce.md", cfg.out / "reproduce.json", cache.path, *files]
     return Report(text, data, [f for f in files if f is not None])
 
 
@@ -334,7 +406,7 @@ def plot_fig6(
     summaries: dict[str, dict[str, Summary]],
     fig6: dict[str, list[B.Benchmark]],
     names: list[str],
-    agents: dict[int, str],
+    agents: dict[str, dict[tuple[int, int], str]],
 ) -> Path:
     """Fig. 6 as a PNG: one panel per item type, PE against W, the paper's line beside ours."""
     try:
@@ -349,16 +421,20 @@ def plot_fig6(
         ) from exc
     fig, axes = plt.subplots(1, len(fig6), figsize=(4.2 * len(fig6) + 2.0, 4.0), sharey=True)
     cmap = plt.get_cmap("tab10")
+    agent_styles = {"paper agent": "r-s", "strong agent": "m-^"}
     for ax, (line, bs) in zip(axes, fig6.items(), strict=True):
         sides = [b.width for b in bs]
         ax.plot(sides, [b.paper_pe for b in bs], "k--o", lw=2.5, label="paper (DRL)", zorder=5)
-        if agents:
+        for family, fam in agents.items():
             pts = [
-                (b.width, summaries[b.name][agents[b.width]].mean_pe)
+                (b.width, summaries[b.name][fam[(b.width, b.height)]].mean_pe)
                 for b in bs
-                if b.width in agents
+                if (b.width, b.height) in fam
             ]
-            ax.plot(*zip(*pts, strict=True), "r-s", lw=2.5, label="agent (ours)", zorder=6)
+            if pts:
+                xs, ys = zip(*pts, strict=True)
+                style = agent_styles.get(family, "-s")
+                ax.plot(xs, ys, style, lw=2.5, label=family, zorder=6)
         for i, n in enumerate(names):
             ax.plot(
                 sides,
@@ -374,7 +450,12 @@ def plot_fig6(
         ax.set_xticks(sides)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("mean packing efficiency")
-    handles, labels = axes[0].get_legend_handles_labels()
+    handles, labels = [], []
+    for ax in axes:  # every label once, whichever panel has it
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
     fig.legend(handles, labels, fontsize=8, loc="center right")
     fig.suptitle("Fig. 6 reproduced: the paper's DRL figures beside ours")
     fig.tight_layout(rect=(0, 0, 0.85, 1))

@@ -25,6 +25,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--random", action="store_true", help="also run the random policy")
     parser.add_argument("--no-agent", action="store_true", help="leave out trained agents")
+    parser.add_argument(
+        "--no-beyond", action="store_true", help="leave out the strip-cut and 8x5 section"
+    )
+    parser.add_argument(
+        "--pat",
+        type=Path,
+        default=None,
+        help="folder with the published strip-cut files strip-{10,20,40}x*.jsonl to add",
+    )
     parser.add_argument("--no-plot", action="store_true", help="do not draw fig6.png")
     parser.add_argument(
         "--optimum-time-limit", type=float, default=10.0, help="CP-SAT seconds per sequence"
@@ -42,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         policies=args.policy,
         include_random=args.random,
         agent=not args.no_agent,
+        beyond=not args.no_beyond,
+        pat=args.pat,
         optimum_time_limit=args.optimum_time_limit,
         plot=not args.no_plot,
         progress=not args.no_progress and sys.stderr.isatty(),
