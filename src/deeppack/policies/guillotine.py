@@ -25,10 +25,12 @@ section merging (``rotation=False``), step by step:
   touching rows, or same rows and touching columns), repeatedly until nothing joins, removing
   those; then it is appended at the end of the list.
 
-``tests/test_baselines.py`` pins equal placements. Jylanki's C++ ``GuillotineBinPack`` differs in
-ways that do not matter here or are documented: his SAS cuts horizontally when ``sw <= sh``
-(``rectpack``, and we, cut a square section vertically), he takes a perfect fit at once, and his
-optional merge runs one pass over pairs after each insert.
+``tests/test_baselines.py`` pins equal placements. Jylanki's C++ ``GuillotineBinPack`` differs:
+his SAS cuts horizontally when ``sw <= sh`` (``rectpack``, and we, cut a square section
+vertically), he takes a perfect fit at once, and his optional merge runs one pass over pairs
+after each insert. The square-section rule alone matters: with ``sw <= sh`` the same packer
+scores 93.7 % instead of 92.9 % on ``paper-5x5`` (5000 episodes), the likely reason issue 3's
+"~94 %" for this rule (measured with his code and ``rectpack``) sits above ours.
 
 State. The section list follows the policy's own placements (it cannot be read off the grid);
 when the observed grid is not the one predicted, the list is rebuilt as a disjoint cover of the
