@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .depth import parse_grid
-from .errors import VisionError
+from .errors import VisionError, show
 
 
 @dataclass(frozen=True)
@@ -195,7 +195,7 @@ class DepthCamera:
         """
         cols, rows = self.resolution
         if not (isinstance(cols, int) and isinstance(rows, int) and cols >= 2 and rows >= 2):
-            raise VisionError(f"resolution must be two ints >= 2, got {self.resolution!r}")
+            raise VisionError(f"resolution must be two ints >= 2, got {show(self.resolution)}")
         R, C0, f = self._pose(scene)
         yy, xx = np.mgrid[0:rows, 0:cols]
         dc = np.stack(

@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import grid as G
-from .errors import VisionError
+from .errors import VisionError, real, show
 
 DEFAULT_THRESHOLD_MM = 15.0
 """Height above the floor (mm) from which a pixel counts as occupied."""
@@ -82,7 +82,7 @@ def as_depth_mm(depth: object, units: str = "mm", name: str = "depth") -> np.nda
         VisionError: not 2-D, fewer than 2 x 2 pixels, not numeric, or negative depth.
     """
     if units not in ("mm", "m"):
-        raise VisionError(f"units must be 'mm' or 'm', got {units!r}")
+        raise VisionError(f"units must be 'mm' or 'm', got {show(units)}")
     try:
         arr = np.asarray(depth)
     except (ValueError, TypeError) as exc:
@@ -109,24 +109,42 @@ def as_depth_mm(depth: object, units: str = "mm", name: str = "depth") -> np.nda
     return out
 
 
+def _ndim(x: object) -> int:
+    """``np.ndim`` that answers -1 for what numpy cannot make an array of (ragged lists)."""
+    try:
+        return int(np.ndim(x))
+    except (TypeError, ValueError):
+        return -1
+
+
 def parse_grid(spec: object) -> tuple[int, int]:
     """A grid size ``"WxH"`` (or ``(W, H)``, or one int for a square) as ``(width, height)``."""
+
+    def whole(v: object) -> int:
+        if isinstance(v, bool | np.bool_):
+            raise TypeError
+        if isinstance(v, int | np.integer):
+            return int(v)
+        if isinstance(v, float | np.floating) and float(v).is_integer():
+            return int(v)
+        raise TypeError
+
     try:
         if isinstance(spec, str):
             parts = spec.lower().replace("×", "x").split("x")
             vals = [int(p) for p in parts]
             if len(vals) == 1:
                 vals = vals * 2
-        elif isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
+        elif isinstance(spec, int | np.integer) and not isinstance(spec, bool | np.bool_):
             vals = [int(spec)] * 2
+        elif isinstance(spec, list | tuple | np.ndarray) and np.ndim(spec) == 1:
+            vals = [whole(v) for v in spec]
         else:
-            vals = [int(v) for v in spec]  # type: ignore[union-attr]
-            if any(isinstance(v, bool) for v in spec):  # type: ignore[union-attr]
-                raise TypeError
-    except (TypeError, ValueError):
-        raise VisionError(f"grid must be 'WxH' like '6x6', got {spec!r}") from None
+            raise TypeError
+    except (TypeError, ValueError, OverflowError):
+        raise VisionError(f"grid must be 'WxH' like '6x6', got {show(spec)}") from None
     if len(vals) != 2 or not all(1 <= v <= 256 for v in vals):
-        raise VisionError(f"grid must be 'WxH' with sizes 1..256, got {spec!r}")
+        raise VisionError(f"grid must be 'WxH' with sizes 1..256, got {show(spec)}")
     return vals[0], vals[1]
 
 
@@ -163,9 +181,9 @@ def parse_region(region: object, image_shape: tuple[int, int]) -> np.ndarray:
     """
     try:
         arr = np.asarray(region, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise VisionError(
-            f"region must be 4 (x, y) corners or (x0, y0, x1, y1), got {region!r}"
+            f"region must be 4 (x, y) corners or (x0, y0, x1, y1), got {show(region)}"
         ) from None
     if arr.shape == (4,):
         x0, y0, x1, y1 = arr
@@ -301,7 +319,7 @@ class Calibration:
         ref = self._reference(reference, image_shape, units)
         self.image_shape: tuple[int, int] = (int(ref.shape[0]), int(ref.shape[1]))
         if region is None:
-            if image_shape is not None and np.ndim(reference) != 2:
+            if image_shape is not None and _ndim(reference) != 2:
                 raise VisionError("give the region's corners, or an empty-bin reference frame")
             self.corners = detect_region(ref, rim_mm=rim_mm)
         else:
@@ -309,11 +327,13 @@ class Calibration:
         self.bin_mm: tuple[float, float] | None = None
         if bin_mm is not None:
             try:
-                bw, bh = (float(v) for v in bin_mm)
-            except (TypeError, ValueError):
-                raise VisionError(f"bin_mm must be (width, height) in mm, got {bin_mm!r}") from None
+                bw, bh = (real(v) for v in bin_mm)
+            except (TypeError, ValueError, OverflowError):
+                raise VisionError(
+                    f"bin_mm must be (width, height) in mm, got {show(bin_mm)}"
+                ) from None
             if not (np.isfinite([bw, bh]).all() and bw > 0 and bh > 0):
-                raise VisionError(f"bin_mm must be positive, got {bin_mm!r}")
+                raise VisionError(f"bin_mm must be positive, got {show(bin_mm)}")
             self.bin_mm = (bw, bh)
         W, H = self.width, self.height
         cells = np.array([[0, 0], [W, 0], [W, H], [0, H]], dtype=np.float64)
@@ -343,9 +363,9 @@ class Calibration:
         self._ref = self._fill_reference(ref)
         pp = (cols / 2.0, rows / 2.0) if nadir_px is None else nadir_px
         try:
-            px, py = (float(p) for p in pp)
-        except (TypeError, ValueError):
-            raise VisionError(f"nadir_px must be (x, y), got {nadir_px!r}") from None
+            px, py = (real(p) for p in pp)
+        except (TypeError, ValueError, OverflowError):
+            raise VisionError(f"nadir_px must be (x, y), got {show(nadir_px)}") from None
         nu, nv = _apply(self._to_cells, np.array(px), np.array(py))
         self.nadir: tuple[float, float] = (float(nu), float(nv))
 
@@ -354,7 +374,7 @@ class Calibration:
     def _reference(
         reference: object, image_shape: tuple[int, int] | None, units: str
     ) -> np.ndarray:
-        if np.ndim(reference) == 2 and image_shape is None:
+        if _ndim(reference) == 2 and image_shape is None:
             return as_depth_mm(reference, units=units, name="reference")
         if image_shape is None:
             raise VisionError(
@@ -362,14 +382,16 @@ class Calibration:
             )
         try:
             rows, cols = (int(s) for s in image_shape)
-        except (TypeError, ValueError):
-            raise VisionError(f"image_shape must be (rows, cols), got {image_shape!r}") from None
+        except (TypeError, ValueError, OverflowError):
+            raise VisionError(
+                f"image_shape must be (rows, cols), got {show(image_shape)}"
+            ) from None
         if rows < 2 or cols < 2:
-            raise VisionError(f"image_shape must be at least 2 x 2, got {image_shape!r}")
+            raise VisionError(f"image_shape must be at least 2 x 2, got {show(image_shape)}")
         scale = 1000.0 if units == "m" else 1.0
         try:
             coef = np.asarray(reference, dtype=np.float64).ravel() * scale
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise VisionError("reference floor must be a depth or a plane (a, b, c)") from None
         if coef.size == 1:
             coef = np.array([0.0, 0.0, coef[0]])
@@ -399,7 +421,7 @@ class Calibration:
     def _frame(self, depth: object, units: str, name: str = "depth frame") -> np.ndarray:
         """The region's pixels of a frame: ``(N,)`` float32 mm, ``NaN`` = missing."""
         if units not in ("mm", "m"):
-            raise VisionError(f"units must be 'mm' or 'm', got {units!r}")
+            raise VisionError(f"units must be 'mm' or 'm', got {show(units)}")
         arr = depth if isinstance(depth, np.ndarray) else None
         converted = False
         if arr is None or arr.ndim != 2 or arr.dtype.kind not in "iuf":
@@ -457,7 +479,7 @@ class Calibration:
             ("threshold_mm", threshold_mm, 0.0, 1e6),
         ):
             if not (isinstance(val, (int, float, np.number)) and lo <= float(val) <= hi):
-                raise VisionError(f"{name} must be a number in [{lo:g}, {hi:g}], got {val!r}")
+                raise VisionError(f"{name} must be a number in [{lo:g}, {hi:g}], got {show(val)}")
         W, H = self.width, self.height
         u, v, _t, valid = self.feet(depth, threshold_mm, units)
         iu, iv = np.floor(u), np.floor(v)
@@ -537,16 +559,16 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
         VisionError: the grid is not binary, or the item is not a pair of cell counts that fits.
     """
     try:
-        f = G.validate_free(free)
-    except ValueError as exc:
+        arr = np.asarray(free)
+        if arr.dtype.kind not in "biuf":
+            raise ValueError(f"bin grid must be binary numbers, got dtype {arr.dtype}")
+        f = G.validate_free(arr)
+    except (ValueError, TypeError) as exc:
         raise VisionError(str(exc)) from None
     H, W = f.shape
     try:
         w, h = G.validate_item(item, W, H)
     except ValueError:
-        raise VisionError(
-            f"item {tuple(item) if isinstance(item, (tuple, list)) else item!r} (cells) "
-            f"does not fit the {W} x {H} bin"
-        ) from None
+        raise VisionError(f"item {show(item)} (cells) does not fit the {W} x {H} bin") from None
     obs = np.stack([f, G.item_image(w, h, W, H)])
     return obs, G.action_mask(f, w, h)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .depth import DEFAULT_THRESHOLD_MM, Calibration
-from .errors import VisionError
+from .errors import VisionError, real, show
 
 DEFAULT_TOLERANCE = 0.05
 """Sides up to this many cells over a whole number of cells round down to it."""
@@ -23,9 +23,9 @@ DEFAULT_TOLERANCE = 0.05
 def cells_for(length_cells: float, tolerance: float = DEFAULT_TOLERANCE) -> int:
     """Cells needed for a side ``length_cells`` long (in cells): ``ceil(length - tolerance)``."""
     if not (math.isfinite(length_cells) and length_cells > 0):
-        raise VisionError(f"item side must be a positive length, got {length_cells!r}")
+        raise VisionError(f"item side must be a positive length, got {show(length_cells)}")
     if not 0 <= tolerance < 1:
-        raise VisionError(f"tolerance must be in [0, 1), got {tolerance!r}")
+        raise VisionError(f"tolerance must be in [0, 1), got {show(tolerance)}")
     return max(1, math.ceil(length_cells - tolerance))
 
 
@@ -51,14 +51,15 @@ def item_from_mm(
         bin_cells: the bin's ``(width, height)`` in cells.
     """
     try:
-        wmm, hmm = (float(v) for v in size_mm)
-        cw, ch = (float(v) for v in cell_mm)
-    except (TypeError, ValueError):
+        wmm, hmm = (real(v) for v in size_mm)
+        cw, ch = (real(v) for v in cell_mm)
+    except (TypeError, ValueError, OverflowError):
         raise VisionError(
-            f"item size and cell size must be (width, height) in mm, got {size_mm!r}, {cell_mm!r}"
+            "item size and cell size must be (width, height) in mm, "
+            f"got {show(size_mm)}, {show(cell_mm)}"
         ) from None
     if not (math.isfinite(cw) and math.isfinite(ch) and cw > 0 and ch > 0):
-        raise VisionError(f"cell size must be positive mm, got {cell_mm!r}")
+        raise VisionError(f"cell size must be positive mm, got {show(cell_mm)}")
     w, h = cells_for(wmm / cw, tolerance), cells_for(hmm / ch, tolerance)
     return _check_fits(w, h, bin_cells, f"a {wmm:g} x {hmm:g} mm item")
 
@@ -78,7 +79,7 @@ def item_from_mask(
     """
     try:
         arr = np.asarray(mask)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise VisionError("item mask is not an array") from None
     if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
         raise VisionError(f"item mask must be a 2-D (rows, cols) image, got shape {arr.shape}")
@@ -87,13 +88,15 @@ def item_from_mask(
     on = np.asarray(arr != 0) & ~np.isnan(arr) if arr.dtype.kind == "f" else np.asarray(arr != 0)
     if not on.any():
         raise VisionError("item mask is empty: no item pixel")
-    sx, sy = (mm_per_px, mm_per_px) if np.ndim(mm_per_px) == 0 else tuple(mm_per_px)  # type: ignore[arg-type]
     try:
-        sx, sy = float(sx), float(sy)
-    except (TypeError, ValueError):
-        raise VisionError(f"mm_per_px must be a number or (x, y), got {mm_per_px!r}") from None
+        if np.ndim(mm_per_px) == 0:
+            sx = sy = real(mm_per_px)  # type: ignore[arg-type]
+        else:
+            sx, sy = (real(v) for v in mm_per_px)  # type: ignore[union-attr]
+    except (TypeError, ValueError, OverflowError):
+        raise VisionError(f"mm_per_px must be a number or (x, y), got {show(mm_per_px)}") from None
     if not (math.isfinite(sx) and math.isfinite(sy) and sx > 0 and sy > 0):
-        raise VisionError(f"mm_per_px must be positive, got {mm_per_px!r}")
+        raise VisionError(f"mm_per_px must be positive, got {show(mm_per_px)}")
     cols = np.flatnonzero(on.any(axis=0))
     rows = np.flatnonzero(on.any(axis=1))
     size = ((cols[-1] - cols[0] + 1) * sx, (rows[-1] - rows[0] + 1) * sy)
