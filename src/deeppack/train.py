@@ -84,6 +84,7 @@ def train(
     resume: bool = False,
     device: str = "cpu",
     progress: bool = True,
+    stop_at: int | None = None,
 ) -> TrainResult:
     """Train a Q-network with ``cfg``, writing checkpoints and metrics to ``run_dir``.
 
@@ -95,6 +96,8 @@ def train(
             everything but ``schedule`` (a longer ``total_steps`` is how a run is extended).
         device: ``"cpu"`` or ``"cuda"``.
         progress: show a tqdm progress bar.
+        stop_at: stop once this many steps are done, as Ctrl-C would (a checkpoint, then
+            ``interrupted=True``); the run can be resumed. For tests and budgeted sessions.
 
     Ctrl-C (SIGINT) stops at the end of the current step, writes a checkpoint and returns with
     ``interrupted=True``.
@@ -195,7 +198,9 @@ def train(
         }
         ckpt.save_checkpoint(run_dir, step, online.state_dict(), state, meta)
         _write_csv(run_dir / "metrics.csv", metrics, METRIC_FIELDS)
-        _write_csv(run_dir / "eval.csv", evals, ("step", "pe", "ci95", "invalid", "perfect"))
+        _write_csv(
+            run_dir / "eval.csv", evals, ("step", "seconds", "pe", "ci95", "invalid", "perfect")
+        )
         if final:
             ckpt.save_model(run_dir / "model", online.state_dict(), _model_meta(cfg, step, evals))
         _plot_curves(run_dir / "curves.png", metrics, evals, f"{cfg.preset} {W}x{H}")
@@ -205,6 +210,7 @@ def train(
         evals.append(
             {
                 "step": step,
+                "seconds": round(seconds_before + time.perf_counter() - t_start, 3),
                 "pe": summary.mean_pe,
                 "ci95": summary.ci95,
                 "invalid": summary.mean_invalid,
@@ -223,6 +229,9 @@ def train(
     n = len(envs)
     with stop:
         while step < sched.total_steps and not stop.raised:
+            if stop_at is not None and step >= stop_at:
+                stop.raised = True
+                break
             # act: one batched forward pass for all envs
             eps = epsilon(step)
             obs_batch = np.stack([e.obs for e in in_flight])  # (N, 2, H, W) uint8
@@ -287,6 +296,7 @@ def train(
                     "eval_pe": evals[-1]["pe"] if evals else math.nan,
                 }
                 metrics.append(row)
+                _write_csv(run_dir / "metrics.csv", metrics, METRIC_FIELDS)
                 losses = []
                 t_log, step_log = now, step
                 bar.set_postfix(

@@ -7,6 +7,7 @@ latest checkpoint). Weights are read with safetensors only.
 
 from __future__ import annotations
 
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,9 @@ class AgentPolicy:
         masked: argmax over feasible actions only (the action mask) instead of all actions.
         name: the policy's name in tables.
         meta: the model's JSON metadata (config, figures), kept for inspection.
+        compiled: for single decisions, use a traced and frozen TorchScript copy of ``net``
+            (about half the per-call overhead on a CPU). It snapshots the weights, so leave it
+            off for a network that is still training.
     """
 
     description = "trained Q-network, greedy"
@@ -42,8 +46,11 @@ class AgentPolicy:
         masked: bool = False,
         name: str = "agent",
         meta: dict[str, Any] | None = None,
+        compiled: bool = False,
     ) -> None:
         self.net = net.eval()
+        self.compiled = bool(compiled)
+        self._fast: Any = None
         self.width, self.height = int(width), int(height)
         self.n_actions = self.width * self.height + 1
         self.masked = bool(masked)
@@ -69,13 +76,31 @@ class AgentPolicy:
         """Q-values ``(B, W*H + 1)`` float32 for a ``(B, 2, H, W)`` batch."""
         obs = self._check(observations, batched=True)
         with torch.inference_mode():
-            return self.net(torch.from_numpy(obs)).numpy()
+            x = torch.from_numpy(obs).to(next(self.net.parameters()).device)
+            return self.net(x).cpu().numpy()
+
+    def _single(self) -> Any:
+        """The module used for one decision: the frozen TorchScript copy when ``compiled``."""
+        if not self.compiled:
+            return self.net
+        if self._fast is None:
+            example = torch.ones(1, 2, self.height, self.width, dtype=torch.uint8)
+            example = example.to(next(self.net.parameters()).device)
+            try:  # torch.jit is deprecated in torch 2.x but still the cheapest per call
+                with torch.inference_mode(), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    self._fast = torch.jit.freeze(torch.jit.trace(self.net, example))
+            except Exception:  # tracing is an optimisation only; fall back to eager
+                self._fast = self.net
+        return self._fast
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The greedy action for one ``(2, H, W)`` observation."""
         obs = self._check(observation, batched=False)
+        net = self._single()
         with torch.inference_mode():
-            q = self.net(torch.from_numpy(obs)[None])[0]  # (A,)
+            x = torch.from_numpy(obs)[None].to(next(self.net.parameters()).device)
+            q = net(x)[0].cpu()  # (A,)
             if self.masked and action_mask is not None:
                 q = q.masked_fill(torch.from_numpy(np.asarray(action_mask) == 0), float("-inf"))
             return int(q.argmax())
@@ -86,7 +111,8 @@ class AgentPolicy:
         """Greedy actions ``(B,)`` int64 for ``(B, 2, H, W)`` observations and ``(B, A)`` masks."""
         obs = self._check(observations, batched=True)
         with torch.inference_mode():
-            q = self.net(torch.from_numpy(obs))  # (B, A)
+            x = torch.from_numpy(obs).to(next(self.net.parameters()).device)
+            q = self.net(x).cpu()  # (B, A)
             mask = None
             if self.masked and action_masks is not None:
                 mask = torch.from_numpy(np.asarray(action_masks) != 0)
@@ -120,7 +146,12 @@ def _resolve(name_or_path: str | Path) -> Path:
     raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
 
 
-def load(name_or_path: str | Path, masked: bool | None = None, device: str = "cpu") -> AgentPolicy:
+def load(
+    name_or_path: str | Path,
+    masked: bool | None = None,
+    device: str = "cpu",
+    compiled: bool = True,
+) -> AgentPolicy:
     """A trained agent as a policy.
 
     Args:
@@ -129,6 +160,8 @@ def load(name_or_path: str | Path, masked: bool | None = None, device: str = "cp
         masked: override the model's own acting rule (its config's
             ``exploration.mask_actions``): ``True`` takes the argmax over feasible actions only.
         device: torch device for inference.
+        compiled: trace and freeze the network for fast single decisions (see
+            :class:`AgentPolicy`).
 
     Raises:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
@@ -153,4 +186,6 @@ def load(name_or_path: str | Path, masked: bool | None = None, device: str = "cp
     net.to(device)
     name = meta.get("name") or Path(path).with_suffix("").name
     use_mask = cfg.exploration.mask_actions if masked is None else masked
-    return AgentPolicy(net, W, H, masked=use_mask, name=f"agent:{name}", meta=meta)
+    return AgentPolicy(
+        net, W, H, masked=use_mask, name=f"agent:{name}", meta=meta, compiled=compiled
+    )
