@@ -152,3 +152,19 @@ def test_shipped_5x5__beats_max_contact_on_paper_5x5_sample() -> None:
     base = summarize(evaluate("max-contact", 5, 5, seqs))
     assert strong.mean_invalid == 0
     assert strong.mean_pe > base.mean_pe
+
+
+def test_cli_train__preset_strong_writes_a_model_that_loads_by_path(tmp_path, capsys) -> None:
+    from deeppack import cli, load
+
+    out = tmp_path / "run"
+    rc = cli.main(
+        ["train", "--preset", "strong", "--bin", "3x3", "--steps", "500", "--out", str(out),
+         "--no-progress", "--set", "strong.warm_episodes=100", "--set", "strong.warm_updates=50",
+         "--set", "strong.episodes_per_iter=50", "--set", "strong.updates_per_iter=50",
+         "--set", "strong.val_every=1", "--set", "strong.val_episodes=50"]
+    )  # fmt: skip
+    assert rc == 0 and "done:" in capsys.readouterr().out
+    policy = load(str(out / "model.json"))
+    assert isinstance(policy, StrongPolicy) and policy.config.width == 3
+    assert cli.main(["train", "--preset", "strong", "--bin", "3x3", "--out", str(out)]) == 2

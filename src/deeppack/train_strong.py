@@ -34,6 +34,7 @@ from .agents.strong import (
     StrongNetConfig,
     ValueNet,
     afterstate_features,
+    load_model,
     save_model,
     score_placements,
 )
@@ -80,6 +81,10 @@ class StrongTrainConfig:
     """Seed of the validation sequences."""
     time_budget_s: float = 0.0
     """Stop after this many seconds of training (0 = no limit)."""
+    init: str = ""
+    """Start from this strong model's weights (same net config) instead of a warm start."""
+    max_steps: int = 0
+    """Stop once this many decisions were simulated, warm start included (0 = no limit)."""
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
@@ -203,6 +208,18 @@ def _export(model, cfg: StrongNetConfig) -> ValueNet:
     )
 
 
+def _import(model, net: ValueNet, cfg: StrongNetConfig) -> None:
+    import torch
+
+    if net.config != cfg:
+        raise ValueError(f"init model's net {net.config} differs from the run's {cfg}")
+    lin = [m for m in model if hasattr(m, "weight")]
+    with torch.no_grad():
+        for m, (w, b) in zip(lin, net.weights, strict=True):
+            m.weight.copy_(torch.from_numpy(w.T.copy()))
+            m.bias.copy_(torch.from_numpy(b))
+
+
 class _Replay:
     def __init__(self, cap: int, n_features: int) -> None:
         self.x = np.zeros((cap, n_features), np.float32)
@@ -244,6 +261,8 @@ def train(
         return gen(rng, W, H).items
 
     model = _torch_mlp(cfg.net)
+    if cfg.init:
+        _import(model, load_model(cfg.init).net, cfg.net)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     replay = _Replay(cfg.replay, cfg.net.n_features)
     t0 = time.time()
@@ -306,14 +325,15 @@ def train(
                 },
             )
 
-    episodes = 0
+    episodes, steps = 0, 0
     # 1. warm start on max-contact returns
-    if cfg.warm_episodes:
+    if cfg.warm_episodes and not cfg.init:
         pes = []
         for _ in range(cfg.warm_episodes):
             ep = play(None, draw(), W, H, hist)
             replay.add(ep.x, lambda_targets(ep, 1.0))
             pes.append(ep.pe)
+            steps += len(ep.r)
         episodes += cfg.warm_episodes
         loss = fit(cfg.warm_updates, cfg.lr)
         record(0, episodes, float(np.mean(pes)), loss)
@@ -328,17 +348,82 @@ def train(
             ep = play(net, draw(), W, H, hist, eps=eps, rng=rng)
             replay.add(ep.x, lambda_targets(ep, cfg.lam))
             pes.append(ep.pe)
+            steps += len(ep.r)
         episodes += cfg.episodes_per_iter
         loss = fit(cfg.updates_per_iter, lr)
         if it % cfg.val_every == 0 or it == cfg.iterations:
             record(it, episodes, float(np.mean(pes)), loss)
-        if cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s:
+        over_time = cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s
+        if over_time or (cfg.max_steps and steps >= cfg.max_steps):
             if it % cfg.val_every:
                 record(it, episodes, float(np.mean(pes)), loss)
             break
     if log_fh is not None:
         log_fh.close()
-    return {"best": best, "seconds": time.time() - t0, "curve": curve}
+    return {"best": best, "seconds": time.time() - t0, "curve": curve, "steps": steps}
+
+
+def preset(width: int, height: int, generator: str | None = None) -> StrongTrainConfig:
+    """The ``strong`` preset: the settings the shipped models were trained with.
+
+    The default generator is ``"strip"`` for bins of 10 x 10 and larger (the strip-cut
+    benchmarks) and ``"cut"`` (guillotine cuts, the paper's test protocol) below.
+    """
+    big = width * height >= 100
+    gen = generator or ("strip" if big else "cut")
+    net = StrongNetConfig(
+        width=width,
+        height=height,
+        hidden=(128, 64) if width * height <= 9 else (256, 64),
+        top_k=64 if width * height > 100 else 0,
+    )
+    return StrongTrainConfig(
+        net=net,
+        generator=gen,
+        iterations=150,
+        episodes_per_iter=500 if big or gen in ("paper-random", "random") else 1000,
+        updates_per_iter=400,
+        val_every=10,
+        val_episodes=500 if big else 1000,
+    )
+
+
+def run_from_cli(args) -> int:
+    """``deeppack train --preset strong``: the bin, generator, seed, ``--steps`` (decisions
+    budget) and ``--out`` (a directory: ``model.json``, ``model.safetensors``, ``curve.csv``)
+    from the train command; ``--set strong.FIELD=VALUE`` overrides any field here."""
+    import torch
+
+    torch.set_num_threads(max(1, getattr(args, "threads", 1)))
+    if getattr(args, "resume", False):
+        raise ValueError("--preset strong does not resume; start a new run with --init via --set")
+    W, H = args.bin
+    cfg = preset(W, H, args.generator)
+    if args.seed is not None:
+        cfg.seed = args.seed
+    if args.steps is not None:
+        cfg.max_steps = args.steps
+    for pair in getattr(args, "set", []) or []:
+        key, sep, value = pair.partition("=")
+        section, _, name = key.partition(".")
+        if not sep or section != "strong" or not hasattr(cfg, name) or name == "net":
+            raise ValueError(f"--preset strong takes --set strong.FIELD=VALUE, got {pair!r}")
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError:
+            parsed = value
+        setattr(cfg, name, type(getattr(cfg, name))(parsed))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out or Path("runs") / f"strong-{W}x{H}__{cfg.generator}__{cfg.seed}__{stamp}")
+    if (out / "model.json").is_file():
+        raise ValueError(f"{out} already holds a strong model")
+    res = train(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
+    print(
+        f"done: {res['steps']} decisions in {res['seconds']:.0f} s; best validation PE "
+        f"{res['best']['val_pe']:.4f} at round {res['best']['iteration']}"
+    )
+    print(f"run directory: {out}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -356,6 +441,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hidden", default="256,64")
     p.add_argument("--no-history", action="store_true")
     p.add_argument("--top-k", type=int, default=0)
+    p.add_argument("--init", default=None, help="start from this strong model's weights")
     for f in (
         "warm_episodes",
         "warm_updates",

@@ -72,6 +72,10 @@ def _overrides(pairs: list[str]) -> dict[str, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.preset == "strong":  # the strong agent (issue 6) has its own trainer
+        from ..train_strong import run_from_cli
+
+        return run_from_cli(args)
     import torch
 
     from ..agents.config import make_config
