@@ -23,8 +23,12 @@ from deeppack.generators import GuillotineCut, PaperRandom
 from deeppack.train_strong import Episode, StrongTrainConfig, lambda_targets, train
 
 
-def _random_net(width: int, height: int, history: bool = True, seed: int = 0) -> ValueNet:
-    cfg = StrongNetConfig(width=width, height=height, hidden=(16, 8), history=history)
+def _random_net(
+    width: int, height: int, history: bool = True, seed: int = 0, perimeter: bool = False
+) -> ValueNet:
+    cfg = StrongNetConfig(
+        width=width, height=height, hidden=(16, 8), history=history, perimeter=perimeter
+    )
     rng = np.random.default_rng(seed)
     sizes = [cfg.n_features, *cfg.hidden, 1]
     weights = [
@@ -37,9 +41,15 @@ def _random_net(width: int, height: int, history: bool = True, seed: int = 0) ->
     return ValueNet(cfg, weights)
 
 
-@pytest.mark.parametrize("history", [True, False], ids=["history", "no-history"])
-def test_score_placements__prefix_sum_path_equals_plain_forward(history: bool) -> None:
-    net = _random_net(6, 4, history=history)
+@pytest.mark.parametrize(
+    ("history", "perimeter"),
+    [(True, False), (False, False), (True, True)],
+    ids=["history", "no-history", "history+perimeter"],
+)
+def test_score_placements__prefix_sum_path_equals_plain_forward(
+    history: bool, perimeter: bool
+) -> None:
+    net = _random_net(6, 4, history=history, perimeter=perimeter)
     free = np.ones((4, 6), np.uint8)
     free[0, :3] = 0
     free[2:, 5] = 0
@@ -50,13 +60,22 @@ def test_score_placements__prefix_sum_path_equals_plain_forward(history: bool) -
         zip(*np.nonzero(feas), strict=True)
     )
     feats = [
-        afterstate_features(G.place(free, w, h, r, c), t + 1, d, history)
+        afterstate_features(G.place(free, w, h, r, c), t + 1, d, history, perimeter)
         for r, c in zip(dec.rows, dec.cols, strict=True)
     ]
-    feats.append(afterstate_features(free, t + 1, d + w * h, history))
+    feats.append(afterstate_features(free, t + 1, d + w * h, history, perimeter))
     expected = net.values(np.stack(feats))
     expected[:-1] += w * h / free.size
     np.testing.assert_allclose(dec.scores, expected, rtol=1e-4, atol=1e-4)
+
+
+def test_free_perimeter__hand_drawn() -> None:
+    from deeppack.agents.strong import free_perimeter
+
+    assert free_perimeter(np.ones((2, 3), np.uint8)) == 10
+    free = np.array([[0, 1, 1], [1, 1, 1]], np.uint8)  # L-shape: still 10 edges
+    assert free_perimeter(free) == 10
+    assert free_perimeter(np.zeros((2, 2), np.uint8)) == 0
 
 
 def test_strong_policy__only_takes_actions_the_mask_allows() -> None:

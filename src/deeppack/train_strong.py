@@ -117,6 +117,7 @@ def play(
     history: bool,
     eps: float = 0.0,
     rng: np.random.Generator | None = None,
+    perimeter: bool = False,
 ) -> Episode:
     """Play one episode; ``net=None`` plays max contact (the warm-start prior)."""
     free = np.ones((height, width), np.uint8)
@@ -146,7 +147,7 @@ def play(
         else:
             free[pos[0] : pos[0] + h, pos[1] : pos[1] + w] = 0
             rs.append(w * h / HW)
-        xs.append(afterstate_features(free, t + 1, discarded, history))
+        xs.append(afterstate_features(free, t + 1, discarded, history, perimeter))
         qs.append(q)
         ex.append(explored)
         if not free.any():
@@ -251,7 +252,7 @@ def train(
 
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    W, H, hist = cfg.net.width, cfg.net.height, cfg.net.history
+    W, H, hist, per = cfg.net.width, cfg.net.height, cfg.net.history, cfg.net.perimeter
     gen = make_generator(cfg.generator)
     val_gen = make_generator(cfg.generator)
     val_rng = np.random.default_rng(cfg.val_seed)
@@ -330,7 +331,7 @@ def train(
     if cfg.warm_episodes and not cfg.init:
         pes = []
         for _ in range(cfg.warm_episodes):
-            ep = play(None, draw(), W, H, hist)
+            ep = play(None, draw(), W, H, hist, perimeter=per)
             replay.add(ep.x, lambda_targets(ep, 1.0))
             pes.append(ep.pe)
             steps += len(ep.r)
@@ -345,7 +346,7 @@ def train(
         net = _export(model, cfg.net)
         pes = []
         for _ in range(cfg.episodes_per_iter):
-            ep = play(net, draw(), W, H, hist, eps=eps, rng=rng)
+            ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
             replay.add(ep.x, lambda_targets(ep, cfg.lam))
             pes.append(ep.pe)
             steps += len(ep.r)
@@ -440,6 +441,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log", default=None)
     p.add_argument("--hidden", default="256,64")
     p.add_argument("--no-history", action="store_true")
+    p.add_argument("--perimeter", action="store_true", help="add the free-perimeter input")
     p.add_argument("--top-k", type=int, default=0)
     p.add_argument("--init", default=None, help="start from this strong model's weights")
     for f in (
@@ -464,6 +466,7 @@ def main(argv: list[str] | None = None) -> int:
         height=H,
         hidden=tuple(int(v) for v in a.hidden.split(",")),
         history=not a.no_history,
+        perimeter=a.perimeter,
         top_k=a.top_k,
     )
     cfg = StrongTrainConfig(net=net, generator=a.generator)

@@ -60,11 +60,19 @@ class StrongNetConfig:
     """Add the two history counters (items seen, area discarded) to the input."""
     top_k: int = 0
     """Score only the ``top_k`` placements with the most contact (0 = all of them)."""
+    perimeter: bool = False
+    """Add the free region's perimeter (unit edges between a free cell and an occupied cell or a
+    wall, over ``W*H``) to the input: the quantity max contact greedily keeps small."""
+
+    @property
+    def n_extras(self) -> int:
+        """Scalar inputs after the bin cells."""
+        return (2 if self.history else 0) + (1 if self.perimeter else 0)
 
     @property
     def n_features(self) -> int:
         """Input size F."""
-        return self.width * self.height + (2 if self.history else 0)
+        return self.width * self.height + self.n_extras
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -111,14 +119,23 @@ class ValueNet:
         prefix[1:, 1:] = cells.cumsum(0).cumsum(1)
         self._prefix = prefix  # (H+1, W+1, h1)
         self._cells = w1[: H * W]  # (HW, h1)
-        self._extra = w1[H * W :]  # (0 or 2, h1)
+        n_hist = 2 if config.history else 0
+        self._history = w1[H * W : H * W + n_hist]  # (0 or 2, h1)
+        self._perimeter = w1[H * W + n_hist :]  # (0 or 1, h1)
 
-    def layer1_base(self, free: np.ndarray, extras: np.ndarray | None) -> np.ndarray:
-        """Layer-1 pre-activation of the bin ``free`` itself: ``(h1,)``."""
+    def layer1_base(self, free: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
+        """Layer-1 pre-activation of the bin ``free`` with the history ``counters``, without the
+        perimeter term: ``(h1,)``."""
         z = free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
-        if extras is not None and self.config.history:
-            z = z + extras.astype(np.float32) @ self._extra
+        if counters is not None and self.config.history:
+            z = z + counters.astype(np.float32) @ self._history
         return z
+
+    def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
+        """Layer-1 contribution ``(K, h1)`` of normalized perimeters ``(K,)`` (zeros if unused)."""
+        if not self.config.perimeter:
+            return np.zeros((perimeter.shape[0], self._prefix.shape[2]), np.float32)
+        return perimeter[:, None].astype(np.float32) * self._perimeter[0][None, :]
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """Sum of layer-1 weight rows over the item's cells at each ``(row, col)``: ``(K, h1)``."""
@@ -175,31 +192,48 @@ def score_placements(
     if feasible is None:
         feasible = G.feasible_map(free, w, h)
     rows, cols = np.nonzero(feasible)
-    if cfg.top_k and rows.size > cfg.top_k:
+    contact = None
+    if cfg.perimeter or (cfg.top_k and rows.size > cfg.top_k):
         contact = G.contact_map(free, w, h)[rows, cols]
+    if cfg.top_k and rows.size > cfg.top_k:
         keep = np.argsort(-contact, kind="stable")[: cfg.top_k]
         keep.sort()
-        rows, cols = rows[keep], cols[keep]
+        rows, cols, contact = rows[keep], cols[keep], contact[keep]
     area = w * h
     ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
     ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
     base = net.layer1_base(free, ex_place)
     z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
     z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
-    v = net.head(np.concatenate([z, z_skip[None]], axis=0))  # (K+1,)
+    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+    if cfg.perimeter:
+        p0 = free_perimeter(free)
+        per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
+        z += net.perimeter_term(per)
+    v = net.head(z)  # (K+1,)
     v[:-1] += area / HW
     return Decision(rows, cols, v)
 
 
+def free_perimeter(free: np.ndarray) -> int:
+    """Unit edges between a free cell and an occupied cell or a wall."""
+    f = np.pad(free.astype(np.int32), 1)  # walls = 0
+    inner = f[1:-1, 1:-1]
+    nbrs = f[:-2, 1:-1] + f[2:, 1:-1] + f[1:-1, :-2] + f[1:-1, 2:]
+    return int((inner * (4 - nbrs)).sum())
+
+
 def afterstate_features(
-    free: np.ndarray, t: int, discarded: int, history: bool = True
+    free: np.ndarray, t: int, discarded: int, history: bool = True, perimeter: bool = False
 ) -> np.ndarray:
     """The ``(F,)`` float32 input of ``V`` for an afterstate (counters already updated)."""
-    x = free.ravel().astype(np.float32)
-    if not history:
-        return x
     HW = free.size
-    return np.concatenate([x, np.array([t / HW, discarded / HW], np.float32)])
+    parts = [free.ravel().astype(np.float32)]
+    if history:
+        parts.append(np.array([t / HW, discarded / HW], np.float32))
+    if perimeter:
+        parts.append(np.array([free_perimeter(free) / HW], np.float32))
+    return np.concatenate(parts)
 
 
 class StrongPolicy(Policy):
