@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -186,3 +187,17 @@ def test_cli_reproduce__episodes_20_writes_every_table(tmp_path, capsys):
         assert set(names) <= set(bench["summaries"])
     assert (out / "fig6.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "optima.json").exists()
+
+
+def test_cli_evaluate__missing_ortools_names_the_eval_extra(monkeypatch, capsys):
+    _hide_ortools(monkeypatch)
+    argv = ["evaluate", "--policy", "first-fit", "--benchmark", "random-5x5", "--episodes", "2"]
+    assert cli.main(argv + ["--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "ortools" in err and "deeppack[eval]" in err and "\n" not in err
+
+
+def _hide_ortools(monkeypatch) -> None:
+    """Make every import of OR-Tools fail, as on a machine without the [eval] extra."""
+    for mod in ("ortools", "ortools.sat", "ortools.sat.python", "ortools.sat.python.cp_model"):
+        monkeypatch.setitem(sys.modules, mod, None)

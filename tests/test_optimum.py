@@ -105,3 +105,17 @@ def test_benchmark_optima__kinds():
     assert O.benchmark_optima("unknown", seqs, 3, 3) == (None, None)
     pe, proven = O.benchmark_optima("compute", seqs, 3, 3)
     assert pe == [pytest.approx(1 / 9), pytest.approx(4 / 9)] and proven
+
+
+def test_solve__without_ortools_names_the_eval_extra(monkeypatch):
+    _hide_ortools(monkeypatch)
+    with pytest.raises(ModuleNotFoundError, match=r"deeppack\[eval\]"):
+        O.solve([(1, 1)], 2, 2)
+
+
+def _hide_ortools(monkeypatch) -> None:
+    """Make every import of OR-Tools fail, as on a machine without the [eval] extra."""
+    import sys
+
+    for mod in ("ortools", "ortools.sat", "ortools.sat.python", "ortools.sat.python.cp_model"):
+        monkeypatch.setitem(sys.modules, mod, None)

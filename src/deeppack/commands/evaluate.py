@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from ..optimum import benchmark_optima
     from ..policies import get as get_policy
     from ..render import ids_to_text
+    from .reproduce import _with_extra_hint
 
     if args.episodes is not None and args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
@@ -82,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
     for b in benches:
         optimum, proven = (None, None)
         if not args.no_optimum:
-            optimum, proven = benchmark_optima(
+            optimum, proven = _with_extra_hint(
+                benchmark_optima,
                 b.optimum,
                 seqs[b.name],
                 b.width,
