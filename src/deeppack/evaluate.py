@@ -16,7 +16,7 @@ import sys
 import time
 from collections.abc import Hashable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -132,23 +132,21 @@ class Job:
     policy gives the same episode for the same sequence; never use it for ``random``)."""
     name: str | None = None
     """Policy name in the records (default: the spec)."""
-    _unique: list[tuple[int, list[Item]]] = field(default_factory=list, repr=False)
-    _first: list[int] = field(default_factory=list, repr=False)
 
 
-def _plan(job: Job) -> None:
+def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
+    """``(episodes to play as (index, items), index of the played episode for each episode)``."""
     if not job.dedupe:
-        job._unique = [(i, list(s)) for i, s in enumerate(job.sequences)]
-        job._first = list(range(len(job.sequences)))
-        return
+        return [(i, list(s)) for i, s in enumerate(job.sequences)], list(range(len(job.sequences)))
     seen: dict[tuple, int] = {}
-    job._unique, job._first = [], []
+    unique, first = [], []
     for i, s in enumerate(job.sequences):
         k = tuple(map(tuple, s))
         if k not in seen:
             seen[k] = i
-            job._unique.append((i, list(s)))
-        job._first.append(seen[k])
+            unique.append((i, list(s)))
+        first.append(seen[k])
+    return unique, first
 
 
 def evaluate_many(
@@ -159,14 +157,13 @@ def evaluate_many(
     Records come sorted by episode. With ``workers > 1`` every policy must be given by name.
     """
     for job in jobs:
-        _plan(job)
         if workers > 1 and not isinstance(job.policy, str):
             raise ValueError("workers > 1 needs each policy by name, so each process can build it")
+    plans = [_plan(job) for job in jobs]
     tasks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
-    for j, job in enumerate(jobs):
-        n = len(job._unique)
-        size = max(1, min(250, math.ceil(n / max(1, workers) / 4)))
-        tasks += [(j, job._unique[k : k + size]) for k in range(0, n, size)]
+    for j, (unique, _) in enumerate(plans):
+        size = max(1, min(250, math.ceil(len(unique) / max(1, workers) / 4)))
+        tasks += [(j, unique[k : k + size]) for k in range(0, len(unique), size)]
     from tqdm.auto import tqdm
 
     total = sum(len(c) for _, c in tasks)
@@ -193,7 +190,7 @@ def evaluate_many(
     for j, job in enumerate(jobs):
         by_episode = {r.episode: r for r in done[j]}
         recs = []
-        for i, first in enumerate(job._first):
+        for i, first in enumerate(plans[j][1]):
             rec = by_episode[first]
             recs.append(rec if i == first else EpisodeRecord(**{**rec.as_dict(), "episode": i}))
         out[job.key] = recs
