@@ -201,3 +201,37 @@ def _hide_ortools(monkeypatch) -> None:
     """Make every import of OR-Tools fail, as on a machine without the [eval] extra."""
     for mod in ("ortools", "ortools.sat", "ortools.sat.python", "ortools.sat.python.cp_model"):
         monkeypatch.setitem(sys.modules, mod, None)
+
+
+def test_reproduce__agent_column_filled_where_a_model_loads_and_dash_elsewhere(
+    tmp_path, monkeypatch
+):
+    from deeppack import reproduce as R
+
+    # Stand-ins: "paper agent" resolves to a heuristic for 3x3 only; "strong agent" never loads.
+    monkeypatch.setattr(
+        R,
+        "AGENT_FAMILIES",
+        {"paper agent": "max-contact-{w}x{h}", "strong agent": "agent:no-such-{w}x{h}"},
+    )
+    real_get = policies.get
+
+    def fake_get(name, **kw):
+        return real_get("max-contact" if name == "max-contact-3x3" else name, **kw)
+
+    import deeppack.evaluate as E
+
+    monkeypatch.setattr(policies, "get", fake_get)
+    monkeypatch.setattr(E, "get_policy", fake_get)
+    monkeypatch.setattr(E, "_POLICIES", {})
+    monkeypatch.setattr(policies, "available", lambda: {"first-fit": "", "max-contact": ""})
+    cfg = R.ReproduceConfig(out=tmp_path, episodes=5, beyond=False, plot=False)
+    report = R.reproduce(cfg)
+    assert report.data["agents"] == {"paper agent": {"3x3": "max-contact-3x3"}, "strong agent": {}}
+    s = report.data["benchmarks"]["paper-3x3"]["summaries"]
+    assert s["max-contact-3x3"]["mean_pe"] == s["max-contact"]["mean_pe"]
+    rows = {line.split(" | ")[0]: line for line in report.markdown.splitlines()}
+    cells = rows["| 3x3"].strip(" |").split(" | ")
+    # bin, paper, paper agent, strong agent, first-fit, max-contact
+    assert cells[2] == f"{100 * s['max-contact']['mean_pe']:.1f}" and cells[3] == "—"
+    assert rows["| 4x4"].strip(" |").split(" | ")[2] == "—"
