@@ -22,9 +22,9 @@ a split replaces a rectangle in place by its pieces in the order left, right, to
 its own placements; rebuilt from the grid when the grid is not the one it predicted), so the
 placements of BSSF and BL are ``rectpack``'s exactly (``tests/test_baselines.py`` pins it).
 Jylanki's C++ ``MaxRectsBinPack`` differs: he breaks BSSF ties by the long-side leftover and BL
-ties by the smaller x, and appends split pieces at the end of his list; ``rectpack`` does
-neither, and neither do BSSF and BL here. ``rectpack`` has no Contact Point rule, so
-:class:`MaxRectsCP` follows Jylanki, list order included.
+ties by the smaller x, and orders his list otherwise (swap-removes, pieces appended);
+``rectpack`` does none of this, and neither do BSSF and BL here. ``rectpack`` has no Contact
+Point rule, so :class:`MaxRectsCP` follows Jylanki, list order included.
 """
 
 from __future__ import annotations
@@ -38,6 +38,31 @@ Rect = tuple[int, int, int, int]
 """``(x, y, w, h)``: first column, first row, width, height."""
 
 
+def _inside(a: Rect, b: Rect) -> bool:
+    """Whether rectangle ``a`` lies inside rectangle ``b``."""
+    return (
+        a[0] >= b[0] and a[1] >= b[1] and a[0] + a[2] <= b[0] + b[2] and a[1] + a[3] <= b[1] + b[3]
+    )
+
+
+def _pieces(r: Rect, x: int, y: int, x2: int, y2: int) -> tuple[Rect | None, ...]:
+    """The parts of free rectangle ``r`` left of, right of, past the far row of and before the
+    near row of the item spanning columns ``x .. x2 - 1`` and rows ``y .. y2 - 1`` (``None``
+    where empty); ``r`` must overlap the item."""
+    rx, ry, rw, rh = r
+    rr, rb = rx + rw, ry + rh
+    return (
+        (rx, ry, x - rx, rh) if x > rx else None,
+        (x2, ry, rr - x2, rh) if x2 < rr else None,
+        (rx, y2, rw, rb - y2) if y2 < rb else None,
+        (rx, ry, rw, y - ry) if y > ry else None,
+    )
+
+
+def _overlaps(r: Rect, x: int, y: int, x2: int, y2: int) -> bool:
+    return r[0] < x2 and r[0] + r[2] > x and r[1] < y2 and r[1] + r[3] > y
+
+
 def split_free_rects(
     rects: list[Rect], x: int, y: int, w: int, h: int, order: str = "rectpack"
 ) -> list[Rect]:
@@ -46,58 +71,77 @@ def split_free_rects(
     Args:
         rects: the current maximal free rectangles, in list order (no one inside another).
         x, y, w, h: the placed item (first column, first row, width, height).
-        order: ``"rectpack"``: a rectangle the item overlaps is replaced, in place, by its pieces
-            left of, right of, past the far row of and before the near row of the item
-            (``rectpack``'s left, right, top, bottom). ``"jylanki"``: the rectangles the item
-            does not overlap come first, in order, then the pieces of each overlapped one, in
-            order: before the near row, past the far row, left, right (Jylanki's C++
-            ``PlaceRect``).
+        order: whose list order to keep, ``"rectpack"`` (0.2.2) or ``"jylanki"`` (his C++
+            ``MaxRectsBinPack::PlaceRect``, current upstream). Both give the same set.
 
-    Returns:
-        The new list, less every piece contained in another rectangle of it (survivors keep
-        their order). As in ``rectpack``, two equal pieces would both go; splitting maximal
-        rectangles never makes any. Only pieces need the test: a rectangle the item does not
-        overlap was maximal and stays so.
+    ``"rectpack"``: a rectangle the item overlaps is replaced, in place, by its pieces left of,
+    right of, past the far row of and before the near row of the item (``rectpack``'s left,
+    right, top, bottom); then every piece inside another rectangle of the list is dropped. (As
+    in ``rectpack``, two equal pieces would both go; splitting maximal rectangles never makes
+    any. Only pieces need the test: a rectangle the item does not overlap stays maximal.)
+
+    ``"jylanki"``: scanning the list, an overlapped rectangle is removed by moving the last one
+    into its slot (and that one is scanned next); its pieces, in the order before the near row,
+    past the far row, left, right, join a list of new pieces unless inside a piece of an
+    earlier rectangle, and evict such pieces they contain (the evicted slot takes the last of
+    the earlier pieces, whose slot takes the last piece). Then each surviving old rectangle, in
+    order, drops the new pieces inside it (a dropped slot takes the last new piece), and the
+    new pieces are appended.
     """
-    if order not in ("rectpack", "jylanki"):
-        raise ValueError(f"order must be 'rectpack' or 'jylanki', got {order!r}")
     x2, y2 = x + w, y + h
-    out: list[Rect] = []
-    is_piece: list[bool] = []
-    tail: list[Rect] = []  # jylanki: pieces go after every untouched rectangle
-    for r in rects:
-        rx, ry, rw, rh = r
-        rr, rb = rx + rw, ry + rh
-        if rx >= x2 or rr <= x or ry >= y2 or rb <= y:
-            out.append(r)
-            is_piece.append(False)
-            continue
-        left = (rx, ry, x - rx, rh) if x > rx else None
-        right = (x2, ry, rr - x2, rh) if x2 < rr else None
-        far = (rx, y2, rw, rb - y2) if y2 < rb else None
-        near = (rx, ry, rw, y - ry) if y > ry else None
-        pieces = (left, right, far, near) if order == "rectpack" else (near, far, left, right)
-        dest = out if order == "rectpack" else tail
-        for p in pieces:
-            if p is not None:
-                dest.append(p)
-                if order == "rectpack":
-                    is_piece.append(True)
-    if tail:
-        out += tail
-        is_piece += [True] * len(tail)
-    boxes = [(rx, ry, rx + rw, ry + rh) for rx, ry, rw, rh in out]
-    keep = []
-    for j, (r, piece) in enumerate(zip(out, is_piece, strict=True)):
-        if piece:
-            px, py, pr, pb = boxes[j]
-            if any(
-                i != j and ox <= px and oy <= py and orr >= pr and ob >= pb
-                for i, (ox, oy, orr, ob) in enumerate(boxes)
-            ):
+    if order == "rectpack":
+        out: list[Rect] = []
+        pieces: list[int] = []  # indices into out
+        for r in rects:
+            if not _overlaps(r, x, y, x2, y2):
+                out.append(r)
                 continue
-        keep.append(r)
-    return keep
+            for p in _pieces(r, x, y, x2, y2):
+                if p is not None:
+                    pieces.append(len(out))
+                    out.append(p)
+        drop = {j for j in pieces if any(i != j and _inside(out[j], o) for i, o in enumerate(out))}
+        return [r for j, r in enumerate(out) if j not in drop]
+    if order != "jylanki":
+        raise ValueError(f"order must be 'rectpack' or 'jylanki', got {order!r}")
+    old = list(rects)
+    new: list[Rect] = []
+    i = 0
+    while i < len(old):
+        r = old[i]
+        if not _overlaps(r, x, y, x2, y2):
+            i += 1
+            continue
+        last = len(new)  # pieces of earlier rectangles: new[:last]
+        left, right, far, near = _pieces(r, x, y, x2, y2)
+        for p in (near, far, left, right):
+            if p is None:
+                continue
+            k, kept = 0, True
+            while k < last:
+                if _inside(p, new[k]):
+                    kept = False
+                    break
+                if _inside(new[k], p):
+                    last -= 1
+                    new[k] = new[last]
+                    new[last] = new[-1]
+                    new.pop()
+                else:
+                    k += 1
+            if kept:
+                new.append(p)
+        old[i] = old[-1]
+        old.pop()
+    for o in old:
+        j = 0
+        while j < len(new):
+            if _inside(new[j], o):
+                new[j] = new[-1]
+                new.pop()
+            else:
+                j += 1
+    return old + new
 
 
 def maximal_free_rects(free: np.ndarray, order: str = "rectpack") -> list[Rect]:
@@ -188,10 +232,10 @@ class MaxRectsCP(MaxRects):
     from wall to wall; with the item's size fixed that shifts every candidate's score alike.
 
     ``rectpack`` has no contact point rule; Jylanki's C++ ``MaxRectsBinPack`` is the reference,
-    so this class keeps *his* free-list order (``order = "jylanki"``: untouched rectangles first,
-    pieces appended) and breaks ties, as he does, to the first rectangle in that list. The order
-    matters: with ``rectpack``'s order the same rule scores 93.0 % instead of 93.7 % on
-    ``paper-5x5`` (ties are frequent on small grids).
+    so this class keeps *his* free-list order (``order = "jylanki"``, see
+    :func:`split_free_rects`) and breaks ties, as he does, to the first rectangle in that list.
+    The order matters: with ``rectpack``'s order the same rule scores 93.0 % instead of 93.7 %
+    on ``paper-5x5`` (ties are frequent on small grids).
     """
 
     name = "maxrects-cp"
