@@ -156,7 +156,7 @@ def _wait_for_checkpoint(out: Path, proc: subprocess.Popen, timeout: float = 60.
 
 @pytest.mark.slow
 def test_cli_train__ctrl_c_checkpoints_and_sigkill_resumes_exactly(tmp_path):
-    steps = 4000
+    steps = 1500
     out = tmp_path / "killed"
     proc = _cli_process(out, steps)
     _wait_for_checkpoint(out, proc)
@@ -190,9 +190,10 @@ def test_cli_train__ctrl_c_checkpoints_and_sigkill_resumes_exactly(tmp_path):
 def test_train__learns_to_fill_a_2x2_bin_of_unit_items(tmp_path):
     cfg = make_config("paper", 2, 2).replace(
         env={"generator": "unit", "num_envs": 4},
-        dqn={"batch_size": 32, "learning_starts": 200, "target_update_interval": 200,
-             "train_frequency": 2},
-        schedule={"total_steps": 3000, "eval_interval": 1000, "eval_episodes": 20,
+        network={"upscale": 3},
+        dqn={"batch_size": 16, "learning_starts": 200, "target_update_interval": 100,
+             "train_frequency": 1},
+        schedule={"total_steps": 1500, "eval_interval": 500, "eval_episodes": 20,
                   "checkpoint_interval": 0},
     )  # fmt: skip
     result = train(cfg, tmp_path / "unit", progress=False)

@@ -208,28 +208,29 @@ def paper(width: int, height: int) -> TrainConfig:
     epsilon linear 1 -> 0, K = 2 (the env's reward), no action mask.
 
     Values the paper does not give are ours: the input resized (nearest neighbour) to at least
-    10 rows, ``upscale = ceil(10 / H)``, so three poolings leave a 2 x 3 map on every bin up to
-    10 x 10; batch 32, one gradient step per 4 env steps, 8 envs acting in one batch, target
-    copied every 2000 env steps. ``total_steps`` is sized so one run takes about 15 minutes on one
+    15 rows, ``upscale = ceil(15 / H)`` (a 5 x 5 bin's 5 x 10 image becomes 15 x 30), so three
+    poolings leave a 2 x 4 map (8 features into fc1) on 3 x 3, 4 x 4 and 5 x 5 bins; batch 32,
+    one gradient step per 2 env steps, 8 envs acting in one batch, target copied every 2000 env
+    steps. ``total_steps`` is sized so one run takes about 15 minutes on one
     shared CPU core of the development machine, far below the paper's 300k-350k iterations.
     """
     from ..benchmarks import BENCHMARKS
 
     bench = f"paper-{width}x{height}"
-    steps = {3: 60_000, 4: 70_000, 5: 80_000}.get(max(width, height), 80_000)
+    steps = {3: 20_000, 4: 25_000, 5: 30_000}.get(max(width, height), 30_000)
     return TrainConfig(
         preset="paper",
         env=EnvConfig(width=width, height=height, num_envs=8),
-        network=NetworkConfig(upscale=max(1, math.ceil(10 / height))),
+        network=NetworkConfig(upscale=max(1, math.ceil(15 / height))),
         dqn=DQNConfig(
-            batch_size=32, train_frequency=4, learning_starts=2000, target_update_interval=2000
+            batch_size=32, train_frequency=2, learning_starts=2000, target_update_interval=2000
         ),
         optim=OptimConfig(lr=1e-3, lr_end=1e-4),
         schedule=ScheduleConfig(
             total_steps=steps,
-            eval_interval=5000,
+            eval_interval=2500,
             eval_benchmark=bench if bench in BENCHMARKS else "",
-            checkpoint_interval=10000,
+            checkpoint_interval=5000,
         ),
     )
 
