@@ -107,6 +107,27 @@ def test_strong_policy__restricted_mask_is_obeyed() -> None:
     assert policy.act(obs, only_skip) == 25
 
 
+def test_prior__zero_residual_acts_exactly_like_max_contact() -> None:
+    from deeppack.policies.simple import MaxContact
+
+    cfg = StrongNetConfig(width=6, height=5, hidden=(8,), perimeter=True, prior=0.25)
+    rng = np.random.default_rng(1)
+    weights = [
+        (rng.normal(size=(cfg.n_features, 8)).astype(np.float32), np.zeros(8, np.float32)),
+        (np.zeros((8, 1), np.float32), np.zeros(1, np.float32)),
+    ]
+    strong, base = StrongPolicy(ValueNet(cfg, weights)), MaxContact()
+    env = DeepPackEnv(6, 5, generator=GuillotineCut())
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        strong.reset()
+        done = False
+        while not done:
+            a = strong.act(obs, info["action_mask"])
+            assert a == base.act(obs, info["action_mask"])
+            obs, _, done, _, info = env.step(a)
+
+
 def test_strong_policy__other_bin_size_is_refused() -> None:
     policy = StrongPolicy(_random_net(5, 5))
     obs = np.stack([np.ones((4, 4), np.uint8), G.item_image(1, 1, 4, 4)])

@@ -264,6 +264,10 @@ def train(
     model = _torch_mlp(cfg.net)
     if cfg.init:
         _import(model, load_model(cfg.init).net, cfg.net)
+    elif cfg.net.prior:  # start exactly at the prior (max contact's choices)
+        with torch.no_grad():
+            model[-1].weight.zero_()
+            model[-1].bias.zero_()
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     replay = _Replay(cfg.replay, cfg.net.n_features)
     t0 = time.time()
@@ -285,7 +289,10 @@ def train(
         losses = []
         for _ in range(steps):
             xb, yb = replay.sample(rng, cfg.batch_size)
-            pred = model(torch.from_numpy(xb))[:, 0]
+            xt = torch.from_numpy(xb)
+            pred = model(xt)[:, 0]
+            if cfg.net.prior:
+                pred = pred - cfg.net.prior * xt[:, -1]
             loss = torch.nn.functional.mse_loss(pred, torch.from_numpy(yb))
             opt.zero_grad()
             loss.backward()
@@ -328,7 +335,7 @@ def train(
 
     episodes, steps = 0, 0
     # 1. warm start on max-contact returns
-    if cfg.warm_episodes and not cfg.init:
+    if cfg.warm_episodes and not cfg.init and not cfg.net.prior:
         pes = []
         for _ in range(cfg.warm_episodes):
             ep = play(None, draw(), W, H, hist, perimeter=per)
@@ -338,6 +345,8 @@ def train(
         episodes += cfg.warm_episodes
         loss = fit(cfg.warm_updates, cfg.lr)
         record(0, episodes, float(np.mean(pes)), loss)
+    else:
+        record(0, 0, float("nan"), float("nan"))
     # 2. fitted value iteration
     for it in range(1, cfg.iterations + 1):
         frac = (it - 1) / max(1, cfg.iterations - 1)
@@ -442,6 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hidden", default="256,64")
     p.add_argument("--no-history", action="store_true")
     p.add_argument("--perimeter", action="store_true", help="add the free-perimeter input")
+    p.add_argument("--prior", type=float, default=0.0, help="max-contact prior weight in V")
     p.add_argument("--top-k", type=int, default=0)
     p.add_argument("--init", default=None, help="start from this strong model's weights")
     for f in (
@@ -466,7 +476,8 @@ def main(argv: list[str] | None = None) -> int:
         height=H,
         hidden=tuple(int(v) for v in a.hidden.split(",")),
         history=not a.no_history,
-        perimeter=a.perimeter,
+        perimeter=a.perimeter or a.prior > 0,
+        prior=a.prior,
         top_k=a.top_k,
     )
     cfg = StrongTrainConfig(net=net, generator=a.generator)

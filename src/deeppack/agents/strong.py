@@ -63,6 +63,10 @@ class StrongNetConfig:
     perimeter: bool = False
     """Add the free region's perimeter (unit edges between a free cell and an occupied cell or a
     wall, over ``W*H``) to the input: the quantity max contact greedily keeps small."""
+    prior: float = 0.0
+    """Heuristic prior built into ``V``: ``V = MLP(x) - prior * perimeter / (W*H)``. With the MLP's
+    output at zero (how training starts) the lookahead then picks exactly max contact's
+    placement, and the MLP learns the correction. Needs ``perimeter``."""
 
     @property
     def n_extras(self) -> int:
@@ -99,6 +103,8 @@ class ValueNet:
 
     def __init__(self, config: StrongNetConfig, weights: list[tuple[np.ndarray, np.ndarray]]):
         self.config = config
+        if config.prior and not config.perimeter:
+            raise ValueError("a perimeter prior needs the perimeter input (perimeter=True)")
         sizes = [config.n_features, *config.hidden, 1]
         if len(weights) != len(sizes) - 1:
             raise ValueError(f"expected {len(sizes) - 1} layers, got {len(weights)}")
@@ -153,7 +159,10 @@ class ValueNet:
     def values(self, features: np.ndarray) -> np.ndarray:
         """Plain forward pass on ``(K, F)`` features: ``(K,)`` values (for tests and training)."""
         w1, b1 = self.weights[0]
-        return self.head(features.astype(np.float32) @ w1 + b1)
+        v = self.head(features.astype(np.float32) @ w1 + b1)
+        if self.config.prior:
+            v = v - self.config.prior * features[:, -1].astype(np.float32)
+        return v
 
 
 @dataclass
@@ -211,6 +220,8 @@ def score_placements(
         per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
         z += net.perimeter_term(per)
     v = net.head(z)  # (K+1,)
+    if cfg.prior:
+        v -= cfg.prior * per
     v[:-1] += area / HW
     return Decision(rows, cols, v)
 
