@@ -97,26 +97,53 @@ class Scene:
             )
         return cls(bin_mm=(float(bin_mm[0]), float(bin_mm[1])), boxes=boxes)
 
-    def true_grid(self, grid: object = (6, 6), samples: int = 16) -> np.ndarray:
+    def true_grid(self, grid: object = (6, 6), margin_mm: float = 0.0) -> np.ndarray:
         """The grid a perfect sensor would give: ``(H, W)`` uint8, 1 = free.
 
-        A cell is occupied when any box footprint covers any of ``samples x samples`` points
-        spread evenly inside it (never on its edges, so aligned boxes mark exactly their cells).
+        A cell is occupied when a box footprint overlaps it with positive area (exactly, by
+        separating axes), so aligned boxes mark exactly their cells and any intrusion counts;
+        with ``margin_mm``, only footprints reaching more than that into the cell count.
         """
         gw, gh = parse_grid(grid)
         cw, ch = self.bin_mm[0] / gw, self.bin_mm[1] / gh
-        xs = (np.arange(gw * samples) + 0.5) * (cw / samples)
-        ys = (np.arange(gh * samples) + 0.5) * (ch / samples)
-        X, Y = np.meshgrid(xs, ys)
-        covered = np.zeros(X.shape, dtype=bool)
+        free = np.ones((gh, gw), dtype=np.uint8)
+        eps = 1e-9
         for b in self.boxes:
+            poly = _footprint(b)  # (4, 2)
+            axes = [np.array([1.0, 0.0]), np.array([0.0, 1.0])]
             a = math.radians(b.yaw_deg)
-            dx, dy = X - b.x_mm, Y - b.y_mm
-            lx = math.cos(a) * dx + math.sin(a) * dy
-            ly = -math.sin(a) * dx + math.cos(a) * dy
-            covered |= (np.abs(lx) < b.width_mm / 2) & (np.abs(ly) < b.length_mm / 2)
-        occ = covered.reshape(gh, samples, gw, samples).any(axis=(1, 3))
-        return (~occ).astype(np.uint8)
+            axes += [np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])]
+            for r in range(gh):
+                for c in range(gw):
+                    cell = np.array(
+                        [
+                            [c * cw, r * ch],
+                            [(c + 1) * cw, r * ch],
+                            [(c + 1) * cw, (r + 1) * ch],
+                            [c * cw, (r + 1) * ch],
+                        ]
+                    )
+                    if all(
+                        min((poly @ ax).max(), (cell @ ax).max())
+                        - max((poly @ ax).min(), (cell @ ax).min())
+                        > eps
+                        for ax in axes
+                    ):
+                        free[r, c] = 0
+        return free
+
+
+def _footprint(b: Box) -> np.ndarray:
+    """A box's footprint corners, ``(4, 2)`` mm."""
+    a = math.radians(b.yaw_deg)
+    ca, sa = math.cos(a), math.sin(a)
+    hw, hl = b.width_mm / 2, b.length_mm / 2
+    return np.array(
+        [
+            [b.x_mm + ca * px - sa * py, b.y_mm + sa * px + ca * py]
+            for px, py in ((-hw, -hl), (hw, -hl), (hw, hl), (-hw, hl))
+        ]
+    )
 
 
 @dataclass

@@ -17,17 +17,22 @@ The rule (:meth:`Calibration.read`):
 
 1. A pixel is **occupied** when it stands more than ``threshold_mm`` above the floor, that is
    ``reference - depth > threshold_mm``, where ``reference`` is the empty bin's depth at that
-   pixel (holes in the reference frame are filled by a plane fitted to the rest of the floor).
+   pixel: a plane fitted to the reference frame plus its residual smoothed over a few pixels,
+   which also fills the reference's holes (several empty frames can be given; their per-pixel
+   median is used).
 2. An occupied pixel is moved to where it stands on the floor (parallax correction): a point at
    depth ``d`` on the ray that meets the floor at depth ``r`` lies the fraction ``t = d / r`` of
    the way from the camera, so its foot is ``nadir + t * (floor point - nadir)`` in bin
    coordinates, ``nadir`` being the floor point straight below the camera (by default the
    image centre's floor point, exact for a camera looking straight down). Without this step a
    box's top and sides would spill into the cells around it.
-3. Occupied pixels whose foot lies within ``edge_tolerance`` cells of a cell boundary are not
-   counted for that cell (they are as likely to belong to the neighbour: noise, box walls, the
-   bin's own walls). A cell is **occupied** when the occupied pixels counted for it exceed the
-   fraction ``occupied_fraction`` of its pixels; the default 0 is the paper's "any part".
+3. Occupied pixels whose foot lies within ``edge_px`` pixels (measured on the floor, default
+   1.5) of a cell boundary are not counted (they are as likely to belong to the neighbour:
+   the region's corners are known to about a pixel, and box walls and the bin's own walls
+   stand right on boundaries). So "any part" means any part reaching more than about 1.5
+   pixels into a cell (3 mm for a 600 mm bin seen 310 pixels wide). A cell is **occupied**
+   when the occupied pixels counted for it exceed the fraction ``occupied_fraction`` of its
+   pixels; the default 0 is the paper's "any part".
 4. **Missing depth.** A cell whose valid pixels are fewer than ``min_valid`` of its pixels and
    which has no occupied reading is **unknown**: it is reported as occupied (never offered to
    the policy, for safety) and flagged in :attr:`GridReading.unknown`. A frame with no valid
@@ -36,6 +41,7 @@ The rule (:meth:`Calibration.read`):
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -50,8 +56,8 @@ DEFAULT_OCCUPIED_FRACTION = 0.0
 """A cell is occupied when more than this fraction of its pixels is (0 = any part)."""
 DEFAULT_MIN_VALID = 0.5
 """A cell with fewer valid pixels than this fraction (and no occupied reading) is unknown."""
-DEFAULT_EDGE_TOLERANCE = 0.05
-"""Occupied feet this close to a cell boundary (in cells) are not counted."""
+DEFAULT_EDGE_PX = 1.5
+"""Occupied feet this close to a cell boundary (in pixels on the floor) are not counted."""
 DEFAULT_RIM_MM = 30.0
 """Region detection: the bin's walls stand at least this much above its floor."""
 MIN_PIXELS_PER_CELL = 4
@@ -289,7 +295,8 @@ class Calibration:
     Build it once (from the empty-bin frame) and call :meth:`read` on every frame.
 
     Args:
-        reference: the empty bin's depth: a ``(rows, cols)`` frame (mm), or, with
+        reference: the empty bin's depth: a ``(rows, cols)`` frame (mm), several such frames
+            ``(n, rows, cols)`` (their per-pixel median is used: less noise, fewer holes), or, with
             ``image_shape``, a flat floor depth in mm or a plane ``(a, b, c)``: depth
             ``a * x + b * y + c`` at pixel ``(x, y)``.
         grid: ``(width, height)`` in cells, or ``"WxH"``.
@@ -302,6 +309,8 @@ class Calibration:
             the parallax correction is then off by about ``height * tan(tilt)``).
         image_shape: ``(rows, cols)``, needed when ``reference`` is not a frame.
         units: ``"mm"`` or ``"m"`` for the reference.
+        rim_mm: for region detection, see :func:`detect_region`.
+        smooth_px: the reference's noise is averaged over this many pixels square (1 = off).
     """
 
     def __init__(
@@ -314,6 +323,7 @@ class Calibration:
         image_shape: tuple[int, int] | None = None,
         units: str = "mm",
         rim_mm: float = DEFAULT_RIM_MM,
+        smooth_px: int = 5,
     ) -> None:
         self.width, self.height = parse_grid(grid)
         ref = self._reference(reference, image_shape, units)
@@ -324,6 +334,8 @@ class Calibration:
             self.corners = detect_region(ref, rim_mm=rim_mm)
         else:
             self.corners = parse_region(region, self.image_shape)
+        if isinstance(smooth_px, bool) or not isinstance(smooth_px, int | np.integer):
+            raise VisionError(f"smooth_px must be an int, got {show(smooth_px)}")
         self.bin_mm: tuple[float, float] | None = None
         if bin_mm is not None:
             try:
@@ -360,7 +372,7 @@ class Calibration:
                 f"{int(self._area[k])} pixels, need {MIN_PIXELS_PER_CELL} (coarser grid or "
                 "larger region)"
             )
-        self._ref = self._fill_reference(ref)
+        self._ref = self._fill_reference(ref, int(smooth_px))
         pp = (cols / 2.0, rows / 2.0) if nadir_px is None else nadir_px
         try:
             px, py = (real(p) for p in pp)
@@ -376,6 +388,13 @@ class Calibration:
     ) -> np.ndarray:
         if _ndim(reference) == 2 and image_shape is None:
             return as_depth_mm(reference, units=units, name="reference")
+        if _ndim(reference) == 3 and image_shape is None:
+            frames = [as_depth_mm(f, units=units, name="reference frame") for f in reference]  # type: ignore[union-attr]
+            if not frames:
+                raise VisionError("reference stack holds no frame")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels stay NaN
+                return np.nanmedian(np.stack(frames), axis=0).astype(np.float32)
         if image_shape is None:
             raise VisionError(
                 "reference must be a 2-D empty-bin frame (or a floor depth with image_shape)"
@@ -401,7 +420,12 @@ class Calibration:
         plane = coef[0] * (xx + 0.5) + coef[1] * (yy + 0.5) + coef[2]
         return as_depth_mm(plane, name="reference floor")
 
-    def _fill_reference(self, ref: np.ndarray) -> np.ndarray:
+    def _fill_reference(self, ref: np.ndarray, smooth_px: int) -> np.ndarray:
+        """The floor's depth at the region's pixels: a plane fitted to the reference plus its
+        residual averaged over ``smooth_px`` x ``smooth_px`` region pixels (noise down, the
+        floor's real shape kept); holes get the plane plus the neighbours' residual."""
+        from scipy import ndimage
+
         r = ref.ravel()[self._index]
         ok = np.isfinite(r)
         if ok.mean() < 0.5:
@@ -409,13 +433,22 @@ class Calibration:
                 f"reference frame has depth on only {100 * ok.mean():.0f}% of the bin region "
                 "(need 50%)"
             )
-        if not ok.all():
-            cols = self.image_shape[1]
-            y, x = np.divmod(self._index, cols)
-            a, b, c = _plane_fit(x[ok] + 0.5, y[ok] + 0.5, r[ok])
-            r = r.copy()
-            r[~ok] = a * (x[~ok] + 0.5) + b * (y[~ok] + 0.5) + c
-        return r.astype(np.float32)
+        rows, cols = self.image_shape
+        y, x = np.divmod(self._index, cols)
+        a, b, c = _plane_fit(x[ok] + 0.5, y[ok] + 0.5, r[ok])
+        plane = a * (x + 0.5) + b * (y + 0.5) + c
+        if smooth_px <= 1:
+            return np.where(ok, r, plane).astype(np.float32)
+        resid = np.zeros(rows * cols)
+        weight = np.zeros(rows * cols)
+        resid[self._index[ok]] = (r - plane)[ok]
+        weight[self._index[ok]] = 1.0
+        num = ndimage.uniform_filter(resid.reshape(rows, cols), smooth_px, mode="constant")
+        den = ndimage.uniform_filter(weight.reshape(rows, cols), smooth_px, mode="constant")
+        num, den = num.ravel()[self._index], den.ravel()[self._index]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            smooth = np.where(den > 1e-9, num / den, 0.0)
+        return (plane + smooth).astype(np.float32)
 
     # ------------------------------------------------------------------ per frame
     def _frame(self, depth: object, units: str, name: str = "depth frame") -> np.ndarray:
@@ -468,14 +501,14 @@ class Calibration:
         threshold_mm: float = DEFAULT_THRESHOLD_MM,
         occupied_fraction: float = DEFAULT_OCCUPIED_FRACTION,
         min_valid: float = DEFAULT_MIN_VALID,
-        edge_tolerance: float = DEFAULT_EDGE_TOLERANCE,
+        edge_px: float = DEFAULT_EDGE_PX,
         units: str = "mm",
     ) -> GridReading:
         """The bin's grid from one depth frame, by the rule in this module's docstring."""
         for name, val, lo, hi in (
             ("occupied_fraction", occupied_fraction, 0.0, 1.0),
             ("min_valid", min_valid, 0.0, 1.0),
-            ("edge_tolerance", edge_tolerance, 0.0, 0.49),
+            ("edge_px", edge_px, 0.0, 1e4),
             ("threshold_mm", threshold_mm, 0.0, 1e6),
         ):
             if not (isinstance(val, (int, float, np.number)) and lo <= float(val) <= hi):
@@ -484,9 +517,10 @@ class Calibration:
         u, v, _t, valid = self.feet(depth, threshold_mm, units)
         iu, iv = np.floor(u), np.floor(v)
         fu, fv = u - iu, v - iv
-        tol = float(edge_tolerance)
+        tu = min(float(edge_px) / self.px_per_cell[0], 0.45)
+        tv = min(float(edge_px) / self.px_per_cell[1], 0.45)
         keep = (iu >= 0) & (iu < W) & (iv >= 0) & (iv < H)
-        keep &= (fu >= tol) & (fu <= 1 - tol) & (fv >= tol) & (fv <= 1 - tol)
+        keep &= (fu >= tu) & (fu <= 1 - tu) & (fv >= tv) & (fv <= 1 - tv)
         cell = iv[keep].astype(np.intp) * W + iu[keep].astype(np.intp)
         n_occ = np.bincount(cell, minlength=W * H)
         n_valid = self._area - np.bincount(self._cell[~valid], minlength=W * H)
@@ -503,6 +537,14 @@ class Calibration:
         )
 
     # ------------------------------------------------------------------ positions
+    @property
+    def px_per_cell(self) -> tuple[float, float]:
+        """A cell's mean ``(width, height)`` in image pixels (from the region's edge lengths)."""
+        c = self.corners
+        px_w = (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3])) / 2
+        px_h = (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])) / 2
+        return float(px_w) / self.width, float(px_h) / self.height
+
     def cell_to_pixel(self, row: float, col: float) -> tuple[float, float]:
         """Image ``(x, y)`` of the floor point at bin coordinates ``(u=col, v=row)``."""
         x, y = _apply(self._to_image, np.array(float(col)), np.array(float(row)))

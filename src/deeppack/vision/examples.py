@@ -1,8 +1,9 @@
 """The shipped example frames (``deeppack/data/``), made by the synthetic camera.
 
 The paper's real setup: a 600 x 600 mm bin on a 6 x 6 grid (100 mm cells), 200 x 200 mm items
-(2 x 2 cells). ``empty.png`` is the empty bin, ``bin.png`` the bin with three items in it
-(one of them turned a little and off the grid), ``item.png`` the next item alone in the bin.
+(2 x 2 cells). ``empty.png`` is the empty bin, ``bin.png`` the bin with three items in it (one
+turned a little and 10 mm off the grid, so it reaches into the next column: the "any part"
+rule marks those cells), ``item.png`` the next item alone in the bin.
 ``python -m deeppack.vision.examples DIR`` writes them again, identically.
 """
 
@@ -26,7 +27,7 @@ def scenes() -> dict[str, Scene]:
     boxes = [
         Box(100, 100, 200, 200, 120),
         Box(300, 100, 200, 200, 90),
-        Box(103, 297, 196, 196, 140, yaw_deg=2.0),
+        Box(110, 297, 196, 196, 140, yaw_deg=2.0),
     ]
     return {
         "reference": Scene(BIN_MM, []),

@@ -121,12 +121,10 @@ def item_from_depth(
         raise VisionError(
             f"no item in the item frame (nothing stands {threshold_mm:g} mm above the floor)"
         )
-    c = calibration.corners
-    px_w = (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3])) / 2
-    px_h = (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])) / 2
-    tm = float(np.median(t))
-    ext_u = float(u.max() - u.min()) + tm * calibration.width / px_w
-    ext_v = float(v.max() - v.min()) + tm * calibration.height / px_h
+    pw, ph = calibration.px_per_cell
+    tm = float(t.mean())
+    ext_u = float(u.max() - u.min()) + tm / pw
+    ext_v = float(v.max() - v.min()) + tm / ph
     w, h = cells_for(ext_u, tolerance), cells_for(ext_v, tolerance)
     return _check_fits(
         w, h, (calibration.width, calibration.height), f"the item ({ext_u:.2f} x {ext_v:.2f} cells)"

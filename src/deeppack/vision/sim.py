@@ -55,6 +55,8 @@ class Accuracy:
     """Cells read right."""
     false_free: int = 0
     """Occupied cells read as free (a placement there would collide)."""
+    false_free_deep: int = 0
+    """Of those, cells a box reaches into by more than ``deep_mm``."""
     false_occupied: int = 0
     """Free cells read as occupied or unknown (space wasted)."""
     exact: int = 0
@@ -67,9 +69,11 @@ class Accuracy:
         """Fraction of cells read right."""
         return self.correct / max(self.cells, 1)
 
-    def add(self, seen: np.ndarray, truth: np.ndarray) -> None:
-        """Count one scene."""
+    def add(self, seen: np.ndarray, truth: np.ndarray, deep: np.ndarray | None = None) -> None:
+        """Count one scene; ``deep`` is the true grid counting only deeper intrusions."""
         self.cells += truth.size
+        if deep is not None:
+            self.false_free_deep += int(((seen == 1) & (deep == 0)).sum())
         self.correct += int((seen == truth).sum())
         self.false_free += int(((seen == 1) & (truth == 0)).sum())
         self.false_occupied += int(((seen == 0) & (truth == 1)).sum())
@@ -86,22 +90,27 @@ def measure(
     yaw_deg: float = 0.0,
     seed: int = 0,
     detect: bool = True,
+    reference_frames: int = 5,
+    deep_mm: float = 3.0,
     **read_kwargs: Any,
 ) -> Accuracy:
     """Cell accuracy of :meth:`Calibration.read` on ``n_scenes`` random scenes.
 
-    The calibration uses the camera's empty-bin frame; ``detect=False`` gives it the exact
-    floor corners instead of detecting them.
+    The calibration uses the median of ``reference_frames`` empty-bin frames from the same
+    camera; ``detect=False`` gives it the exact floor corners instead of detecting them.
+    ``false_free_deep`` counts the missed cells that a box reaches into by more than
+    ``deep_mm`` (shallower ones are below the default ``edge_px`` resolution).
     """
     rng = np.random.default_rng(seed)
     empty = Scene(bin_mm, [])
     region = None if detect else camera.floor_corners(empty)
-    cal = Calibration(camera.render(empty, rng), grid, region=region, bin_mm=bin_mm)
+    refs = np.stack([camera.render(empty, rng) for _ in range(reference_frames)])
+    cal = Calibration(refs, grid, region=region, bin_mm=bin_mm)
     acc = Accuracy()
     for _ in range(n_scenes):
         scene = random_scene(rng, grid, bin_mm, offset_mm=offset_mm, yaw_deg=yaw_deg)
         reading = cal.read(camera.render(scene, rng), **read_kwargs)
-        acc.add(reading.free, scene.true_grid(grid))
+        acc.add(reading.free, scene.true_grid(grid), scene.true_grid(grid, margin_mm=deep_mm))
     return acc
 
 
