@@ -3,9 +3,11 @@
 Usage: python benchmarks/policies.py [--episodes-5 N] [--episodes-40 N] [--repeats R]
 
 Runs each heuristic with :func:`deeppack.evaluate.evaluate` (one process) on the first episodes
-of ``paper-5x5`` and ``strip-40x40``; "µs / decision" is the time spent inside ``policy.act``
-(what the evaluator reports), "ms / episode" the whole episode with the env. Each figure is
-the best of ``--repeats`` runs, since a shared machine only ever adds time.
+of ``paper-5x5`` and ``strip-40x40``; "µs / decision" is the wall time spent inside
+``policy.act`` (what the evaluator reports), "CPU µs / decision" this process's CPU time for the
+whole run (env and policy) per decision, which other load on the machine inflates less. Each
+figure is the best of ``--repeats`` runs, since a shared machine only ever adds time; the load
+average is printed with the machine.
 """
 
 from __future__ import annotations
@@ -35,17 +37,18 @@ HEURISTICS = [
 
 
 def measure(policy: str, bench: str, episodes: int, repeats: int) -> tuple[float, float]:
-    """Best ``(µs per decision inside act, ms per episode with the env)`` over ``repeats``."""
+    """Best ``(wall µs per decision inside act, CPU µs per decision with the env)``."""
     b = benchmarks.get(bench)
     seqs = b.sequences(episodes)
-    best_us, best_ms = float("inf"), float("inf")
+    best_act, best_cpu = float("inf"), float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         records = evaluate(policy, b.width, b.height, seqs)
-        wall = time.perf_counter() - t0
-        best_us = min(best_us, summarize(records).us_per_decision)
-        best_ms = min(best_ms, 1e3 * wall / len(seqs))
-    return best_us, best_ms
+        cpu = time.process_time() - t0
+        decisions = sum(r.decisions for r in records)
+        best_act = min(best_act, summarize(records).us_per_decision)
+        best_cpu = min(best_cpu, 1e6 * cpu / decisions)
+    return best_act, best_cpu
 
 
 def main() -> None:
@@ -56,19 +59,20 @@ def main() -> None:
     args = parser.parse_args()
     print(
         f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
-        f"python {platform.python_version()}, numpy {np.__version__}, one process"
+        f"python {platform.python_version()}, numpy {np.__version__}, one process, "
+        f"load average {os.getloadavg()[0]:.1f}"
     )
     print(
         f"paper-5x5: first {args.episodes_5} episodes; strip-40x40: first {args.episodes_40}; "
         f"best of {args.repeats}"
     )
-    head = "µs / decision {0} | ms / episode {0}"
+    head = "µs / decision {0} | CPU µs / decision {0}"
     print(f"| policy | {head.format('5x5')} | {head.format('40x40')} |")
     print("| --- | ---: | ---: | ---: | ---: |")
     for name in HEURISTICS:
-        us5, ms5 = measure(name, "paper-5x5", args.episodes_5, args.repeats)
-        us40, ms40 = measure(name, "strip-40x40", args.episodes_40, args.repeats)
-        print(f"| {name} | {us5:.1f} | {ms5:.2f} | {us40:.1f} | {ms40:.2f} |")
+        act5, cpu5 = measure(name, "paper-5x5", args.episodes_5, args.repeats)
+        act40, cpu40 = measure(name, "strip-40x40", args.episodes_40, args.repeats)
+        print(f"| {name} | {act5:.1f} | {cpu5:.1f} | {act40:.1f} | {cpu40:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
