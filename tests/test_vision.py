@@ -422,3 +422,13 @@ def test_cli_demo__writes_strip_gif_and_steps(tmp_path, capsys) -> None:  # noqa
     assert (tmp_path / "strip.png").stat().st_size > 1000
     steps = json.loads((tmp_path / "steps.json").read_text())
     assert len(steps["steps"]) == 3 and steps["policy"] == "max-contact"
+
+
+def test_true_grid__any_part_and_margin() -> None:
+    from deeppack.vision import Box
+
+    s = Scene(boxes=[Box(101, 100, 200, 200, 100)])  # 1 mm into column 2
+    assert s.true_grid()[0].tolist() == [0, 0, 0, 1, 1, 1]
+    assert s.true_grid(margin_mm=3)[0].tolist() == [0, 0, 1, 1, 1, 1]
+    turned = Scene(boxes=[Box(300, 300, 100, 100, 100, yaw_deg=45)]).true_grid()
+    assert (turned == 0).sum() == 4  # a diamond over the four centre cells, not their corners

@@ -40,9 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="stop after N items")
     parser.add_argument("--fps", type=float, default=1.0, help="GIF frames per second")
     parser.add_argument(
-        "--colours", type=int, default=48, help="palette size of the PNG strip and the GIF"
+        "--colours", type=int, default=24, help="palette size of the PNG strip and the GIF"
     )
-    parser.add_argument("--panel-px", type=int, default=150, help="size of each strip panel")
+    parser.add_argument("--panel-px", type=int, default=130, help="size of each strip panel")
+    parser.add_argument("--frame-px", type=int, default=160, help="size of each GIF panel")
 
 
 def run(args: argparse.Namespace) -> int:

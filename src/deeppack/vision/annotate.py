@@ -197,19 +197,23 @@ def fig8(
     corner: tuple[int, int] | None,
     item_depth: np.ndarray | None = None,
     title: str = "",
+    size_px: int = 240,
 ) -> np.ndarray:
     """The paper's Fig. 8 row: (a) the item, (b) the bin's depth frame with the chosen corner,
     (c) the grid the policy saw with the placement. ``corner=None`` means skip (no dot)."""
     bin_cells = (calibration.width, calibration.height)
     if item_depth is not None:
-        a = depth_panel(item_depth, calibration, None, grid_lines=True)
+        a = depth_panel(item_depth, calibration, None, grid_lines=True, size_px=size_px)
     else:
-        a = item_panel(item, bin_cells)
+        a = item_panel(item, bin_cells, size_px=size_px)
     a = _caption(a, f"(a) item {item[0]} x {item[1]} cells")
-    b = _caption(depth_panel(bin_depth, calibration, corner, item=item), "(b) depth frame")
+    b = _caption(
+        depth_panel(bin_depth, calibration, corner, item=item, size_px=size_px), "(b) depth frame"
+    )
     where = "skip" if corner is None else f"row {corner[0]}, col {corner[1]}"
     c = _caption(
-        grid_panel(reading.free, reading.unknown, corner, item), f"(c) grid, action: {where}"
+        grid_panel(reading.free, reading.unknown, corner, item, size_px=size_px),
+        f"(c) grid, action: {where}",
     )
     row = hstack([a, b, c], gap=12)
     return _caption(row, title, size=15) if title else row
@@ -223,7 +227,7 @@ def save_png(image: np.ndarray, path: str | Path, colours: int | None = None) ->
     p.parent.mkdir(parents=True, exist_ok=True)
     im = Image.fromarray(np.ascontiguousarray(image[..., :3]))
     if colours:
-        im = im.quantize(colours, method=Image.Quantize.MEDIANCUT)
+        im = im.quantize(colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     im.save(p, optimize=True)
     return p
 
@@ -240,7 +244,11 @@ def save_gif(
     for f in frames:
         pad = np.full((h, w, 3), 255, dtype=np.uint8)
         pad[: f.shape[0], : f.shape[1]] = f[..., :3]
-        ims.append(Image.fromarray(pad).quantize(colours, method=Image.Quantize.MEDIANCUT))
+        ims.append(
+            Image.fromarray(pad).quantize(
+                colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+            )
+        )
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     ims[0].save(

@@ -115,14 +115,9 @@ class Scene:
             axes += [np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])]
             for r in range(gh):
                 for c in range(gw):
-                    cell = np.array(
-                        [
-                            [c * cw, r * ch],
-                            [(c + 1) * cw, r * ch],
-                            [(c + 1) * cw, (r + 1) * ch],
-                            [c * cw, (r + 1) * ch],
-                        ]
-                    )
+                    x0, y0 = c * cw + margin_mm, r * ch + margin_mm
+                    x1, y1 = (c + 1) * cw - margin_mm, (r + 1) * ch - margin_mm
+                    cell = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
                     if all(
                         min((poly @ ax).max(), (cell @ ax).max())
                         - max((poly @ ax).min(), (cell @ ax).min())
