@@ -69,6 +69,12 @@ def test_camera__tilt_exact_when_nadir_known() -> None:
         assert (cal.read(cam.render(scene, rng)).free == scene.true_grid()).all()
 
 
+def test_camera__tilt_exact_when_focal_length_known() -> None:
+    cam = DepthCamera(resolution=(320, 240), tilt_deg=4.0)
+    acc = measure(cam, n_scenes=4, seed=5, focal_px=cam.focal_px)
+    assert acc.correct == acc.cells, acc
+
+
 def test_camera__detected_region_within_a_pixel_of_the_true_corners() -> None:
     empty = Scene()
     found = detect_region(CAM.render(empty, rng=1))

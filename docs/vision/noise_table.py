@@ -53,6 +53,12 @@ ROWS: list[tuple[str, dict, dict, dict]] = [
     ("tilt 2 deg", {"tilt_deg": 2.0}, {}, {}),
     ("tilt 4 deg", {"tilt_deg": 4.0}, {}, {}),
     ("tilt 4 deg, nadir pixel given", {"tilt_deg": 4.0}, {}, {"nadir": True}),
+    (
+        "tilt 4 deg, focal length given (nadir from the reference)",
+        {"tilt_deg": 4.0},
+        {},
+        {"focal": True},
+    ),
     ("640 x 480 -> 320 x 240 pixels", {"resolution": (320, 240)}, {}, {}),
     (
         "320 x 240, misaligned 15 mm + 5 deg",
@@ -77,6 +83,8 @@ def main() -> None:
     for label, cam_kw, scene_kw, read_kw in ROWS:
         cam = DepthCamera(**cam_kw)
         read_kw = dict(read_kw)
+        if read_kw.pop("focal", False):
+            read_kw["focal_px"] = cam.focal_px
         if read_kw.pop("nadir", False):
             acc = _measure_with_nadir(cam, args.scenes, **scene_kw)
         else:

@@ -61,6 +61,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--bin-mm", type=_pair, metavar="WxH", help="the floor's size in mm (reports positions)"
     )
     c.add_argument(
+        "--focal-px",
+        type=float,
+        default=None,
+        help="focal length in pixels: finds the camera's nadir from the floor's tilt "
+        "(default: nadir at the image centre, exact for a level camera)",
+    )
+    c.add_argument(
         "--threshold-mm",
         type=float,
         default=DEFAULT_THRESHOLD_MM,
@@ -142,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
 
     reference = read_depth(ref_path, units=args.units)
     depth = read_depth(depth_path, units=args.units)
-    cal = Calibration(reference, grid=grid, region=region, bin_mm=bin_mm)
+    cal = Calibration(reference, grid=grid, region=region, bin_mm=bin_mm, focal_px=args.focal_px)
     reading = cal.read(
         depth,
         threshold_mm=args.threshold_mm,

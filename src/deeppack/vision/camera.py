@@ -190,6 +190,11 @@ class DepthCamera:
         )
         return R, C0, f
 
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels (the principal point is the image centre)."""
+        return (self.resolution[0] / 2) / math.tan(math.radians(self.fov_deg) / 2)
+
     def project(self, scene: Scene, points: np.ndarray) -> np.ndarray:
         """Image ``(x, y)`` of world points ``(N, 3)`` mm: ``(N, 2)`` float."""
         R, C0, f = self._pose(scene)

@@ -311,6 +311,9 @@ class Calibration:
         units: ``"mm"`` or ``"m"`` for the reference.
         rim_mm: for region detection, see :func:`detect_region`.
         smooth_px: the reference's noise is averaged over this many pixels square (1 = off).
+        focal_px: the camera's focal length in pixels (principal point at the image centre):
+            when given, and ``nadir_px`` is not, the nadir is found from the tilt of the floor
+            in the reference, which makes the parallax correction exact under a tilt.
     """
 
     def __init__(
@@ -324,6 +327,7 @@ class Calibration:
         units: str = "mm",
         rim_mm: float = DEFAULT_RIM_MM,
         smooth_px: int = 5,
+        focal_px: float | None = None,
     ) -> None:
         self.width, self.height = parse_grid(grid)
         ref = self._reference(reference, image_shape, units)
@@ -373,6 +377,8 @@ class Calibration:
                 "larger region)"
             )
         self._ref = self._fill_reference(ref, int(smooth_px))
+        if nadir_px is None and focal_px is not None:
+            nadir_px = self._nadir_from_reference(focal_px)
         pp = (cols / 2.0, rows / 2.0) if nadir_px is None else nadir_px
         try:
             px, py = (real(p) for p in pp)
@@ -449,6 +455,24 @@ class Calibration:
         with np.errstate(invalid="ignore", divide="ignore"):
             smooth = np.where(den > 1e-9, num / den, 0.0)
         return (plane + smooth).astype(np.float32)
+
+    def _nadir_from_reference(self, focal_px: object) -> tuple[float, float]:
+        """The nadir pixel from the floor's tilt: for a pinhole camera ``1 / depth`` is linear in
+        the pixel coordinates over a plane, and the fit's slope gives the plane's normal."""
+        try:
+            f = real(focal_px)
+        except (TypeError, ValueError, OverflowError):
+            raise VisionError(f"focal_px must be a number, got {show(focal_px)}") from None
+        if not (np.isfinite(f) and f > 0):
+            raise VisionError(f"focal_px must be positive, got {show(focal_px)}")
+        rows, cols = self.image_shape
+        y, x = np.divmod(self._index, cols)
+        a, b, c = _plane_fit(x + 0.5, y + 0.5, 1.0 / self._ref.astype(np.float64))
+        cx, cy = cols / 2.0, rows / 2.0
+        nz = c + a * cx + b * cy  # n_z / d
+        if not nz > 0:
+            raise VisionError("cannot find the camera's nadir: the reference is not a floor")
+        return cx + f * f * a / nz, cy + f * f * b / nz
 
     # ------------------------------------------------------------------ per frame
     def _frame(self, depth: object, units: str, name: str = "depth frame") -> np.ndarray:

@@ -92,6 +92,7 @@ def measure(
     detect: bool = True,
     reference_frames: int = 5,
     deep_mm: float = 3.0,
+    focal_px: float | None = None,
     **read_kwargs: Any,
 ) -> Accuracy:
     """Cell accuracy of :meth:`Calibration.read` on ``n_scenes`` random scenes.
@@ -105,7 +106,7 @@ def measure(
     empty = Scene(bin_mm, [])
     region = None if detect else camera.floor_corners(empty)
     refs = np.stack([camera.render(empty, rng) for _ in range(reference_frames)])
-    cal = Calibration(refs, grid, region=region, bin_mm=bin_mm)
+    cal = Calibration(refs, grid, region=region, bin_mm=bin_mm, focal_px=focal_px)
     acc = Accuracy()
     for _ in range(n_scenes):
         scene = random_scene(rng, grid, bin_mm, offset_mm=offset_mm, yaw_deg=yaw_deg)
