@@ -1,6 +1,6 @@
 """Speed of the vision path: a 640 x 480 depth frame to the grid plus one decision.
 
-Usage: python benchmarks/vision.py [--repeats N] [--policy NAME ...]
+Usage: python benchmarks/vision.py [--repeats N] [--grid WxH ...] [--policy NAME ...]
 
 Goal (issue 5): median at most 4 ms per item on this CPU (the paper reports about 4 ms per
 item for its decision alone). The camera is fixed, so the calibration (region, reference,
@@ -21,6 +21,7 @@ import numpy as np
 
 from deeppack import policies
 from deeppack.vision import Box, Calibration, DepthCamera, Scene, item_from_depth, observation
+from deeppack.vision.depth import parse_grid
 from deeppack.vision.sim import random_scene
 
 
@@ -47,11 +48,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--frames", type=int, default=10, help="distinct scenes cycled through")
     parser.add_argument("--policy", action="append", help="policies (default max-contact + agent)")
+    parser.add_argument(
+        "--grid", action="append", help="grids WxH (default 6x6 and 10x10; agent:WxH if it loads)"
+    )
     args = parser.parse_args()
     print(f"machine: {platform.platform()}, {platform.processor() or '?'}, {os.cpu_count()} CPUs")
     print(f"numpy {np.__version__}; frames 640 x 480, camera defaults, bin 600 x 600 mm")
     cam = DepthCamera(resolution=(640, 480))
-    for grid in ((6, 6), (10, 10)):
+    grids = [parse_grid(g) for g in args.grid] if args.grid else [(6, 6), (10, 10)]
+    for grid in grids:
         rng = np.random.default_rng(0)
         empty = cam.render(Scene(), rng)
         t0 = time.perf_counter()

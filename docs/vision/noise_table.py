@@ -24,6 +24,7 @@ from deeppack.vision.sim import measure
 ROWS: list[tuple[str, dict, dict, dict]] = [
     # label, camera overrides, scene overrides, read overrides
     ("defaults (noise 1 mm, 1 % dropouts, level, aligned)", {}, {}, {}),
+    ("defaults, edge_px 0.5", {}, {}, {"edge_px": 0.5}),
     ("noise 3 mm", {"noise_mm": 3.0}, {}, {}),
     ("noise 5 mm", {"noise_mm": 5.0}, {}, {}),
     ("noise 8 mm", {"noise_mm": 8.0}, {}, {}),

@@ -635,6 +635,9 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
     try:
         w, h = G.validate_item(item, W, H)
     except ValueError:
-        raise VisionError(f"item {show(item)} (cells) does not fit the {W} x {H} bin") from None
+        what = show(item)
+        if isinstance(item, tuple | list) and len(item) == 2:
+            what = f"{show(item[0])} x {show(item[1])} cells"
+        raise VisionError(f"item {what} does not fit the {W} x {H} bin") from None
     obs = np.stack([f, G.item_image(w, h, W, H)])
     return obs, G.action_mask(f, w, h)

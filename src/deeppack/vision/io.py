@@ -42,10 +42,13 @@ def read_depth(path: str | Path, units: str = "auto") -> np.ndarray:
     if head == _PNG_SIGNATURE or p.suffix.lower() == ".png":
         arr = _read_png(p)
         return as_depth_mm(arr, units="mm" if units == "auto" else units, name=str(p))
+    if head[:6] != b"\x93NUMPY":
+        raise VisionError(f"cannot read {p}: neither a PNG nor a .npy depth image")
     try:
         arr = np.load(p, allow_pickle=False)
     except Exception as exc:  # numpy raises many kinds for a corrupt file
-        raise VisionError(f"cannot read {p} as a PNG or .npy depth image ({exc})") from None
+        msg = " ".join(str(exc).split())[:80]
+        raise VisionError(f"cannot read {p} as a .npy depth image ({msg})") from None
     if not isinstance(arr, np.ndarray):
         raise VisionError(f"{p} holds several arrays (.npz); give one 2-D depth array")
     if units == "auto":
@@ -71,8 +74,9 @@ def _read_png(p: Path) -> np.ndarray:
                     f"{p} is a {mode} image; a depth image has one channel "
                     "(16-bit greyscale PNG in millimetres)"
                 )
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
-        raise VisionError(f"cannot read {p} as an image ({exc})") from None
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        msg = " ".join(str(exc).split())[:80]
+        raise VisionError(f"cannot read {p} as an image ({msg})") from None
     return arr
 
 
