@@ -438,3 +438,36 @@ def test_true_grid__any_part_and_margin() -> None:
     assert s.true_grid(margin_mm=3)[0].tolist() == [0, 0, 1, 1, 1, 1]
     turned = Scene(boxes=[Box(300, 300, 100, 100, 100, yaw_deg=45)]).true_grid()
     assert (turned == 0).sum() == 4  # a diamond over the four centre cells, not their corners
+
+
+def test_cli_pack__without_pillow_names_the_extra(monkeypatch, capsys) -> None:  # noqa: ANN001
+    import sys
+
+    monkeypatch.setitem(sys.modules, "PIL", None)  # import PIL now fails
+    assert main(["pack", "--example", "--no-image"]) == 2
+    err = capsys.readouterr().err
+    assert "deeppack[vision]" in err and err.count("\n") == 1
+
+
+def test_vision__imports_without_pillow() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['PIL'] = None; import deeppack.vision as v; "
+        "from deeppack.commands import pack, demo; "
+        "print(v.Calibration.__name__, 'PIL' in sys.modules and sys.modules['PIL'] is not None)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["Calibration", "False"]
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--grid", "0x0"], ["--dropout", "1.5"], ["--resolution", "4x3"], ["--bin-mm", "axb"]],
+    ids=["grid", "dropout", "resolution", "bin-mm"],
+)
+def test_cli_demo__bad_input_is_one_line_and_exit_2(extra, tmp_path, capsys) -> None:  # noqa: ANN001
+    assert main(["demo", "--out", str(tmp_path), "--policy", "first-fit", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("deeppack demo: error: ")

@@ -56,7 +56,12 @@ def run(args: argparse.Namespace) -> int:
     from .pack import _pair, choose_policy
 
     grid = parse_grid(args.grid)
-    bin_mm = _pair(args.bin_mm)
+    try:
+        bin_mm = _pair(args.bin_mm)
+    except argparse.ArgumentTypeError as exc:
+        raise VisionError(f"--bin-mm: {exc}") from None
+    if not (bin_mm[0] > 0 and bin_mm[1] > 0):
+        raise VisionError(f"--bin-mm must be positive, got {args.bin_mm}")
     if not 0 <= args.dropout < 1:
         raise VisionError(f"--dropout must be in [0, 1), got {args.dropout}")
     if args.noise_mm < 0:
