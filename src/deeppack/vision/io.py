@@ -74,6 +74,8 @@ def _read_png(p: Path) -> np.ndarray:
                     f"{p} is a {mode} image; a depth image has one channel "
                     "(16-bit greyscale PNG in millimetres)"
                 )
+    except VisionError:
+        raise
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         msg = " ".join(str(exc).split())[:80]
         raise VisionError(f"cannot read {p} as an image ({msg})") from None
