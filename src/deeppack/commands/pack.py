@@ -44,7 +44,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("input (default: the shipped example frames)")
     g.add_argument("--example", action="store_true", help="use the shipped example frames")
     g.add_argument("--depth", type=Path, help="depth frame of the bin (16-bit PNG in mm, or .npy)")
-    g.add_argument("--reference", type=Path, help="depth frame of the empty bin, same camera")
+    g.add_argument(
+        "--reference",
+        type=Path,
+        nargs="+",
+        help="depth frame(s) of the empty bin, same camera (several: their per-pixel median)",
+    )
     g.add_argument("--item", type=Path, help="depth frame of the item alone in the empty bin")
     g.add_argument("--item-mm", type=_pair, metavar="WxH", help="the item's size in mm instead")
     g.add_argument("--item-cells", type=_pair, metavar="WxH", help="the item's size in cells")
@@ -89,8 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     o.add_argument(
         "--policy",
         default=None,
-        help=f"policy name (default {AGENT_DEFAULT} when a trained model loads, else "
-        f"{FALLBACK_POLICY})",
+        help=f"policy name (default agent:WxH for the grid, e.g. {AGENT_DEFAULT}, when a "
+        f"trained model loads, else {FALLBACK_POLICY})",
     )
     o.add_argument("--json", action="store_true", help="print the result as JSON")
     o.add_argument(
@@ -103,19 +108,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def choose_policy(name: str | None, grid: tuple[int, int]) -> tuple[object, str, str]:
-    """``(policy, name, note)``: ``name`` or the default (the agent if it loads)."""
+    """``(policy, name, note)``: ``name``, else the trained agent for the grid
+    (``agent:6x6`` for the paper's real setup) when it loads, else max-contact, saying why."""
     from .. import policies
 
     if name is not None:
         return policies.get(name), name, ""
-    if grid == (6, 6):
-        try:
-            return policies.get(AGENT_DEFAULT), AGENT_DEFAULT, ""
-        except Exception as exc:  # no model, no torch, or not built yet: fall back, say why
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            note = f"{AGENT_DEFAULT} not available ({reason[:120]}); using {FALLBACK_POLICY}"
-            return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, note
-    return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, f"no default agent for {grid}"
+    agent = f"agent:{grid[0]}x{grid[1]}"
+    try:
+        return policies.get(agent), agent, ""
+    except Exception as exc:  # no model, no torch, or not built yet: fall back, say why
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        note = f"{agent} not available ({reason[:120]}); using {FALLBACK_POLICY}"
+        return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, note
 
 
 def run(args: argparse.Namespace) -> int:
@@ -133,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if use_example:
         d = ex.data_dir()
         depth_path = depth_path or d / ex.FILES["depth"]
-        ref_path = ref_path or d / ex.FILES["reference"]
+        ref_path = ref_path or [d / ex.FILES["reference"]]
         if item_path is None and args.item_mm is None and args.item_cells is None:
             item_path = d / ex.FILES["item"]
         bin_mm = bin_mm or ex.BIN_MM
@@ -147,7 +152,10 @@ def run(args: argparse.Namespace) -> int:
     if args.region is not None:
         region = args.region if len(args.region) == 4 else np.reshape(args.region, (4, 2))
 
-    reference = read_depth(ref_path, units=args.units)
+    refs = [read_depth(p, units=args.units) for p in ref_path]
+    if len({r.shape for r in refs}) > 1:
+        raise VisionError("the reference frames differ in size")
+    reference = refs[0] if len(refs) == 1 else np.stack(refs)
     depth = read_depth(depth_path, units=args.units)
     cal = Calibration(reference, grid=grid, region=region, bin_mm=bin_mm, focal_px=args.focal_px)
     reading = cal.read(
@@ -159,7 +167,9 @@ def run(args: argparse.Namespace) -> int:
     item_depth = None
     if item_path is not None:
         item_depth = read_depth(item_path, units=args.units)
-        item = item_from_depth(item_depth, cal, threshold_mm=args.threshold_mm)
+        item = item_from_depth(
+            item_depth, cal, threshold_mm=args.threshold_mm, name=f"item frame {item_path}"
+        )
         item_src = str(item_path)
     elif args.item_mm is not None:
         if cal.cell_mm is None:
@@ -195,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
         "region": cal.corners.round(2).tolist(),
         "region_detected": region is None,
         "depth": str(depth_path),
-        "reference": str(ref_path),
+        "reference": [str(p) for p in ref_path],
         "annotated": None,
     }
     if cell is not None:
@@ -213,7 +223,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
         return 0
-    print(f"bin: {depth_path}  (reference {ref_path}; grid {grid[0]}x{grid[1]})")
+    refs_text = ", ".join(str(p) for p in ref_path)
+    print(f"bin: {depth_path}  (reference {refs_text}; grid {grid[0]}x{grid[1]})")
     corners = " ".join(f"({x:g}, {y:g})" for x, y in cal.corners.round(1))
     print(f"region: {corners}  ({'detected' if region is None else 'given'})")
     print("grid seen (. free, # occupied, ? unknown = treated as occupied):")

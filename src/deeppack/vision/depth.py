@@ -501,7 +501,11 @@ class Calibration:
         return z
 
     def feet(
-        self, depth: object, threshold_mm: float = DEFAULT_THRESHOLD_MM, units: str = "mm"
+        self,
+        depth: object,
+        threshold_mm: float = DEFAULT_THRESHOLD_MM,
+        units: str = "mm",
+        name: str = "depth frame",
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Occupied pixels of a frame and where they stand on the floor.
 
@@ -509,7 +513,7 @@ class Calibration:
         pixels' feet (parallax corrected), ``t`` their ``depth / floor depth`` and ``valid``
         the bool mask of region pixels with a reading.
         """
-        z = self._frame(depth, units)
+        z = self._frame(depth, units, name)
         valid = np.isfinite(z)
         with np.errstate(invalid="ignore"):
             occ = valid & (self._ref - z > float(threshold_mm))

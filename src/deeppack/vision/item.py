@@ -109,6 +109,7 @@ def item_from_depth(
     threshold_mm: float = DEFAULT_THRESHOLD_MM,
     tolerance: float = DEFAULT_TOLERANCE,
     units: str = "mm",
+    name: str = "item frame",
 ) -> tuple[int, int]:
     """``(width, height)`` in cells of the item in a depth frame of the otherwise empty bin.
 
@@ -116,7 +117,7 @@ def item_from_depth(
     parallax-corrected to where they stand on the floor, their extent along the bin's axes plus
     one pixel's pitch is the item's size, rounded up by :func:`cells_for`.
     """
-    u, v, t, _valid = calibration.feet(depth, threshold_mm, units)
+    u, v, t, _valid = calibration.feet(depth, threshold_mm, units, name)
     if u.size == 0:
         raise VisionError(
             f"no item in the item frame (nothing stands {threshold_mm:g} mm above the floor)"
