@@ -471,3 +471,12 @@ def test_cli_demo__bad_input_is_one_line_and_exit_2(extra, tmp_path, capsys) -> 
     assert main(["demo", "--out", str(tmp_path), "--policy", "first-fit", *extra]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("deeppack demo: error: ")
+
+
+def test_cli_pack__item_from_a_mask(tmp_path, capsys) -> None:  # noqa: ANN001
+    mask = np.zeros((60, 60), bool)
+    mask[5:45, 10:30] = True  # 20 x 40 px at 5 mm/px: 100 x 200 mm, 1 x 2 cells
+    np.save(tmp_path / "m.npy", mask)
+    args = ["pack", "--example", "--item-mask", str(tmp_path / "m.npy"), "--mm-per-px", "5"]
+    assert main([*args, "--json", "--no-image", "--policy", "first-fit"]) == 0
+    assert json.loads(capsys.readouterr().out)["item_cells"] == [1, 2]

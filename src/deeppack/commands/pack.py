@@ -51,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="depth frame(s) of the empty bin, same camera (several: their per-pixel median)",
     )
     g.add_argument("--item", type=Path, help="depth frame of the item alone in the empty bin")
+    g.add_argument("--item-mask", type=Path, help="binary top-view mask of the item (PNG, .npy)")
+    g.add_argument(
+        "--mm-per-px", type=float, default=None, help="the mask's scale (with --item-mask)"
+    )
     g.add_argument("--item-mm", type=_pair, metavar="WxH", help="the item's size in mm instead")
     g.add_argument("--item-cells", type=_pair, metavar="WxH", help="the item's size in cells")
     g.add_argument("--units", choices=("auto", "mm", "m"), default="auto", help="depth units")
@@ -127,10 +131,17 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .. import grid as G
-    from ..vision import Calibration, VisionError, item_from_depth, item_from_mm, observation
+    from ..vision import (
+        Calibration,
+        VisionError,
+        item_from_depth,
+        item_from_mask,
+        item_from_mm,
+        observation,
+    )
     from ..vision import examples as ex
     from ..vision.depth import parse_grid
-    from ..vision.io import read_depth
+    from ..vision.io import read_depth, read_mask
 
     use_example = args.example or (args.depth is None and args.reference is None)
     depth_path, ref_path, item_path = args.depth, args.reference, args.item
@@ -139,14 +150,21 @@ def run(args: argparse.Namespace) -> int:
         d = ex.data_dir()
         depth_path = depth_path or d / ex.FILES["depth"]
         ref_path = ref_path or [d / ex.FILES["reference"]]
-        if item_path is None and args.item_mm is None and args.item_cells is None:
+        if (
+            item_path is None
+            and args.item_mm is None
+            and args.item_cells is None
+            and args.item_mask is None
+        ):
             item_path = d / ex.FILES["item"]
         bin_mm = bin_mm or ex.BIN_MM
     if depth_path is None or ref_path is None:
         raise VisionError("give both --depth and --reference (or --example)")
-    n_items = sum(x is not None for x in (item_path, args.item_mm, args.item_cells))
+    n_items = sum(x is not None for x in (item_path, args.item_mm, args.item_cells, args.item_mask))
     if n_items != 1:
-        raise VisionError("give the item once: --item FRAME, --item-mm WxH or --item-cells WxH")
+        raise VisionError(
+            "give the item once: --item FRAME, --item-mask MASK, --item-mm WxH or --item-cells WxH"
+        )
     grid = parse_grid(args.grid)
     region = None
     if args.region is not None:
@@ -171,6 +189,11 @@ def run(args: argparse.Namespace) -> int:
             item_depth, cal, threshold_mm=args.threshold_mm, name=f"item frame {item_path}"
         )
         item_src = str(item_path)
+    elif args.item_mask is not None:
+        if cal.cell_mm is None or args.mm_per_px is None:
+            raise VisionError("--item-mask needs --mm-per-px and the bin's size (--bin-mm WxH)")
+        item = item_from_mask(read_mask(args.item_mask), args.mm_per_px, cal.cell_mm, grid)
+        item_src = f"mask {args.item_mask} at {args.mm_per_px:g} mm/px"
     elif args.item_mm is not None:
         if cal.cell_mm is None:
             raise VisionError("--item-mm needs the bin's size: give --bin-mm WxH")
