@@ -480,3 +480,30 @@ def test_cli_pack__item_from_a_mask(tmp_path, capsys) -> None:  # noqa: ANN001
     args = ["pack", "--example", "--item-mask", str(tmp_path / "m.npy"), "--mm-per-px", "5"]
     assert main([*args, "--json", "--no-image", "--policy", "first-fit"]) == 0
     assert json.loads(capsys.readouterr().out)["item_cells"] == [1, 2]
+
+
+def test_camera_wrapper__defaults_show_the_true_observation() -> None:
+    from deeppack.policies import get
+    from deeppack.vision.wrappers import CameraObservation
+
+    env = CameraObservation(DeepPackEnv(6, 6, generator="cut"))
+    pol = get("max-contact")
+    obs, info = env.reset(seed=2)
+    done, steps = False, 0
+    while not done:
+        assert obs.shape == (2, 6, 6) and obs.dtype == np.uint8
+        np.testing.assert_array_equal(obs, info["true_observation"])
+        np.testing.assert_array_equal(info["action_mask"], info["true_action_mask"])
+        obs, _r, done, _t, info = env.step(pol.act(obs, info["action_mask"]))
+        steps += 1
+    assert steps > 2 and info["perception"]["cells_wrong"] == 0
+
+
+def test_camera_wrapper__a_noisy_camera_changes_what_the_policy_sees() -> None:
+    from deeppack.vision.wrappers import CameraObservation
+
+    noisy = DepthCamera(resolution=(160, 120), noise_mm=8.0)
+    env = CameraObservation(DeepPackEnv(6, 6, generator="cut"), camera=noisy)
+    obs, info = env.reset(seed=0)
+    assert info["perception"]["cells_wrong"] > 0
+    assert (obs[0] <= info["true_observation"][0]).all()  # noise reads occupied, never free

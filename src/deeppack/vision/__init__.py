@@ -12,7 +12,8 @@ The pipeline, in the paper's section IV ("Experimentation in Real Environment"):
 ``obs`` is exactly what :class:`~deeppack.env.DeepPackEnv` gives a policy. The rules (occupied
 pixels, parallax correction, the cell rule, missing depth) are in :mod:`deeppack.vision.depth`;
 item rounding in :mod:`deeppack.vision.item`; a synthetic sensor in
-:mod:`deeppack.vision.camera`. Only :mod:`~deeppack.vision.io` and
+:mod:`deeppack.vision.camera`, and :class:`CameraObservation` wraps the env so a policy trains
+or is evaluated on what that sensor sees. Only :mod:`~deeppack.vision.io` and
 :mod:`~deeppack.vision.annotate` need Pillow (the ``[vision]`` extra), imported when used.
 Every bad input raises :class:`VisionError`, a ``ValueError`` with a one-line message.
 """
@@ -32,10 +33,12 @@ from .depth import (
 )
 from .errors import VisionError
 from .item import cells_for, item_from_depth, item_from_mask, item_from_mm
+from .wrappers import CameraObservation
 
 __all__ = [
     "Box",
     "Calibration",
+    "CameraObservation",
     "DepthCamera",
     "GridReading",
     "Scene",

@@ -18,6 +18,8 @@ from .errors import VisionError, real, show
 
 DEFAULT_TOLERANCE = 0.05
 """Sides up to this many cells over a whole number of cells round down to it."""
+DEFAULT_TOLERANCE_PX = 1.5
+"""From a depth frame, the tolerance is at least this many pixels (the measurement's grain)."""
 
 
 def cells_for(length_cells: float, tolerance: float = DEFAULT_TOLERANCE) -> int:
@@ -110,12 +112,15 @@ def item_from_depth(
     tolerance: float = DEFAULT_TOLERANCE,
     units: str = "mm",
     name: str = "item frame",
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
 ) -> tuple[int, int]:
     """``(width, height)`` in cells of the item in a depth frame of the otherwise empty bin.
 
     The frame comes from the calibrated camera; the item's pixels (above ``threshold_mm``) are
     parallax-corrected to where they stand on the floor, their extent along the bin's axes plus
-    one pixel's pitch is the item's size, rounded up by :func:`cells_for`.
+    one pixel's pitch is the item's size, rounded up by :func:`cells_for` with a tolerance of
+    ``tolerance`` cells or ``tolerance_px`` pixels, whichever is larger (the measurement is good
+    to about a pixel: an item up to that much over a whole number of cells gets that number).
     """
     u, v, t, _valid = calibration.feet(depth, threshold_mm, units, name)
     if u.size == 0:
@@ -126,7 +131,15 @@ def item_from_depth(
     tm = float(t.mean())
     ext_u = float(u.max() - u.min()) + tm / pw
     ext_v = float(v.max() - v.min()) + tm / ph
-    w, h = cells_for(ext_u, tolerance), cells_for(ext_v, tolerance)
+    try:
+        tolerance_px = real(tolerance_px)
+    except (TypeError, ValueError, OverflowError):
+        raise VisionError(f"tolerance_px must be a number, got {show(tolerance_px)}") from None
+    if not (math.isfinite(tolerance_px) and tolerance_px >= 0):
+        raise VisionError(f"tolerance_px must be >= 0, got {show(tolerance_px)}")
+    tol_u = min(max(tolerance, tolerance_px / pw), 0.5)
+    tol_v = min(max(tolerance, tolerance_px / ph), 0.5)
+    w, h = cells_for(ext_u, tol_u), cells_for(ext_v, tol_v)
     return _check_fits(
         w, h, (calibration.width, calibration.height), f"the item ({ext_u:.2f} x {ext_v:.2f} cells)"
     )
