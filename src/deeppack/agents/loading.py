@@ -151,6 +151,7 @@ def load(
     masked: bool | None = None,
     device: str = "cpu",
     compiled: bool = True,
+    threads: int | None = 1,
 ) -> AgentPolicy:
     """A trained agent as a policy.
 
@@ -161,7 +162,10 @@ def load(
             ``exploration.mask_actions``): ``True`` takes the argmax over feasible actions only.
         device: torch device for inference.
         compiled: trace and freeze the network for fast single decisions (see
-            :class:`AgentPolicy`).
+            :class:`AgentPolicy`); the tracing happens here, not in the first ``act``.
+        threads: torch's intra-op CPU threads (a process-wide torch setting): one decision of a
+            small network is fastest on one thread, and more threads on a busy machine can be
+            ten times slower. ``None`` leaves torch's setting alone.
 
     Raises:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
@@ -186,6 +190,10 @@ def load(
     net.to(device)
     name = meta.get("name") or Path(path).with_suffix("").name
     use_mask = cfg.exploration.mask_actions if masked is None else masked
-    return AgentPolicy(
+    if threads is not None and device == "cpu":
+        torch.set_num_threads(threads)
+    policy = AgentPolicy(
         net, W, H, masked=use_mask, name=f"agent:{name}", meta=meta, compiled=compiled
     )
+    policy._single()  # trace now, so the first decision is as fast as the others
+    return policy
