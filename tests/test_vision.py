@@ -507,3 +507,18 @@ def test_camera_wrapper__a_noisy_camera_changes_what_the_policy_sees() -> None:
     obs, info = env.reset(seed=0)
     assert info["perception"]["cells_wrong"] > 0
     assert (obs[0] <= info["true_observation"][0]).all()  # noise reads occupied, never free
+
+
+def test_depth__flying_pixels_can_be_dropped() -> None:
+    # A step from the floor (1000) to a 100 mm top (900) at x = 40, and one pixel on the edge
+    # reading a mix of the two (950): flying_mm drops exactly that pixel, not the step's own.
+    depth = flat_frame()
+    depth[:, 40:] = 900.0
+    depth[42, 39] = 950.0
+    cal = hand_cal()
+    u0, _v0, _t0, valid0 = cal.feet(depth)
+    u1, _v1, _t1, valid1 = cal.feet(depth, flying_mm=10.0)
+    assert u0.size - u1.size == 1 and valid0.sum() - valid1.sum() == 1
+    np.testing.assert_array_equal(cal.read(depth, flying_mm=10.0).free, cal.read(depth).free)
+    with pytest.raises(VisionError, match="flying_mm"):
+        cal.read(depth, flying_mm=-1)

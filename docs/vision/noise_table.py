@@ -39,6 +39,13 @@ ROWS: list[tuple[str, dict, dict, dict]] = [
     ("dropouts 40 %", {"dropout": 0.40}, {}, {}),
     ("dropouts 60 % (cells under 50 % valid: unknown)", {"dropout": 0.60}, {}, {}),
     ("dropouts 60 %, min_valid 0.3", {"dropout": 0.60}, {}, {"min_valid": 0.3}),
+    ("flying pixels: half the edge pixels mix two depths", {"flying_pixels": 0.5}, {}, {}),
+    (
+        "flying pixels 50 %, flying_mm 10 (dropped)",
+        {"flying_pixels": 0.5},
+        {},
+        {"flying_mm": 10.0},
+    ),
     ("misaligned: offset up to 2 mm", {}, {"offset_mm": 2.0}, {}),
     ("misaligned: offset up to 5 mm", {}, {"offset_mm": 5.0}, {}),
     ("misaligned: offset up to 15 mm", {}, {"offset_mm": 15.0}, {}),

@@ -28,7 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed for items, heights and noise")
     parser.add_argument(
-        "--policy", default=None, help="policy (default agent:6x6 when it loads, else max-contact)"
+        "--policy",
+        default=None,
+        help="policy (default agent:WxH for the grid when it loads, else max-contact)",
     )
     cam = parser.add_argument_group("synthetic camera")
     cam.add_argument("--resolution", type=_size, default=(320, 240), help="COLSxROWS pixels")

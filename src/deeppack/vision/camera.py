@@ -166,6 +166,9 @@ class DepthCamera:
     """The camera centre's ``(X, Y)`` offset from above the bin's centre."""
     quantize_mm: float = 1.0
     """Depth resolution (0 = none)."""
+    flying_pixels: float = 0.0
+    """Fraction of pixels on a depth edge (a 4-neighbour over 20 mm away) that read a random
+    mix of the two depths, as time-of-flight sensors do at object borders."""
 
     def _pose(self, scene: Scene) -> tuple[np.ndarray, np.ndarray, float]:
         cols, rows = self.resolution
@@ -247,6 +250,8 @@ class DepthCamera:
         if clean:
             return depth
         gen = np.random.default_rng(rng)
+        if self.flying_pixels > 0:
+            depth = self._fly(depth, gen)
         if self.noise_mm > 0:
             depth += gen.normal(0.0, self.noise_mm, depth.shape).astype(np.float32)
         if self.quantize_mm > 0:
@@ -255,6 +260,19 @@ class DepthCamera:
             depth[gen.random(depth.shape) < self.dropout] = np.nan
         depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
         return depth.astype(np.float32)
+
+    def _fly(self, depth: np.ndarray, gen: np.random.Generator) -> np.ndarray:
+        """Mix edge pixels with their farthest-differing 4-neighbour."""
+        d = np.where(np.isfinite(depth), depth, 0.0)
+        pad = np.pad(d, 1, mode="edge")
+        neigh = np.stack([pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]])
+        k = np.abs(neigh - d).argmax(axis=0)
+        other = np.take_along_axis(neigh, k[None], 0)[0]
+        edge = (np.abs(other - d) > 20.0) & (gen.random(d.shape) < self.flying_pixels)
+        a = gen.random(d.shape)
+        out = depth.copy()
+        out[edge] = (a * d + (1 - a) * other)[edge]
+        return out
 
     def _draw_box(
         self, b: Box, scene: Scene, C0: np.ndarray, D: np.ndarray, depth: np.ndarray

@@ -506,14 +506,20 @@ class Calibration:
         threshold_mm: float = DEFAULT_THRESHOLD_MM,
         units: str = "mm",
         name: str = "depth frame",
+        flying_mm: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Occupied pixels of a frame and where they stand on the floor.
 
         Returns ``(u, v, t, valid)``: ``u, v`` float32 bin coordinates (cells) of the occupied
         pixels' feet (parallax corrected), ``t`` their ``depth / floor depth`` and ``valid``
-        the bool mask of region pixels with a reading.
+        the bool mask of region pixels with a reading. With ``flying_mm``, a pixel lying
+        between its two neighbours (at distance 1 or 2) along a row or a column by more than
+        that on both sides (a "flying pixel": a time-of-flight sensor's mix of two surfaces at
+        an edge) counts as missing.
         """
         z = self._frame(depth, units, name)
+        if flying_mm is not None:
+            z = self._drop_flying(depth, z, float(flying_mm))
         valid = np.isfinite(z)
         with np.errstate(invalid="ignore"):
             occ = valid & (self._ref - z > float(threshold_mm))
@@ -523,6 +529,20 @@ class Calibration:
         v = nv + t * (self._v[occ] - nv)
         return u, v, t, valid
 
+    def _drop_flying(self, depth: object, z: np.ndarray, jump: float) -> np.ndarray:
+        d = np.asarray(depth, dtype=np.float32).reshape(-1)
+        cols = self.image_shape[1]
+        last = d.size - 1
+        out = z.copy()
+        with np.errstate(invalid="ignore"):
+            for step in (1, 2, cols, 2 * cols):  # distance 2 too: edges fly on both sides
+                lo = d[np.clip(self._index - step, 0, last)]
+                hi = d[np.clip(self._index + step, 0, last)]
+                up = (z - lo > jump) & (hi - z > jump)
+                down = (lo - z > jump) & (z - hi > jump)
+                out[up | down] = np.nan
+        return out
+
     def read(
         self,
         depth: object,
@@ -531,8 +551,10 @@ class Calibration:
         min_valid: float = DEFAULT_MIN_VALID,
         edge_px: float = DEFAULT_EDGE_PX,
         units: str = "mm",
+        flying_mm: float | None = None,
     ) -> GridReading:
-        """The bin's grid from one depth frame, by the rule in this module's docstring."""
+        """The bin's grid from one depth frame, by the rule in this module's docstring
+        (``flying_mm``: drop flying pixels first, see :meth:`feet`; off by default)."""
         for name, val, lo, hi in (
             ("occupied_fraction", occupied_fraction, 0.0, 1.0),
             ("min_valid", min_valid, 0.0, 1.0),
@@ -542,7 +564,11 @@ class Calibration:
             if not (isinstance(val, (int, float, np.number)) and lo <= float(val) <= hi):
                 raise VisionError(f"{name} must be a number in [{lo:g}, {hi:g}], got {show(val)}")
         W, H = self.width, self.height
-        u, v, _t, valid = self.feet(depth, threshold_mm, units)
+        if flying_mm is not None and not (
+            isinstance(flying_mm, (int, float, np.number)) and float(flying_mm) > 0
+        ):
+            raise VisionError(f"flying_mm must be a positive number, got {show(flying_mm)}")
+        u, v, _t, valid = self.feet(depth, threshold_mm, units, flying_mm=flying_mm)
         iu, iv = np.floor(u), np.floor(v)
         fu, fv = u - iu, v - iv
         tu = min(float(edge_px) / self.px_per_cell[0], 0.45)
