@@ -519,7 +519,7 @@ class Calibration:
         """
         z = self._frame(depth, units, name)
         if flying_mm is not None:
-            z = self._drop_flying(depth, z, float(flying_mm))
+            z = self._drop_flying(depth, z, float(flying_mm), 1000.0 if units == "m" else 1.0)
         valid = np.isfinite(z)
         with np.errstate(invalid="ignore"):
             occ = valid & (self._ref - z > float(threshold_mm))
@@ -529,8 +529,9 @@ class Calibration:
         v = nv + t * (self._v[occ] - nv)
         return u, v, t, valid
 
-    def _drop_flying(self, depth: object, z: np.ndarray, jump: float) -> np.ndarray:
-        d = np.asarray(depth, dtype=np.float32).reshape(-1)
+    def _drop_flying(self, depth: object, z: np.ndarray, jump: float, scale: float) -> np.ndarray:
+        d = np.asarray(depth, dtype=np.float32).reshape(-1) * np.float32(scale)
+        d[(d == 0) | ~np.isfinite(d)] = np.nan  # a missing neighbour is no evidence
         cols = self.image_shape[1]
         last = d.size - 1
         out = z.copy()
