@@ -88,6 +88,8 @@ def test_read__garbage_frames(x: object) -> None:
 )
 def test_read__random_depth_values(x: np.ndarray) -> None:
     out = refused_or_ok(CAL.read, x)
+    filtered = refused_or_ok(CAL.read, x, flying_mm=10.0)
+    assert (out is None) == (filtered is None)
     if out is not None:
         assert set(np.unique(out.free)) <= {0, 1}
         assert not (out.unknown & (out.free == 1)).any()

@@ -94,6 +94,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_MIN_VALID,
         help=f"cells with fewer valid pixels are unknown = occupied (default {DEFAULT_MIN_VALID})",
     )
+    c.add_argument(
+        "--flying-mm",
+        type=float,
+        default=None,
+        help="drop flying pixels (mixed depths at edges) standing out by this much (off)",
+    )
     o = parser.add_argument_group("decision and output")
     o.add_argument(
         "--policy",
@@ -181,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
         threshold_mm=args.threshold_mm,
         occupied_fraction=args.occupied_fraction,
         min_valid=args.min_valid,
+        flying_mm=args.flying_mm,
     )
     item_depth = None
     if item_path is not None:
