@@ -24,8 +24,10 @@ The rule (:meth:`Calibration.read`):
    depth ``d`` on the ray that meets the floor at depth ``r`` lies the fraction ``t = d / r`` of
    the way from the camera, so its foot is ``nadir + t * (floor point - nadir)`` in bin
    coordinates, ``nadir`` being the floor point straight below the camera (by default the
-   image centre's floor point, exact for a camera looking straight down). Without this step a
-   box's top and sides would spill into the cells around it.
+   image centre's floor point, exact for a camera looking straight down; ``nadir_px`` gives
+   it, ``focal_px`` finds it from the floor's tilt). Without this step a box's top and sides
+   would spill into the cells around it. (Optionally, ``flying_mm`` first drops pixels that
+   mix two surfaces at an edge.)
 3. Occupied pixels whose foot lies within ``edge_px`` pixels (measured on the floor, default
    1.5) of a cell boundary are not counted (they are as likely to belong to the neighbour:
    the region's corners are known to about a pixel, and box walls and the bin's own walls
@@ -37,6 +39,11 @@ The rule (:meth:`Calibration.read`):
    which has no occupied reading is **unknown**: it is reported as occupied (never offered to
    the policy, for safety) and flagged in :attr:`GridReading.unknown`. A frame with no valid
    pixel in the region is an error.
+
+Limits: a cell is read from what the camera sees of it; one hidden entirely behind a taller
+neighbour (seen at a slant near the image border) would read free, though a box standing there
+would show over the neighbour unless it is much lower. Region detection needs walls at least
+``rim_mm`` high all round and the floor under the image centre; otherwise give the corners.
 """
 
 from __future__ import annotations
