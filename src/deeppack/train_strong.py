@@ -452,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-history", action="store_true")
     p.add_argument("--perimeter", action="store_true", help="add the free-perimeter input")
     p.add_argument("--prior", type=float, default=0.0, help="max-contact prior weight in V")
+    p.add_argument("--column-bias", type=float, default=0.0, help="leftmost-column tie-break")
     p.add_argument("--top-k", type=int, default=0)
     p.add_argument("--init", default=None, help="start from this strong model's weights")
     for f in (
@@ -478,6 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         history=not a.no_history,
         perimeter=a.perimeter or a.prior > 0,
         prior=a.prior,
+        column_bias=a.column_bias,
         top_k=a.top_k,
     )
     cfg = StrongTrainConfig(net=net, generator=a.generator)

@@ -67,6 +67,10 @@ class StrongNetConfig:
     """Heuristic prior built into ``V``: ``V = MLP(x) - prior * perimeter / (W*H)``. With the MLP's
     output at zero (how training starts) the lookahead then picks exactly max contact's
     placement, and the MLP learns the correction. Needs ``perimeter``."""
+    column_bias: float = 0.0
+    """Subtract ``column_bias * (col + row / H) / W`` from each placement's score: ties (and
+    near-ties) go to the leftmost column, then the top row, instead of row-major order. On
+    strip cuts this alone lifts max contact from 88.5 % to 91.2 % (300 strip-10x10 episodes)."""
 
     @property
     def n_extras(self) -> int:
@@ -222,6 +226,8 @@ def score_placements(
     v = net.head(z)  # (K+1,)
     if cfg.prior:
         v -= cfg.prior * per
+    if cfg.column_bias:
+        v[:-1] -= cfg.column_bias * (cols + rows / cfg.height) / cfg.width
     v[:-1] += area / HW
     return Decision(rows, cols, v)
 
