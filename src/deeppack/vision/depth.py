@@ -524,6 +524,18 @@ class Calibration:
         that on both sides (a "flying pixel": a time-of-flight sensor's mix of two surfaces at
         an edge) counts as missing.
         """
+        _occ, u, v, t, valid = self._feet(depth, threshold_mm, units, name, flying_mm)
+        return u, v, t, valid
+
+    def _feet(
+        self,
+        depth: object,
+        threshold_mm: float,
+        units: str,
+        name: str,
+        flying_mm: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`feet`, with first the ``(N,)`` bool mask of occupied region pixels."""
         z = self._frame(depth, units, name)
         if flying_mm is not None:
             z = self._drop_flying(depth, z, float(flying_mm), 1000.0 if units == "m" else 1.0)
@@ -534,7 +546,7 @@ class Calibration:
         nu, nv = self.nadir
         u = nu + t * (self._u[occ] - nu)
         v = nv + t * (self._v[occ] - nv)
-        return u, v, t, valid
+        return occ, u, v, t, valid
 
     def _drop_flying(self, depth: object, z: np.ndarray, jump: float, scale: float) -> np.ndarray:
         d = np.asarray(depth, dtype=np.float32).reshape(-1) * np.float32(scale)

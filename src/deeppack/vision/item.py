@@ -116,21 +116,28 @@ def item_from_depth(
 ) -> tuple[int, int]:
     """``(width, height)`` in cells of the item in a depth frame of the otherwise empty bin.
 
-    The frame comes from the calibrated camera; the item's pixels (above ``threshold_mm``) are
-    parallax-corrected to where they stand on the floor, their extent along the bin's axes plus
-    one pixel's pitch is the item's size, rounded up by :func:`cells_for` with a tolerance of
-    ``tolerance`` cells or ``tolerance_px`` pixels, whichever is larger (the measurement is good
-    to about a pixel: an item up to that much over a whole number of cells gets that number).
+    The frame comes from the calibrated camera. The item's pixels (above ``threshold_mm``; only
+    the largest blob of them after a 3 x 3 opening, so specks of noise are not the item) are
+    parallax-corrected to where they stand on the floor. Their extent along the bin's axes (the
+    top face's plus one pixel's pitch, or the whole item's if larger) is the item's size,
+    rounded up by :func:`cells_for` with a tolerance of ``tolerance`` cells or ``tolerance_px``
+    pixels, whichever is larger (the measurement is good to about a pixel: an item up to that
+    much over a whole number of cells gets that number).
     """
-    u, v, t, _valid = calibration.feet(depth, threshold_mm, units, name)
+    occ, u, v, t, _valid = calibration._feet(depth, threshold_mm, units, name, None)
     if u.size == 0:
         raise VisionError(
             f"no item in the item frame (nothing stands {threshold_mm:g} mm above the floor)"
         )
+    keep = _largest_blob(calibration, occ)
+    u, v, t = u[keep], v[keep], t[keep]
     pw, ph = calibration.px_per_cell
-    tm = float(t.mean())
-    ext_u = float(u.max() - u.min()) + tm / pw
-    ext_v = float(v.max() - v.min()) + tm / ph
+    # The top face's pixel centres lie up to half a pixel inside its edges; the walls' feet lie
+    # on the edges: take whichever reaches further.
+    top = t <= float(t.min()) * 1.01  # within 1 % of the depth of the highest pixel
+    tm = float(t[top].mean())
+    ext_u = max(float(u.max() - u.min()), float(np.ptp(u[top])) + tm / pw)
+    ext_v = max(float(v.max() - v.min()), float(np.ptp(v[top])) + tm / ph)
     try:
         tolerance_px = real(tolerance_px)
     except (TypeError, ValueError, OverflowError):
@@ -143,3 +150,26 @@ def item_from_depth(
     return _check_fits(
         w, h, (calibration.width, calibration.height), f"the item ({ext_u:.2f} x {ext_v:.2f} cells)"
     )
+
+
+def _largest_blob(calibration: Calibration, occ: np.ndarray) -> np.ndarray:
+    """Of the occupied region pixels (``occ``, ``(N,)`` bool), which belong to the largest
+    8-connected blob in the image after a 3 x 3 opening (which keeps a rectangle whole and
+    drops specks): a bool mask over ``occ``'s true entries."""
+    from scipy import ndimage
+
+    cols = calibration.image_shape[1]
+    idx = calibration._index[occ]
+    y, x = np.divmod(idx, cols)
+    y0, x0 = int(y.min()), int(x.min())
+    img = np.zeros((int(y.max()) - y0 + 1, int(x.max()) - x0 + 1), dtype=bool)
+    img[y - y0, x - x0] = True
+    square = np.ones((3, 3), dtype=bool)
+    opened = ndimage.binary_opening(img, structure=square)  # specks stuck to the edge go
+    if opened.any():
+        img = opened
+    labels, n = ndimage.label(img, structure=square)
+    lab = labels[y - y0, x - x0]
+    if n <= 1:
+        return lab > 0
+    return lab == np.bincount(lab[lab > 0]).argmax()

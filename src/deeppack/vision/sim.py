@@ -164,13 +164,15 @@ def run_episode(
     offset_mm: float = 0.0,
     yaw_deg: float = 0.0,
     max_steps: int | None = None,
+    reference_frames: int = 5,
 ) -> CameraEpisode:
     """Pack one sequence where the policy sees only what the camera sees.
 
     Each step renders the bin and the item (alone, centred in an empty bin), perceives both,
     asks ``policy.act(obs, mask)`` and plays the action in a :class:`~deeppack.env.DeepPackEnv`
     holding the true bin; a placed item becomes a box of random height (moved and turned by up
-    to ``offset_mm`` / ``yaw_deg``) in the rendered scene.
+    to ``offset_mm`` / ``yaw_deg``) in the rendered scene. The calibration uses the median of
+    ``reference_frames`` frames of the empty bin.
     """
     from ..env import DeepPackEnv
 
@@ -183,7 +185,8 @@ def run_episode(
     env.reset(seed=seed, options={"items": list(items)})
     cw, ch = bin_mm[0] / W, bin_mm[1] / H
     scene = Scene(bin_mm, [])
-    cal = Calibration(camera.render(scene, rng), (W, H), bin_mm=bin_mm)
+    refs = np.stack([camera.render(scene, rng) for _ in range(reference_frames)])
+    cal = Calibration(refs, (W, H), bin_mm=bin_mm)
     if hasattr(policy, "reset"):
         policy.reset(seed=seed)
     steps: list[Step] = []
