@@ -522,3 +522,27 @@ def test_depth__flying_pixels_can_be_dropped() -> None:
     np.testing.assert_array_equal(cal.read(depth, flying_mm=10.0).free, cal.read(depth).free)
     with pytest.raises(VisionError, match="flying_mm"):
         cal.read(depth, flying_mm=-1)
+
+
+@pytest.mark.parametrize("noise_mm", [1.0, 5.0], ids=["noise-1mm", "noise-5mm"])
+def test_item__every_size_at_low_resolution_and_noise(noise_mm: float) -> None:
+    from deeppack.vision import Box
+
+    cam = DepthCamera(resolution=(160, 120), noise_mm=noise_mm)
+    rng = np.random.default_rng(0)
+    cal = Calibration(np.stack([cam.render(Scene(), rng) for _ in range(5)]), "6x6")
+    for w in range(1, 7):
+        for h in (1, 4, 6):
+            box = Box(300 + (37 if w < 6 else 0), 300, 100 * w, 100 * h, rng.uniform(60, 150))
+            assert item_from_depth(cam.render(Scene(boxes=[box]), rng), cal) == (w, h)
+
+
+def test_item__rounds_up_past_the_tolerance() -> None:
+    from deeppack.vision import Box
+
+    rng = np.random.default_rng(0)
+    cal = Calibration(CAM.render(Scene(), rng), "6x6")
+    sizes = {190: 2, 200: 2, 204: 2, 208: 3, 290: 3, 310: 4}
+    for mm, cells in sizes.items():
+        frame = CAM.render(Scene(boxes=[Box(300, 300, mm, 150, 100)]), rng)
+        assert item_from_depth(frame, cal)[0] == cells, mm
