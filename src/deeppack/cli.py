@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
             if exc.name == f"deeppack.commands.{module}":
                 continue  # verb not built yet
             raise
-        p = sub.add_parser(verb, help=mod.HELP, description=mod.HELP)
+        # argparse %-formats help strings, so a literal "%" must be doubled there.
+        p = sub.add_parser(verb, help=mod.HELP.replace("%", "%%"), description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
