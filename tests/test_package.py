@@ -26,3 +26,15 @@ def test_readme__quick_start_has_two_commands_and_ci_runs_the_test_one():
     commands = [ln.strip() for ln in block.splitlines() if ln.strip()]
     assert len(commands) == 2
     assert commands[1] in (ROOT / ".ci" / "run").read_text()
+
+
+def test_cli__top_level_help_lists_every_verb(capsys):
+    import pytest
+
+    from deeppack.cli import COMMANDS, main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert all(verb in out for verb in COMMANDS)
