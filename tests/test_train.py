@@ -74,10 +74,10 @@ def test_cli_train__short_run_writes_checkpoint_curves_and_a_loadable_model(tmp_
         assert (out / name).is_file(), name
     meta = json.loads((out / "checkpoint.json").read_text())
     assert meta["step"] == 200 and meta["config"]["schedule"]["seed"] == 1
-    assert meta["bin"] == [3, 3] and meta["updates"] == (200 - 50) // 4
+    assert meta["bin"] == [3, 3] and meta["updates"] == (200 - 50) // 2
     assert [e["step"] for e in meta["evals"]] == [104, 200]  # 8 envs: steps go by 8
     rows = (out / "metrics.csv").read_text().splitlines()
-    assert rows[0].startswith("step,updates,episodes") and rows[-1].startswith("200,37,")
+    assert rows[0].startswith("step,updates,episodes") and rows[-1].startswith("200,75,")
     policy = load(out / "model.json")
     assert policy.act_batch(_probe()).shape == (64,)
     # a second run into the same directory is refused; --resume of a finished run is a no-op
@@ -115,7 +115,8 @@ def test_train__stop_and_resume_continues_exactly(tmp_path):
     np.testing.assert_array_equal(
         [m["loss"] for m in whole.metrics], [m["loss"] for m in resumed.metrics]
     )
-    assert whole.evals == resumed.evals
+    drop_time = [{k: v for k, v in e.items() if k != "seconds"} for e in whole.evals]
+    assert drop_time == [{k: v for k, v in e.items() if k != "seconds"} for e in resumed.evals]
     # the exported model gives the same actions as the uninterrupted run
     np.testing.assert_array_equal(
         load(tmp_path / "part" / "model.json").act_batch(_probe()),
