@@ -22,6 +22,7 @@ the shipped figures are measured through the env by :func:`deeppack.evaluate.eva
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -83,6 +84,12 @@ class StrongTrainConfig:
     """Stop after this many seconds of training (0 = no limit)."""
     init: str = ""
     """Start from this strong model's weights (same net config) instead of a warm start."""
+    kappa_start: float = 1.0
+    """Residual scale of the acting policy at the first round (see
+    :attr:`StrongNetConfig.residual_scale`); below 1 the policy starts near the prior."""
+    kappa_end: float = 1.0
+    """... moved linearly to this at the last round; saved models carry the scale they acted
+    with."""
     max_steps: int = 0
     """Stop once this many decisions were simulated, warm start included (0 = no limit)."""
 
@@ -201,7 +208,9 @@ def _torch_mlp(cfg: StrongNetConfig):
     return torch.nn.Sequential(*layers)
 
 
-def _export(model, cfg: StrongNetConfig) -> ValueNet:
+def _export(model, cfg: StrongNetConfig, kappa: float = 1.0) -> ValueNet:
+    if kappa != 1.0:
+        cfg = dataclasses.replace(cfg, residual_scale=kappa)
     lin = [m for m in model if hasattr(m, "weight")]
     return ValueNet(
         cfg,
@@ -212,7 +221,7 @@ def _export(model, cfg: StrongNetConfig) -> ValueNet:
 def _import(model, net: ValueNet, cfg: StrongNetConfig) -> None:
     import torch
 
-    if net.config != cfg:
+    if dataclasses.replace(net.config, residual_scale=1.0) != cfg:
         raise ValueError(f"init model's net {net.config} differs from the run's {cfg}")
     lin = [m for m in model if hasattr(m, "weight")]
     with torch.no_grad():
@@ -279,7 +288,7 @@ def train(
         Path(log).parent.mkdir(parents=True, exist_ok=True)
         log_fh = open(log, "w", newline="")  # noqa: SIM115 (closed at the end of train)
         writer = csv.DictWriter(
-            log_fh, ["iteration", "seconds", "episodes", "train_pe", "loss", "val_pe"]
+            log_fh, ["iteration", "seconds", "episodes", "train_pe", "loss", "val_pe", "kappa"]
         )
         writer.writeheader()
 
@@ -300,9 +309,9 @@ def train(
             losses.append(loss.item())
         return float(np.mean(losses)) if losses else float("nan")
 
-    def record(it: int, episodes: int, train_pe: float, loss: float) -> None:
+    def record(it: int, episodes: int, train_pe: float, loss: float, kappa: float = 1.0) -> None:
         nonlocal best
-        net = _export(model, cfg.net)
+        net = _export(model, cfg.net, kappa)
         val = validate(net, val_seqs)
         row = {
             "iteration": it,
@@ -311,6 +320,7 @@ def train(
             "train_pe": round(train_pe, 5),
             "loss": round(loss, 6),
             "val_pe": round(val, 5),
+            "kappa": round(kappa, 4),
         }
         curve.append(row)
         if writer is not None:
@@ -346,13 +356,14 @@ def train(
         loss = fit(cfg.warm_updates, cfg.lr)
         record(0, episodes, float(np.mean(pes)), loss)
     else:
-        record(0, 0, float("nan"), float("nan"))
+        record(0, 0, float("nan"), float("nan"), cfg.kappa_start)
     # 2. fitted value iteration
     for it in range(1, cfg.iterations + 1):
         frac = (it - 1) / max(1, cfg.iterations - 1)
         eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
         lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac)))
-        net = _export(model, cfg.net)
+        kappa = cfg.kappa_start + frac * (cfg.kappa_end - cfg.kappa_start)
+        net = _export(model, cfg.net, kappa)
         pes = []
         for _ in range(cfg.episodes_per_iter):
             ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
@@ -362,11 +373,11 @@ def train(
         episodes += cfg.episodes_per_iter
         loss = fit(cfg.updates_per_iter, lr)
         if it % cfg.val_every == 0 or it == cfg.iterations:
-            record(it, episodes, float(np.mean(pes)), loss)
+            record(it, episodes, float(np.mean(pes)), loss, kappa)
         over_time = cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s
         if over_time or (cfg.max_steps and steps >= cfg.max_steps):
             if it % cfg.val_every:
-                record(it, episodes, float(np.mean(pes)), loss)
+                record(it, episodes, float(np.mean(pes)), loss, kappa)
             break
     if log_fh is not None:
         log_fh.close()
@@ -468,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed",
     ):
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
-    for f in ("lam", "eps_start", "eps_end", "lr", "time_budget_s"):
+    for f in ("lam", "eps_start", "eps_end", "lr", "time_budget_s", "kappa_start", "kappa_end"):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
     a = p.parse_args(argv)
     W, H = (int(v) for v in a.bin.lower().split("x"))

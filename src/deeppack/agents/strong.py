@@ -67,6 +67,9 @@ class StrongNetConfig:
     """Heuristic prior built into ``V``: ``V = MLP(x) - prior * perimeter / (W*H)``. With the MLP's
     output at zero (how training starts) the lookahead then picks exactly max contact's
     placement, and the MLP learns the correction. Needs ``perimeter``."""
+    residual_scale: float = 1.0
+    """Weight of the MLP in ``V`` (``V = residual_scale * MLP(x) - prior * perimeter / (W*H)``):
+    below 1 the policy blends the prior with the learned correction; 1 without a prior."""
     column_bias: float = 0.0
     """Subtract ``column_bias * (col + row / H) / W`` from each placement's score: ties (and
     near-ties) go to the leftmost column, then the top row, instead of row-major order. On
@@ -158,7 +161,10 @@ class ValueNet:
         for w, b in self.weights[1:-1]:
             x = np.maximum(x @ w + b, 0.0)
         w, b = self.weights[-1]
-        return (x @ w + b)[:, 0]
+        out = (x @ w + b)[:, 0]
+        if self.config.residual_scale != 1.0:
+            out = out * np.float32(self.config.residual_scale)
+        return out
 
     def values(self, features: np.ndarray) -> np.ndarray:
         """Plain forward pass on ``(K, F)`` features: ``(K,)`` values (for tests and training)."""
@@ -362,6 +368,9 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
         raise ValueError(f"{js} is not a strong-agent model (format {doc.get('format')!r})")
     cfg_d = dict(doc["net"])
     cfg_d["hidden"] = tuple(cfg_d["hidden"])
+    known = set(StrongNetConfig.__dataclass_fields__)
+    if set(cfg_d) - known:
+        raise ValueError(f"{js}: unknown net fields {sorted(set(cfg_d) - known)}")
     for k, v in overrides.items():
         if k not in ("top_k",):
             raise ValueError(f"cannot override {k!r} at load time")
