@@ -290,3 +290,16 @@ def test_agent_policy__satisfies_the_policy_protocol(tmp_path):
     policy = load(path)
     assert isinstance(policy, AgentPolicy) and isinstance(policy, PolicyProtocol)
     policy.reset(seed=3)
+
+
+@pytest.mark.parametrize("side", [3, 4, 5], ids=lambda s: f"paper-{s}x{s}")
+def test_load__shipped_paper_models_load_by_name_and_carry_their_figures(side):
+    policy = load(f"paper-{side}x{side}")
+    obs, masks = _observations(side, n=8)
+    actions = policy.act_batch(obs, masks)
+    assert [policy.act(o, m) for o, m in zip(obs, masks, strict=True)] == actions.tolist()
+    assert all(0 <= a <= side * side for a in actions)
+    assert policy.meta["config"]["preset"] == "paper" and policy.meta["bin"] == [side, side]
+    assert f"paper-{side}x{side}" in policy.meta["figures"]
+    with pytest.raises(ValueError, match="got"):
+        policy.act(np.ones((2, side + 1, side + 1), dtype=np.uint8))
