@@ -49,6 +49,7 @@ class AgentPolicy:
         compiled: bool = False,
     ) -> None:
         self.net = net.eval()
+        self._device = next(net.parameters()).device
         self.compiled = bool(compiled)
         self._fast: Any = None
         self.width, self.height = int(width), int(height)
@@ -76,7 +77,7 @@ class AgentPolicy:
         """Q-values ``(B, W*H + 1)`` float32 for a ``(B, 2, H, W)`` batch."""
         obs = self._check(observations, batched=True)
         with torch.inference_mode():
-            x = torch.from_numpy(obs).to(next(self.net.parameters()).device)
+            x = torch.from_numpy(obs).to(self._device)
             return self.net(x).cpu().numpy()
 
     def _single(self) -> Any:
@@ -85,7 +86,7 @@ class AgentPolicy:
             return self.net
         if self._fast is None:
             example = torch.ones(1, 2, self.height, self.width, dtype=torch.uint8)
-            example = example.to(next(self.net.parameters()).device)
+            example = example.to(self._device)
             try:  # torch.jit is deprecated in torch 2.x but still the cheapest per call
                 with torch.inference_mode(), warnings.catch_warnings():
                     warnings.simplefilter("ignore", DeprecationWarning)
@@ -99,7 +100,7 @@ class AgentPolicy:
         obs = self._check(observation, batched=False)
         net = self._single()
         with torch.inference_mode():
-            x = torch.from_numpy(obs)[None].to(next(self.net.parameters()).device)
+            x = torch.from_numpy(obs)[None].to(self._device)
             q = net(x)[0].cpu()  # (A,)
             if self.masked and action_mask is not None:
                 q = q.masked_fill(torch.from_numpy(np.asarray(action_mask) == 0), float("-inf"))
@@ -111,7 +112,7 @@ class AgentPolicy:
         """Greedy actions ``(B,)`` int64 for ``(B, 2, H, W)`` observations and ``(B, A)`` masks."""
         obs = self._check(observations, batched=True)
         with torch.inference_mode():
-            x = torch.from_numpy(obs).to(next(self.net.parameters()).device)
+            x = torch.from_numpy(obs).to(self._device)
             q = self.net(x).cpu()  # (B, A)
             mask = None
             if self.masked and action_masks is not None:
