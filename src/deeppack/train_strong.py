@@ -477,6 +477,8 @@ def main(argv: list[str] | None = None) -> int:
         "val_every",
         "val_episodes",
         "seed",
+        "val_seed",
+        "max_steps",
     ):
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
     for f in ("lam", "eps_start", "eps_end", "lr", "time_budget_s", "kappa_start", "kappa_end"):
