@@ -208,3 +208,23 @@ def test_cli_train__preset_strong_writes_a_model_that_loads_by_path(tmp_path, ca
     policy = load(str(out / "model.json"))
     assert isinstance(policy, StrongPolicy) and policy.config.width == 3
     assert cli.main(["train", "--preset", "strong", "--bin", "3x3", "--out", str(out)]) == 2
+
+
+def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> None:
+    from deeppack.train_strong import crn_pair, play
+
+    net = _random_net(5, 5, seed=5)
+    rng = np.random.default_rng(0)
+    items = GuillotineCut()(np.random.default_rng(1), 5, 5).items
+    pair = None
+    while pair is None:
+        pair = crn_pair(net, items, rng)
+    xa, xb, ga, gb = pair
+    assert xa.shape == xb.shape == (net.config.n_features,) and not np.array_equal(xa, xb)
+    # each branch's future area is at most the free area its afterstate leaves
+    for x, g in ((xa, ga), (xb, gb)):
+        assert 0.0 <= g <= x[:25].sum() / 25 + 1e-6
+    # play() from a mid-episode start continues the counters
+    free = np.ones((5, 5), np.uint8)
+    ep = play(net, [(1, 1)], 5, 5, True, start=(free, 7, 3))
+    np.testing.assert_allclose(ep.x[0][-2:], [8 / 25, 3 / 25])

@@ -90,6 +90,11 @@ class StrongTrainConfig:
     kappa_end: float = 1.0
     """... moved linearly to this at the last round; saved models carry the scale they acted
     with."""
+    crn_pairs: int = 0
+    """Common-random-number pairs per round (:func:`crn_pair`): two placements of one item played
+    out on the same future; their return difference trains ``V(x_A) - V(x_B)`` (0 = off)."""
+    crn_weight: float = 1.0
+    """Weight of the pairwise loss."""
     max_steps: int = 0
     """Stop once this many decisions were simulated, warm start included (0 = no limit)."""
 
@@ -125,13 +130,18 @@ def play(
     eps: float = 0.0,
     rng: np.random.Generator | None = None,
     perimeter: bool = False,
+    start: tuple[np.ndarray, int, int] | None = None,
 ) -> Episode:
-    """Play one episode; ``net=None`` plays max contact (the warm-start prior)."""
-    free = np.ones((height, width), np.uint8)
+    """Play one episode; ``net=None`` plays max contact (the warm-start prior).
+
+    ``start = (free, t, discarded)`` continues from a mid-episode state instead of an empty bin
+    (``items`` are then the items still to come).
+    """
+    free = np.ones((height, width), np.uint8) if start is None else start[0].copy()
+    t_start, discarded = (0, 0) if start is None else (start[1], start[2])
     HW = width * height
     xs, rs, qs, ex = [], [], [], []
-    discarded = 0
-    for t, (w, h) in enumerate(items):
+    for t, (w, h) in enumerate(items, start=t_start):
         feas = G.feasible_map(free, w, h)
         explored = False
         q = np.nan
@@ -159,6 +169,11 @@ def play(
         ex.append(explored)
         if not free.any():
             break
+    if not xs:  # nothing left to play
+        xs.append(afterstate_features(free, t_start, discarded, history, perimeter))
+        rs.append(0.0)
+        qs.append(np.nan)
+        ex.append(False)
     return Episode(
         np.stack(xs),
         np.array(rs, np.float32),
@@ -166,6 +181,56 @@ def play(
         np.array(ex, bool),
         G.packing_efficiency(free),
     )
+
+
+def crn_pair(
+    net: ValueNet, items: list[tuple[int, int]], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """Two placements of one item compared on the same future (common random numbers).
+
+    Plays greedily up to a random decision with at least two scored placements, then places the
+    item at the greedy placement A and at another scored placement B, and plays the rest of the
+    *same* sequence greedily from each. Returns ``(x_A, x_B, G_A, G_B)``: the two afterstates'
+    features and the area (over ``W*H``) placed after them; ``None`` if no such decision came.
+    """
+    cfg = net.config
+    W, H = cfg.width, cfg.height
+    free = np.ones((H, W), np.uint8)
+    discarded = 0
+    branch = int(rng.integers(len(items)))
+    for t, (w, h) in enumerate(items):
+        feas = G.feasible_map(free, w, h)
+        if not feas.any():
+            discarded += w * h
+            continue
+        dec = score_placements(net, free, w, h, t, discarded, feas)
+        if t >= branch and dec.rows.size >= 2:
+            a = int(np.argmax(dec.scores[:-1]))
+            b = int(rng.integers(dec.rows.size - 1))
+            b += b >= a
+            out = []
+            for k in (a, b):
+                f = G.place(free, w, h, int(dec.rows[k]), int(dec.cols[k]))
+                x = afterstate_features(f, t + 1, discarded, cfg.history, cfg.perimeter)
+                rest = play(
+                    net,
+                    items[t + 1 :],
+                    W,
+                    H,
+                    cfg.history,
+                    perimeter=cfg.perimeter,
+                    start=(f, t + 1, discarded),
+                )
+                out.append((x, float(rest.r.sum()) if t + 1 < len(items) else 0.0))
+            return out[0][0], out[1][0], out[0][1], out[1][1]
+        best = int(np.argmax(dec.scores))
+        if best == dec.rows.size:
+            discarded += w * h
+        else:
+            free[dec.rows[best] : dec.rows[best] + h, dec.cols[best] : dec.cols[best] + w] = 0
+        if not free.any():
+            return None
+    return None
 
 
 def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
@@ -292,17 +357,28 @@ def train(
         )
         writer.writeheader()
 
+    pairs_a = _Replay(cfg.replay // 4, cfg.net.n_features)
+    pairs_b = _Replay(cfg.replay // 4, cfg.net.n_features)
+
+    def value(xt):
+        pred = model(xt)[:, 0]
+        if cfg.net.prior:
+            pred = pred - cfg.net.prior * xt[:, -1]
+        return pred
+
     def fit(steps: int, lr: float) -> float:
         for g in opt.param_groups:
             g["lr"] = lr
         losses = []
         for _ in range(steps):
             xb, yb = replay.sample(rng, cfg.batch_size)
-            xt = torch.from_numpy(xb)
-            pred = model(xt)[:, 0]
-            if cfg.net.prior:
-                pred = pred - cfg.net.prior * xt[:, -1]
-            loss = torch.nn.functional.mse_loss(pred, torch.from_numpy(yb))
+            loss = torch.nn.functional.mse_loss(value(torch.from_numpy(xb)), torch.from_numpy(yb))
+            if pairs_a.n:
+                idx = rng.integers(pairs_a.n, size=cfg.batch_size)
+                va = value(torch.from_numpy(pairs_a.x[idx]))
+                vb = value(torch.from_numpy(pairs_b.x[idx]))
+                d = torch.from_numpy(pairs_a.y[idx] - pairs_b.y[idx])
+                loss = loss + cfg.crn_weight * torch.nn.functional.mse_loss(va - vb, d)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -370,6 +446,13 @@ def train(
             replay.add(ep.x, lambda_targets(ep, cfg.lam))
             pes.append(ep.pe)
             steps += len(ep.r)
+        for _ in range(cfg.crn_pairs):
+            pair = crn_pair(net, draw(), rng)
+            if pair is not None:
+                xa, xb, ga, gb = pair
+                pairs_a.add(xa[None], np.array([ga], np.float32))
+                pairs_b.add(xb[None], np.array([gb], np.float32))
+                replay.add(np.stack([xa, xb]), np.array([ga, gb], np.float32))
         episodes += cfg.episodes_per_iter
         loss = fit(cfg.updates_per_iter, lr)
         if it % cfg.val_every == 0 or it == cfg.iterations:
@@ -479,9 +562,19 @@ def main(argv: list[str] | None = None) -> int:
         "seed",
         "val_seed",
         "max_steps",
+        "crn_pairs",
     ):
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
-    for f in ("lam", "eps_start", "eps_end", "lr", "time_budget_s", "kappa_start", "kappa_end"):
+    for f in (
+        "lam",
+        "eps_start",
+        "eps_end",
+        "lr",
+        "time_budget_s",
+        "kappa_start",
+        "kappa_end",
+        "crn_weight",
+    ):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
     a = p.parse_args(argv)
     W, H = (int(v) for v in a.bin.lower().split("x"))
