@@ -93,6 +93,15 @@ def test_cli_train__resume_of_another_bin_size_is_refused(tmp_path, capsys):
     assert "3 x 3 bin, not 4 x 4" in capsys.readouterr().err
 
 
+def test_cli_train__resume_continues_with_the_runs_own_config(tmp_path, capsys):
+    out = tmp_path / "run"
+    train(tiny(3, steps=120), out, progress=False, stop_at=60)
+    assert cli.main(["train", "--out", str(out), "--resume", "--no-progress"]) == 0
+    assert "done: 120 steps" in capsys.readouterr().out  # not the preset's 20,000
+    meta = json.loads((out / "checkpoint.json").read_text())
+    assert meta["step"] == 120 and meta["config"]["network"]["upscale"] == 1
+
+
 def test_train__same_seed_gives_the_same_run(tmp_path):
     a = train(tiny(steps=200), tmp_path / "a", progress=False)
     b = train(tiny(steps=200), tmp_path / "b", progress=False)

@@ -110,6 +110,10 @@ def train(
     dev = torch.device(device)
     if env_cfg.num_envs < 1 or sched.total_steps < 1:
         raise ValueError("num_envs and total_steps must be at least 1")
+    if resume:  # refuse another bin or network before building anything
+        saved_meta = ckpt.read_json(run_dir / "checkpoint.json", ckpt.CHECKPOINT_FORMAT)
+        saved_meta["source"] = f"checkpoint in {run_dir}"
+        ckpt.check_compatible(saved_meta, W, H, cfg.to_dict()["network"])
 
     # ---------------------------------------------------------------- the pieces
     torch.manual_seed(sched.seed)

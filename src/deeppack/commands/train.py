@@ -23,7 +23,9 @@ def _bin(text: str) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ..agents.config import DEFAULT_PRESET
 
-    parser.add_argument("--bin", type=_bin, default=(5, 5), help="bin size WxH (default 5x5)")
+    parser.add_argument(
+        "--bin", type=_bin, default=None, help="bin size WxH (default 5x5, or the resumed run's)"
+    )
     parser.add_argument(
         "--generator", default=None, help="training item generator (default: the preset's)"
     )
@@ -36,7 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=None, help="run directory (default runs/NAME__SEED__TIME)"
     )
     parser.add_argument(
-        "--resume", action="store_true", help="continue the run in --out from its checkpoint"
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its checkpoint, with its saved config (options "
+        "given here override it; only schedule values may change)",
     )
     parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     parser.add_argument("--eval-interval", type=int, default=None, help="steps between validations")
@@ -72,21 +77,33 @@ def _overrides(pairs: list[str]) -> dict[str, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
+    bin_given = args.bin is not None
+    if not bin_given:
+        args.bin = (5, 5)
     if args.preset == "strong":  # the strong agent (issue 6) has its own trainer
         from ..train_strong import run_from_cli
 
         return run_from_cli(args)
     import torch
 
-    from ..agents.config import make_config
+    from ..agents.checkpoint import CHECKPOINT_FORMAT, read_json
+    from ..agents.config import TrainConfig, make_config
     from ..train import train
 
     torch.set_num_threads(max(1, args.threads))
     W, H = args.bin
-    cfg = make_config(args.preset, W, H)
     sections: dict[str, dict] = {}
+    if args.resume:  # the run's own config; what is given here is checked against it by train()
+        if args.out is None:
+            raise ValueError("--resume needs --out DIR, the run to continue")
+        saved = read_json(args.out / "checkpoint.json", CHECKPOINT_FORMAT)
+        cfg = TrainConfig.from_dict(saved["config"])
+        if bin_given:
+            sections["env"] = {"width": W, "height": H}
+    else:
+        cfg = make_config(args.preset, W, H)
     if args.generator:
-        sections["env"] = {"generator": args.generator}
+        sections.setdefault("env", {})["generator"] = args.generator
     sched = {}
     for key, value in (
         ("total_steps", args.steps),
