@@ -347,6 +347,7 @@ def train(
     t0 = time.time()
     curve: list[dict] = []
     best = {"val_pe": -1.0, "iteration": -1}
+    prior_val = {"val_pe": float("nan")}
     log_fh = None
     writer = None
     if log is not None:
@@ -404,7 +405,10 @@ def train(
             log_fh.flush()
         if verbose:
             print(json.dumps(row), flush=True)
-        if val >= best["val_pe"]:
+        untrained = it == 0 and (cfg.net.prior > 0 and not cfg.init)
+        if untrained:  # the bare prior is a heuristic, not a learned model: measured, not kept
+            prior_val["val_pe"] = val
+        elif val >= best["val_pe"]:
             best = {"val_pe": val, "iteration": it}
             save_model(
                 net,
@@ -464,7 +468,13 @@ def train(
             break
     if log_fh is not None:
         log_fh.close()
-    return {"best": best, "seconds": time.time() - t0, "curve": curve, "steps": steps}
+    return {
+        "best": best,
+        "prior_val_pe": prior_val["val_pe"],
+        "seconds": time.time() - t0,
+        "curve": curve,
+        "steps": steps,
+    }
 
 
 def preset(width: int, height: int, generator: str | None = None) -> StrongTrainConfig:
