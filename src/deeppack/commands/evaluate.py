@@ -10,15 +10,24 @@ from pathlib import Path
 
 HELP = "run policies on a benchmark's sequences and print mean PE with a 95 % CI"
 
-DEFAULT_POLICY = "max-contact"
+DEFAULT_BASELINE = "max-contact"
 DEFAULT_BENCHMARK = "paper-5x5"
+
+
+def default_policies(width: int, height: int) -> list[str]:
+    """Without ``--policy``: the shipped strong model for the bin (if one ships) and max contact."""
+    from ..agents.strong import shipped
+
+    name = f"{width}x{height}"
+    return ([f"agent:{name}"] if shipped(name) else []) + [DEFAULT_BASELINE]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy",
         action="append",
-        help=f"policy name (repeatable; `deeppack policies` lists them); default {DEFAULT_POLICY}",
+        help="policy name (repeatable; `deeppack policies` lists them); default: the shipped "
+        f"strong model for the bin (agent:WxH) and {DEFAULT_BASELINE}",
     )
     parser.add_argument(
         "--benchmark",
@@ -65,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError("--workers must be at least 1")
     benches = benchmarks.expand(args.benchmark)
-    specs = args.policy or [DEFAULT_POLICY]
+    specs = args.policy or default_policies(benches[0].width, benches[0].height)
     for spec in specs:
         get_policy(spec)  # fail fast on an unknown name, before any work
     progress = not args.no_progress and sys.stderr.isatty()
