@@ -152,3 +152,20 @@ def test_make_generator__names_and_errors():
         make_generator("nope")
     with pytest.raises(FileNotFoundError):
         make_generator("file:/no/such/file.jsonl")
+
+
+def test_mixture__draws_each_part_by_weight_and_is_seeded():
+    gen = make_generator("mix:unit=3,cut=1")
+    rng = np.random.default_rng(0)
+    seqs = [gen(rng, 4, 4).items for _ in range(400)]
+    unit_share = np.mean([s == [(1, 1)] * 16 for s in seqs])
+    assert 0.68 < unit_share < 0.82
+    again = make_generator("mix:unit=3,cut=1")
+    rng2 = np.random.default_rng(0)
+    assert [again(rng2, 4, 4).items for _ in range(400)] == seqs
+
+
+@pytest.mark.parametrize("spec", ["mix:", "mix:cut=x", "mix:cut=-1", "mix:nope"])
+def test_mixture__bad_spec_is_a_clear_error(spec):
+    with pytest.raises(ValueError):
+        make_generator(spec)

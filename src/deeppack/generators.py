@@ -390,6 +390,44 @@ class Fixed(Generator):
         return ItemSequence([validate_item(it, width, height) for it in self.items])
 
 
+class Mixture(Generator):
+    """Each episode from one of several generators, drawn with the given weights.
+
+    ``make_generator("mix:cut=0.7,unit=0.1,squares=0.1,paper-random=0.1")`` builds one by name
+    (weights default to equal and are normalised). Useful for training one model that must handle
+    several item distributions.
+    """
+
+    name = "mix"
+
+    def __init__(self, parts: list[tuple[Generator, float]]) -> None:
+        super().__init__()
+        if not parts:
+            raise ValueError("a mixture needs at least one generator")
+        weights = np.array([w for _, w in parts], dtype=float)
+        if (weights < 0).any() or weights.sum() <= 0:
+            raise ValueError(f"mixture weights must be non-negative, not all 0: {weights}")
+        self.parts = [g for g, _ in parts]
+        self.weights = (weights / weights.sum()).tolist()
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        i = int(rng.choice(len(self.parts), p=self.weights))
+        return self.parts[i](rng, width, height)
+
+    @classmethod
+    def from_spec(cls, spec: str) -> Mixture:
+        """``"cut=0.7,unit=0.3"`` or ``"cut,unit"`` (equal weights)."""
+        parts = []
+        for token in filter(None, (t.strip() for t in spec.split(","))):
+            name, _, weight = token.partition("=")
+            try:
+                w = float(weight) if weight else 1.0
+            except ValueError:
+                raise ValueError(f"bad mixture weight in {token!r}") from None
+            parts.append((make_generator(name), w))
+        return cls(parts)
+
+
 GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,
@@ -410,6 +448,10 @@ def make_generator(spec: str | Generator, **kwargs: object) -> Generator:
         raise TypeError(f"generator must be a name or a Generator, got {type(spec).__name__}")
     if spec.startswith("file:"):
         return FromFile(spec[len("file:") :], **kwargs)  # type: ignore[arg-type]
+    if spec.startswith("mix:"):
+        return Mixture.from_spec(spec[len("mix:") :])
     if spec not in GENERATORS:
-        raise ValueError(f"unknown generator {spec!r}; known: {sorted(GENERATORS)} or file:PATH")
+        raise ValueError(
+            f"unknown generator {spec!r}; known: {sorted(GENERATORS)}, file:PATH or mix:A=w,B=w"
+        )
     return GENERATORS[spec](**kwargs)  # type: ignore[arg-type]
