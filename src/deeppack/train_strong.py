@@ -481,23 +481,31 @@ def preset(width: int, height: int, generator: str | None = None) -> StrongTrain
     """The ``strong`` preset: the settings the shipped models were trained with.
 
     The default generator is ``"strip"`` for bins of 10 x 10 and larger (the strip-cut
-    benchmarks) and ``"cut"`` (guillotine cuts, the paper's test protocol) below.
+    benchmarks) and ``"cut"`` (guillotine cuts, the paper's test protocol) below. Strip cuts get
+    the shipped 10x10 recipe: a max-contact prior in ``V``, leftmost-column ties, the 3
+    placements with the most contact, 300 episodes a round.
     """
     big = width * height >= 100
     gen = generator or ("strip" if big else "cut")
+    strip = gen == "strip"
     net = StrongNetConfig(
         width=width,
         height=height,
         hidden=(128, 64) if width * height <= 9 else (256, 64),
-        top_k=64 if width * height > 100 else 0,
+        perimeter=strip,
+        prior=0.25 if strip else 0.0,
+        column_bias=0.003 if strip else 0.0,
+        top_k=3 if strip else (64 if big else 0),
     )
     return StrongTrainConfig(
         net=net,
         generator=gen,
-        iterations=150,
-        episodes_per_iter=500 if big or gen in ("paper-random", "random") else 1000,
-        updates_per_iter=400,
-        val_every=10,
+        warm_episodes=0 if strip else 3000,
+        iterations=200 if strip else 150,
+        episodes_per_iter=300 if strip else (500 if gen in ("paper-random", "random") else 1000),
+        updates_per_iter=300 if strip else 400,
+        eps_start=0.03 if strip else 0.1,
+        val_every=5 if strip else 10,
         val_episodes=500 if big else 1000,
     )
 
