@@ -74,15 +74,16 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError("--workers must be at least 1")
     benches = benchmarks.expand(args.benchmark)
-    specs = args.policy or default_policies(benches[0].width, benches[0].height)
-    for spec in specs:
+    # without --policy each benchmark gets the strong model of its own bin (groups mix sizes)
+    specs_for = {b.name: args.policy or default_policies(b.width, b.height) for b in benches}
+    for spec in dict.fromkeys(s for specs in specs_for.values() for s in specs):
         get_policy(spec)  # fail fast on an unknown name, before any work
     progress = not args.no_progress and sys.stderr.isatty()
     seqs = {b.name: b.sequences(args.episodes) for b in benches}
     jobs = [
         Job((b.name, spec), spec, b.width, b.height, seqs[b.name])
         for b in benches
-        for spec in specs
+        for spec in specs_for[b.name]
     ]
     results = evaluate_many(jobs, workers=args.workers, progress=progress)
     cache = args.optimum_cache
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=progress,
             )
         summaries = []
-        for spec in specs:
+        for spec in specs_for[b.name]:
             recs = results[(b.name, spec)]
             all_records += [{"benchmark": b.name, **r.as_dict()} for r in recs]
             summaries.append(summarize(recs, optimum, proven))
@@ -130,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     print(text)
     if args.show:
         for b in benches:
-            for spec in specs:
+            for spec in specs_for[b.name]:
                 first = seqs[b.name][0]
                 _, env = run_episode(DeepPackEnv(b.width, b.height), get_policy(spec), first, 0)
                 items = " ".join(f"{w}x{h}" for w, h in first)
