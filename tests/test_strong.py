@@ -228,3 +228,19 @@ def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> No
     free = np.ones((5, 5), np.uint8)
     ep = play(net, [(1, 1)], 5, 5, True, start=(free, 7, 3))
     np.testing.assert_allclose(ep.x[0][-2:], [8 / 25, 3 / 25])
+
+
+@pytest.mark.parametrize("name", ["3x3", "4x4", "5x5", "6x6", "8x5", "10x10", "random-5x5"])
+def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
+    from deeppack import load
+
+    policy = load(name)
+    cfg = policy.config
+    assert isinstance(policy, StrongPolicy) and policy.name == f"agent:{name}"
+    assert "benchmarks" in policy.meta
+    env = DeepPackEnv(cfg.width, cfg.height, generator=GuillotineCut())
+    obs, info = env.reset(seed=0)
+    assert info["action_mask"][policy.act(obs, info["action_mask"])] == 1
+    other = np.stack([np.ones((2, 7), np.uint8), G.item_image(1, 1, 7, 2)])
+    with pytest.raises(ValueError, match=f"{cfg.width} x {cfg.height} bin"):
+        policy.act(other)
