@@ -63,7 +63,8 @@ def _probe(side: int = 3):
 def test_cli_train__short_run_writes_checkpoint_curves_and_a_loadable_model(tmp_path, capsys):
     out = tmp_path / "run"
     rc = cli.main(
-        ["train", "--bin", "3x3", "--steps", "200", "--out", str(out), "--seed", "1",
+        ["train", "--preset", "paper", "--bin", "3x3", "--steps", "200", "--out", str(out),
+         "--seed", "1",
          "--eval-interval", "100", "--checkpoint-interval", "100", "--no-progress",
          "--set", "network.upscale=1", "--set", "dqn.learning_starts=50",
          "--set", "schedule.eval_episodes=10"]
@@ -81,7 +82,8 @@ def test_cli_train__short_run_writes_checkpoint_curves_and_a_loadable_model(tmp_
     policy = load(out / "model.json")
     assert policy.act_batch(_probe()).shape == (64,)
     # a second run into the same directory is refused; --resume of a finished run is a no-op
-    assert cli.main(["train", "--bin", "3x3", "--out", str(out), "--no-progress"]) == 2
+    assert cli.main(["train", "--preset", "paper", "--bin", "3x3", "--out", str(out),
+                     "--no-progress"]) == 2  # fmt: skip
     assert "already holds a run" in capsys.readouterr().err
 
 
@@ -142,7 +144,8 @@ def test_train__resume_with_another_config_is_refused(tmp_path):
 
 
 def _cli_process(out: Path, steps: int, resume: bool = False) -> subprocess.Popen:
-    args = [sys.executable, "-m", "deeppack", "train", "--bin", "3x3", "--steps", str(steps),
+    args = [sys.executable, "-m", "deeppack", "train", "--preset", "paper", "--bin", "3x3",
+            "--steps", str(steps),
             "--out", str(out), "--checkpoint-interval", "100", "--eval-interval", "0",
             "--no-progress", "--set", "network.upscale=1", "--set", "env.num_envs=2",
             "--set", "dqn.batch_size=8", "--set", "dqn.learning_starts=50",
@@ -209,3 +212,15 @@ def test_train__learns_to_fill_a_2x2_bin_of_unit_items(tmp_path):
     result = train(cfg, tmp_path / "unit", progress=False)
     assert result.evals[-1]["pe"] == 1.0
     assert result.evals[-1]["invalid"] == 0.0
+
+
+def test_cli_train__default_preset_is_strong_and_resume_keeps_the_runs_own(monkeypatch, tmp_path):
+    import deeppack.train_strong as ts
+
+    seen = []
+    monkeypatch.setattr(ts, "run_from_cli", lambda args: seen.append(args.preset) or 0)
+    assert cli.main(["train", "--bin", "3x3", "--out", str(tmp_path / "s")]) == 0
+    assert seen == ["strong"]
+    # --resume without --preset is the Double-DQN path (here: no run there, a clear error)
+    assert cli.main(["train", "--out", str(tmp_path / "none"), "--resume"]) == 2
+    assert seen == ["strong"]

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-HELP = "train a Double-DQN agent (the paper's preset) with checkpoints, curves and validation"
+HELP = "train an agent: the strong afterstate-value agent (default) or the paper's Double DQN"
 
 
 def _bin(text: str) -> tuple[int, int]:
@@ -20,9 +20,12 @@ def _bin(text: str) -> tuple[int, int]:
     return w, h
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..agents.config import DEFAULT_PRESET
+# The CLI's default preset: the strong agent (issue 6). ``--resume`` without ``--preset`` continues
+# a Double-DQN run with its own saved config.
+CLI_DEFAULT_PRESET = "strong"
 
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--bin", type=_bin, default=None, help="bin size WxH (default 5x5, or the resumed run's)"
     )
@@ -30,7 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--generator", default=None, help="training item generator (default: the preset's)"
     )
     parser.add_argument(
-        "--preset", default=DEFAULT_PRESET, help=f"named config (default {DEFAULT_PRESET})"
+        "--preset",
+        default=None,
+        help=f"named config: {CLI_DEFAULT_PRESET} (default) or paper; with --resume, the run's own",
     )
     parser.add_argument("--steps", type=int, default=None, help="environment steps to train")
     parser.add_argument("--seed", type=int, default=None, help="run seed (default: the preset's)")
@@ -80,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     bin_given = args.bin is not None
     if not bin_given:
         args.bin = (5, 5)
+    if args.preset is None:
+        args.preset = "paper" if args.resume else CLI_DEFAULT_PRESET
     if args.preset == "strong":  # the strong agent (issue 6) has its own trainer
         from ..train_strong import run_from_cli
 
