@@ -231,7 +231,7 @@ def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> No
 
 
 @pytest.mark.parametrize(
-    "name", ["3x3", "4x4", "5x5", "5x5-cut", "6x6", "8x5", "10x10", "random-5x5"]
+    "name", ["3x3", "4x4", "5x5", "5x5-cut", "6x6", "8x5", "10x10", "20x20", "random-5x5"]
 )
 def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
     from deeppack import load
