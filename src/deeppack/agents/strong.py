@@ -32,8 +32,6 @@ Weights are a safetensors file beside a JSON file with the config, bin size and 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from .. import grid as G
+from ..fileio import atomic_write_bytes
 from ..policies.base import Policy
 
 FORMAT = "deeppack-strong-v1"
@@ -84,19 +83,6 @@ class StrongNetConfig:
     def n_features(self) -> int:
         """Input size F."""
         return self.width * self.height + self.n_extras
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 class ValueNet:
@@ -326,11 +312,11 @@ def save_model(net: ValueNet, path: str | Path, meta: dict | None = None) -> Pat
     for i, (w, b) in enumerate(net.weights):
         tensors[f"layers.{i}.weight"] = np.ascontiguousarray(w)
         tensors[f"layers.{i}.bias"] = np.ascontiguousarray(b)
-    _atomic_write(stem.with_suffix(".safetensors"), save(tensors))
+    atomic_write_bytes(stem.with_suffix(".safetensors"), save(tensors))
     cfg = asdict(net.config)
     cfg["hidden"] = list(cfg["hidden"])
     doc = {"format": FORMAT, "net": cfg, "meta": meta or {}}
-    _atomic_write(stem.with_suffix(".json"), (json.dumps(doc, indent=2) + "\n").encode())
+    atomic_write_bytes(stem.with_suffix(".json"), (json.dumps(doc, indent=2) + "\n").encode())
     return stem.with_suffix(".json")
 
 
