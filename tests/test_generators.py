@@ -76,6 +76,31 @@ def test_strip__item_count_in_published_range(side, lo, hi):
     assert min(counts) >= lo and max(counts) <= hi and len(counts) > 3
 
 
+def _strip_counts(episodes, side):
+    """Strips per episode: per item width, the summed heights over the bin height."""
+    out = []
+    for items in episodes:
+        heights: dict[int, int] = {}
+        for w, h in items:
+            heights[w] = heights.get(w, 0) + h
+        assert all(v % side == 0 for v in heights.values())
+        out.append(sum(v // side for v in heights.values()))
+    return np.array(out)
+
+
+def test_strip__strip_count_and_length_match_the_published_10x10_file():
+    published = [ep.items for ep in read_jsonl("/work/shared/benchmarks/pat/strip-10x10.jsonl")]
+    rng = np.random.default_rng(5)
+    ours = [StripCut()(rng, 10, 10).items for _ in range(3000)]
+    k_pub, k_ours = _strip_counts(published, 10), _strip_counts(ours, 10)
+    # one strip is rare (only 10-item episodes can be one strip), 2..10 strips near-uniform
+    assert (k_pub == 1).mean() < 0.02 and (k_ours == 1).mean() < 0.02
+    assert abs(k_pub.mean() - k_ours.mean()) < 0.3
+    assert abs(np.mean([len(e) for e in published]) - np.mean([len(e) for e in ours])) < 0.3
+    full_width = np.mean([w == 10 for e in ours for w, _ in e])
+    assert full_width < 0.02  # the published files: 0.5 % of items span the bin
+
+
 def test_paper_random__w_times_h_items_uniform_sides():
     rng = np.random.default_rng(4)
     items = PaperRandom()(rng, 5, 4).items

@@ -187,8 +187,12 @@ class StripCut(Generator):
 
     The number of items is uniform in ``n_items`` (inclusive); the default follows the published
     strip-cut benchmark's protocol (10-20 items on 10 x 10, 15-25 on 20 x 20, 20-30 on 40 x 40) and
-    is ``(W, 2W)`` for other sizes, capped at ``W * H``. The number of strips is uniform in
-    ``1..min(W, n)``; the remaining cuts go to strips at random, never more pieces than cells.
+    is ``(W, 2W)`` for other sizes, capped at ``W * H``. The number of strips ``k`` is uniform in
+    ``ceil(n / H)..min(W, n)``, the fewest strips that can hold ``n`` pieces up to one strip per
+    column, so every episode has exactly ``n`` items; the remaining ``n - k`` cuts go to strips
+    at random, never more pieces than a strip has cells. This matches the published files'
+    statistics: on 10 x 10 one strip in 0.8 % of their episodes (we draw 0.9 %), 2..10 strips
+    about 11 % each, 14.97 items on average (we draw 14.94).
 
     Args:
         n_items: ``(lo, hi)`` item-count range, inclusive; ``None`` for the default above.
@@ -204,7 +208,7 @@ class StripCut(Generator):
         lo, hi = self.n_items or STRIP_COUNTS.get((width, height), (width, 2 * width))
         lo, hi = min(lo, width * height), min(hi, width * height)
         n = int(rng.integers(lo, hi + 1))
-        k = int(rng.integers(1, min(width, n) + 1))
+        k = int(rng.integers(-(-n // height), min(width, n) + 1))
         widths = _composition(rng, width, k)
         counts = [1] * k
         for _ in range(n - k):  # hand out the remaining cuts to strips that can still be cut
