@@ -246,3 +246,41 @@ def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
     other = np.stack([np.ones((2, 7), np.uint8), G.item_image(1, 1, 7, 2)])
     with pytest.raises(ValueError, match=f"{cfg.width} x {cfg.height} bin"):
         policy.act(other)
+
+
+def test_ensemble__scores_are_the_members_mean_and_survive_save_load(tmp_path) -> None:
+    a, b = _random_net(5, 4, perimeter=True, seed=1), _random_net(5, 4, perimeter=True, seed=2)
+    free = np.ones((4, 5), np.uint8)
+    free[1:, 0] = 0
+    da, db = score_placements(a, free, 2, 1, 2, 3), score_placements(b, free, 2, 1, 2, 3)
+    de = score_placements([a, b], free, 2, 1, 2, 3)
+    # each member's score is area + prior terms + its V, so the mean of the scores is the score
+    # of the mean V
+    np.testing.assert_allclose(de.scores, (da.scores + db.scores) / 2, rtol=1e-5, atol=1e-6)
+    path = save_model([a, b], tmp_path / "ens")
+    loaded = load_model(path)
+    assert len(loaded.nets) == 2
+    seqs = B.get("random-5x5").sequences()[:5]
+    seqs = [[(min(w, 5), min(h, 4)) for w, h in s] for s in seqs]
+    direct = StrongPolicy([a, b], name="ens")
+    recs_a = evaluate(direct, 5, 4, seqs)
+    recs_b = evaluate(loaded, 5, 4, seqs)
+    assert [r.pe for r in recs_a] == [r.pe for r in recs_b]
+
+
+def test_ensemble__members_with_different_configs_are_refused(tmp_path) -> None:
+    with pytest.raises(ValueError, match="member 1 has config"):
+        StrongPolicy([_random_net(5, 4), _random_net(5, 4, perimeter=True)])
+    save_model(_random_net(5, 4), tmp_path / "a")
+    save_model(_random_net(4, 4), tmp_path / "b")
+    from deeppack.agents.strong import combine_models
+
+    with pytest.raises(ValueError, match="member 1 has config"):
+        combine_models([tmp_path / "a.json", tmp_path / "b.json"], tmp_path / "c")
+
+
+def test_load_model__corrupt_weights_file_is_a_clear_error(tmp_path) -> None:
+    path = save_model(_random_net(3, 3), tmp_path / "m")
+    path.with_suffix(".safetensors").write_bytes(b"not safetensors at all")
+    with pytest.raises(ValueError, match="not a readable safetensors file"):
+        load_model(path)

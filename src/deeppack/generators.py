@@ -70,6 +70,12 @@ class PaperRandom(Generator):
         super().__init__()
         self.n_items = n_items
 
+    def item_distribution(self, width: int, height: int) -> tuple[list[Item], list[float], int]:
+        """Items are independent: every ``(w, h)`` with probability ``1 / (W*H)``; returns the
+        types, their probabilities and the number of items (for exact expected backups)."""
+        types = [(w, h) for w in range(1, width + 1) for h in range(1, height + 1)]
+        return types, [1.0 / len(types)] * len(types), self.n_items or width * height
+
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
         n = self.n_items or width * height
         ws = rng.integers(1, width + 1, size=n)

@@ -35,6 +35,7 @@ from .agents.strong import (
     StrongNetConfig,
     ValueNet,
     afterstate_features,
+    combine_models,
     load_model,
     save_model,
     score_placements,
@@ -567,6 +568,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--column-bias", type=float, default=0.0, help="leftmost-column tie-break")
     p.add_argument("--top-k", type=int, default=0)
     p.add_argument("--init", default=None, help="start from this strong model's weights")
+    p.add_argument(
+        "--combine",
+        default=None,
+        metavar="A.json,B.json,...",
+        help="no training: write the ensemble of these models (one config) to --out",
+    )
     for f in (
         "warm_episodes",
         "warm_updates",
@@ -595,6 +602,11 @@ def main(argv: list[str] | None = None) -> int:
     ):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
     a = p.parse_args(argv)
+    if a.combine:
+        members = [m for m in a.combine.split(",") if m]
+        meta = {"ensemble_of": [str(Path(m).name) for m in members]}
+        print(combine_models(members, a.out, meta))
+        return 0
     W, H = (int(v) for v in a.bin.lower().split("x"))
     net = StrongNetConfig(
         width=W,

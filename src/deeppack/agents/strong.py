@@ -32,6 +32,7 @@ Weights are a safetensors file beside a JSON file with the config, bin size and 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -174,7 +175,7 @@ class Decision:
 
 
 def score_placements(
-    net: ValueNet,
+    net: ValueNet | Sequence[ValueNet],
     free: np.ndarray,
     w: int,
     h: int,
@@ -185,14 +186,15 @@ def score_placements(
     """Score every feasible placement of a ``w x h`` item, and skip.
 
     Args:
-        net: the value net.
+        net: the value net, or an ensemble of nets with one config (``V`` is their mean).
         free: ``(H, W)`` uint8, 1 = free.
         w, h: the item.
         t: items seen before this one in the episode.
         discarded: area discarded before this item.
         feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
     """
-    cfg = net.config
+    nets = list(net) if isinstance(net, (list, tuple)) else [net]
+    cfg = nets[0].config
     HW = cfg.width * cfg.height
     if feasible is None:
         feasible = G.feasible_map(free, w, h)
@@ -207,15 +209,20 @@ def score_placements(
     area = w * h
     ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
     ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
-    base = net.layer1_base(free, ex_place)
-    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
-    z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
-    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
     if cfg.perimeter:
         p0 = free_perimeter(free)
         per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
-        z += net.perimeter_term(per)
-    v = net.head(z)  # (K+1,)
+    v = np.zeros(rows.size + 1, np.float32)
+    for member in nets:
+        base = member.layer1_base(free, ex_place)
+        z = base[None, :] - member.rect_sums(rows, cols, w, h)  # (K, h1)
+        z_skip = member.layer1_base(free, ex_skip) if cfg.history else base
+        z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+        if cfg.perimeter:
+            z += member.perimeter_term(per)
+        v += member.head(z)  # (K+1,)
+    if len(nets) > 1:
+        v /= np.float32(len(nets))
     if cfg.prior:
         v -= cfg.prior * per
     if cfg.column_bias:
@@ -254,11 +261,17 @@ class StrongPolicy(Policy):
 
     description = "learned afterstate value + one-step lookahead over all feasible placements"
 
-    def __init__(self, net: ValueNet, name: str = "strong", meta: dict | None = None) -> None:
-        self.net = net
+    def __init__(
+        self,
+        net: ValueNet | Sequence[ValueNet],
+        name: str = "strong",
+        meta: dict | None = None,
+    ) -> None:
+        self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
+        self.net = self.nets[0]
         self.name = name
         self.meta = meta or {}
-        self.config = net.config
+        self.config = self.net.config
         self._t = 0
         self._discarded = 0
 
@@ -288,7 +301,8 @@ class StrongPolicy(Policy):
         if not feasible.any():
             action = skip
         else:
-            dec = score_placements(self.net, free, w, h, self._t, self._discarded, feasible)
+            nets = self.nets if len(self.nets) > 1 else self.net
+            dec = score_placements(nets, free, w, h, self._t, self._discarded, feasible)
             best = int(np.argmax(dec.scores))
             action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
         if action == skip:
@@ -299,23 +313,45 @@ class StrongPolicy(Policy):
     # ------------------------------------------------------------------ I/O
     def save(self, path: str | Path, extra_meta: dict | None = None) -> Path:
         """Write ``PATH.safetensors`` and ``PATH.json`` atomically; returns the JSON path."""
-        return save_model(self.net, path, {**self.meta, **(extra_meta or {})})
+        nets = self.nets if len(self.nets) > 1 else self.net
+        return save_model(nets, path, {**self.meta, **(extra_meta or {})})
 
 
-def save_model(net: ValueNet, path: str | Path, meta: dict | None = None) -> Path:
-    """Write the weights (safetensors) and config + metadata (JSON) atomically."""
+def check_members(nets: list[ValueNet]) -> list[ValueNet]:
+    """An ensemble's members must share one config (bin, inputs, prior, pruning)."""
+    if not nets:
+        raise ValueError("an ensemble needs at least one value net")
+    first = nets[0].config
+    for i, m in enumerate(nets[1:], 1):
+        if m.config != first:
+            raise ValueError(f"ensemble member {i} has config {m.config}, member 0 has {first}")
+    return nets
+
+
+def save_model(
+    net: ValueNet | Sequence[ValueNet], path: str | Path, meta: dict | None = None
+) -> Path:
+    """Write the weights (safetensors) and config + metadata (JSON) atomically.
+
+    An ensemble (a list of nets with one config) is stored as ``members.J.layers.I.*`` tensors
+    and ``"members": n`` in the JSON; a single net as ``layers.I.*``."""
     from safetensors.numpy import save
 
+    nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
     path = Path(path)
     stem = path.with_suffix("") if path.suffix in (".json", ".safetensors") else path
     tensors = {}
-    for i, (w, b) in enumerate(net.weights):
-        tensors[f"layers.{i}.weight"] = np.ascontiguousarray(w)
-        tensors[f"layers.{i}.bias"] = np.ascontiguousarray(b)
+    for j, member in enumerate(nets):
+        prefix = f"members.{j}." if len(nets) > 1 else ""
+        for i, (w, b) in enumerate(member.weights):
+            tensors[f"{prefix}layers.{i}.weight"] = np.ascontiguousarray(w)
+            tensors[f"{prefix}layers.{i}.bias"] = np.ascontiguousarray(b)
     atomic_write_bytes(stem.with_suffix(".safetensors"), save(tensors))
-    cfg = asdict(net.config)
+    cfg = asdict(nets[0].config)
     cfg["hidden"] = list(cfg["hidden"])
     doc = {"format": FORMAT, "net": cfg, "meta": meta or {}}
+    if len(nets) > 1:
+        doc["members"] = len(nets)
     atomic_write_bytes(stem.with_suffix(".json"), (json.dumps(doc, indent=2) + "\n").encode())
     return stem.with_suffix(".json")
 
@@ -362,10 +398,30 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
             raise ValueError(f"cannot override {k!r} at load time")
         cfg_d[k] = v
     cfg = StrongNetConfig(**cfg_d)
-    tensors = load_file(str(st))
+    try:
+        tensors = load_file(str(st))
+    except Exception as e:  # safetensors raises its own error types for corrupt files
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
     n = len(cfg.hidden) + 1
-    weights = [(tensors[f"layers.{i}.weight"], tensors[f"layers.{i}.bias"]) for i in range(n)]
-    return StrongPolicy(ValueNet(cfg, weights), name=name or stem.name, meta=doc.get("meta", {}))
+    n_members = int(doc.get("members", 1))
+    prefixes = [f"members.{j}." for j in range(n_members)] if n_members > 1 else [""]
+    nets = []
+    for prefix in prefixes:
+        keys = [(f"{prefix}layers.{i}.weight", f"{prefix}layers.{i}.bias") for i in range(n)]
+        missing = [k for pair in keys for k in pair if k not in tensors]
+        if missing:
+            raise ValueError(f"{st}: missing tensors {missing[:3]} for the config in {js}")
+        nets.append(ValueNet(cfg, [(tensors[a], tensors[b]) for a, b in keys]))
+    return StrongPolicy(nets, name=name or stem.name, meta=doc.get("meta", {}))
+
+
+def combine_models(paths: Sequence[str | Path], out: str | Path, meta: dict | None = None) -> Path:
+    """Write one ensemble model from several strong models of one config (their members in
+    order); ``V`` of the ensemble is the mean of theirs. Returns the JSON path."""
+    if len(paths) < 2:
+        raise ValueError("combining needs at least two models")
+    nets = [m for p in paths for m in load_model(p).nets]
+    return save_model(nets, out, meta)
 
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"

@@ -1,0 +1,156 @@
+"""The exact online optimum for independent items, by dynamic programming over every bin.
+
+When items are drawn independently from a known distribution and the policy sees only the
+current item (the paper's setting on its random items), the best any online policy can do in
+expectation is given by backward induction over the item count ``s`` and the free cells ``g``:
+
+    V_N(g) = 0,
+    V_s(g) = sum_i p_i * max( V_{s+1}(g),  max_p a_i / (W*H) + V_{s+1}(g - p) ),
+
+over item types ``i`` (area ``a_i``, probability ``p_i``) and their feasible placements ``p``.
+``V_0(full bin)`` is the online optimum's expected PE; acting greedily on ``V_{s+1}`` is an
+optimal online policy. Unlike the offline optimum (:mod:`deeppack.optimum`, which knows the whole
+sequence), this is the ceiling for the agents and the heuristics alike.
+
+Every one of the ``2^(W*H)`` bins is a table entry, so this is for small bins: a 4 x 4 bin takes
+about a second with numpy, a 5 x 5 bin (33.5 M bins, 134 MB a table) about 6 minutes on one core
+with the optional numba kernel (``pip install numba``), far longer without it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .policies.base import Policy
+
+MAX_CELLS = 25
+
+
+def _placement_masks(width: int, height: int, types: list[tuple[int, int]]):
+    flat, starts = [], [0]
+    for w, h in types:
+        block = sum(1 << (r * width + c) for r in range(h) for c in range(w))
+        for r in range(height - h + 1):
+            for c in range(width - w + 1):
+                flat.append(block << (r * width + c))
+        starts.append(len(flat))
+    return np.array(flat, np.int64), np.array(starts, np.int64)
+
+
+def _stage_numpy(V, flat, starts, area, probs, out) -> None:
+    g = np.arange(V.shape[0], dtype=np.int64)
+    out[:] = 0.0
+    for k in range(starts.shape[0] - 1):
+        best = V.copy()
+        for m in flat[starts[k] : starts[k + 1]]:
+            fits = (g & m) == m
+            np.maximum(best, np.where(fits, area[k] + V[g & ~m], -1.0), out=best)
+        out += probs[k] * best
+
+
+def _numba_stage():
+    try:
+        import numba
+    except ImportError:
+        return None
+
+    @numba.njit(parallel=True, cache=False)
+    def stage(V, flat, starts, area, probs, out):  # pragma: no cover (compiled)
+        for g in numba.prange(V.shape[0]):
+            vg = V[g]
+            tot = 0.0
+            for k in range(starts.shape[0] - 1):
+                best = vg
+                for j in range(starts[k], starts[k + 1]):
+                    m = flat[j]
+                    if (g & m) == m:
+                        c = area[k] + V[g & ~m]
+                        if c > best:
+                            best = c
+                tot += probs[k] * best
+            out[g] = tot
+
+    return stage
+
+
+def online_values(
+    width: int,
+    height: int,
+    types: list[tuple[int, int]],
+    probs: list[float],
+    n_items: int,
+    kernel: str = "auto",
+    progress=None,
+) -> list[np.ndarray]:
+    """The tables ``[V_0, ..., V_N]`` (``V_N`` all zero), each ``(2^(W*H),)`` float32 indexed by
+    the free-cell bitmask (bit ``r * W + c`` set = free), values as a share of the bin.
+
+    Args:
+        width, height: the bin (at most 25 cells).
+        types, probs, n_items: the item distribution, e.g. ``PaperRandom().item_distribution``.
+        kernel: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when it is installed).
+        progress: optional callable ``progress(s)`` after each stage.
+    """
+    cells = width * height
+    if cells > MAX_CELLS:
+        raise ValueError(
+            f"the exact online optimum tabulates all 2^(W*H) bins: {width} x {height} has "
+            f"{cells} cells, at most {MAX_CELLS} are supported"
+        )
+    if len(types) != len(probs) or abs(sum(probs) - 1.0) > 1e-6:
+        raise ValueError("types and probs must have the same length and probs must sum to 1")
+    stage = _numba_stage() if kernel in ("auto", "numba") else None
+    if stage is None:
+        if kernel == "numba":
+            raise ImportError("kernel='numba' needs numba: pip install numba")
+        stage = _stage_numpy
+    flat, starts = _placement_masks(width, height, types)
+    area = np.array([w * h / cells for w, h in types], np.float32)
+    p = np.asarray(probs, np.float32)
+    tables = [np.zeros(1 << cells, np.float32)]
+    for s in range(n_items - 1, -1, -1):
+        out = np.empty_like(tables[0])
+        stage(tables[0], flat, starts, area, p, out)
+        tables.insert(0, out)
+        if progress is not None:
+            progress(s)
+    return tables
+
+
+class OnlineOptimalPolicy(Policy):
+    """Acts greedily on exact tables from :func:`online_values`: an optimal online policy for
+    the distribution they were computed for (a reference, not a shipped agent: 5 x 5 tables take
+    3.4 GB)."""
+
+    name = "online-optimum"
+    description = "exact online-optimal policy for independent items (DP tables)"
+
+    def __init__(self, width: int, height: int, tables: list[np.ndarray]) -> None:
+        self.width, self.height, self.tables = width, height, tables
+        self._t = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (the item count is kept from reset to reset, not from the bin)."""
+        self._t = 0
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        free, w, h = self.decode(observation)
+        H, W = free.shape
+        skip = W * H
+        t = min(self._t + 1, len(self.tables) - 1)  # the afterstate has t items seen
+        self._t += 1
+        if w == 0:
+            return skip
+        bits = 1 << np.arange(W * H, dtype=np.int64)
+        g = int((free.ravel().astype(np.int64) * bits).sum())
+        V = self.tables[t]
+        best, action = float(V[g]), skip
+        block = sum(1 << (r * W + c) for r in range(h) for c in range(w))
+        for r in range(H - h + 1):
+            for c in range(W - w + 1):
+                m = block << (r * W + c)
+                if g & m == m:
+                    v = w * h / (W * H) + float(V[g & ~m])
+                    if v > best + 1e-7:
+                        best, action = v, r * W + c
+        return action
