@@ -43,3 +43,12 @@ def test_online_values__refuses_large_bins_and_bad_distributions():
         online_values(6, 5, [(1, 1)], [1.0], 30)
     with pytest.raises(ValueError, match="sum to 1"):
         online_values(2, 2, [(1, 1), (2, 2)], [0.5, 0.2], 4)
+
+
+def test_online_values__numba_kernel_matches_numpy_kernel():
+    pytest.importorskip("numba")
+    types, probs, n = PaperRandom().item_distribution(3, 2)
+    a = online_values(3, 2, types, probs, n, kernel="numba")
+    b = online_values(3, 2, types, probs, n, kernel="numpy")
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x, y, atol=1e-6)
