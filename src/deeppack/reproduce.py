@@ -50,6 +50,9 @@ AGENT_FAMILIES: dict[str, str] = {
     "paper agent": "agent:paper-{w}x{h}",
     "strong agent": "agent:{w}x{h}",
 }
+# Specialist models run on one benchmark besides the families above (a row in its table):
+# the model trained on the paper's random items, on the distance-to-the-limit benchmark.
+SPECIALISTS: dict[str, str] = {"random-5x5": "agent:random-5x5"}
 # Beyond the paper: benchmarks every learned packer is also judged on.
 BEYOND = ("strip-10x10", "strip-20x20", "strip-40x40", "cut-8x5")
 # The published strip-cut files (JeepWay/PaT test data) and that project's figures (masked PPO
@@ -189,12 +192,21 @@ def reproduce(cfg: ReproduceConfig) -> Report:
     agents, agent_missing = (
         load_agents(bins) if cfg.agent else ({f: {} for f in AGENT_FAMILIES}, {})
     )
+    specialists = {}
+    if cfg.agent:
+        for bench_name, spec in SPECIALISTS.items():
+            try:
+                policies.get(spec)
+            except Exception as exc:  # a missing specialist means no extra row
+                agent_missing[spec] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            else:
+                specialists[bench_name] = spec
     agent_specs = sorted({spec for fam in agents.values() for spec in fam.values()})
+    agent_specs += sorted(set(specialists.values()) - set(agent_specs))
 
     def specs_for(b: B.Benchmark) -> list[str]:
-        return names + [
-            fam[(b.width, b.height)] for fam in agents.values() if (b.width, b.height) in fam
-        ]
+        fams = [fam[(b.width, b.height)] for fam in agents.values() if (b.width, b.height) in fam]
+        return names + fams + ([specialists[b.name]] if b.name in specialists else [])
 
     seqs = {name: b.sequences(cfg.episodes) for name, b in benches.items()}
     det = {n: _deterministic(n) for n in names + agent_specs}
