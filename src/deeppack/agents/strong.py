@@ -193,9 +193,8 @@ def score_placements(
         discarded: area discarded before this item.
         feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
     """
-    if isinstance(net, (list, tuple)):
-        net = fuse_members(list(net))
-    cfg = net.config
+    nets = list(net) if isinstance(net, (list, tuple)) else [net]
+    cfg = nets[0].config
     HW = cfg.width * cfg.height
     if feasible is None:
         feasible = G.feasible_map(free, w, h)
@@ -213,13 +212,17 @@ def score_placements(
     if cfg.perimeter:
         p0 = free_perimeter(free)
         per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
-    base = net.layer1_base(free, ex_place)
-    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
-    z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
-    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
-    if cfg.perimeter:
-        z += net.perimeter_term(per)
-    v = net.head(z)  # (K+1,)
+    v = np.zeros(rows.size + 1, np.float32)
+    for member in nets:  # one small pass each: large fused matmuls make BLAS spawn threads
+        base = member.layer1_base(free, ex_place)
+        z = base[None, :] - member.rect_sums(rows, cols, w, h)  # (K, h1)
+        z_skip = member.layer1_base(free, ex_skip) if cfg.history else base
+        z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+        if cfg.perimeter:
+            z += member.perimeter_term(per)
+        v += member.head(z)  # (K+1,)
+    if len(nets) > 1:
+        v /= np.float32(len(nets))
     if cfg.prior:
         v -= cfg.prior * per
     if cfg.column_bias:
@@ -266,7 +269,6 @@ class StrongPolicy(Policy):
     ) -> None:
         self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
         self.net = self.nets[0]
-        self._scorer = fuse_members(self.nets)  # the members' mean in one pass
         self.name = name
         self.meta = meta or {}
         self.config = self.net.config
@@ -299,7 +301,8 @@ class StrongPolicy(Policy):
         if not feasible.any():
             action = skip
         else:
-            dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
+            nets = self.nets if len(self.nets) > 1 else self.net
+            dec = score_placements(nets, free, w, h, self._t, self._discarded, feasible)
             best = int(np.argmax(dec.scores))
             action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
         if action == skip:
@@ -312,34 +315,6 @@ class StrongPolicy(Policy):
         """Write ``PATH.safetensors`` and ``PATH.json`` atomically; returns the JSON path."""
         nets = self.nets if len(self.nets) > 1 else self.net
         return save_model(nets, path, {**self.meta, **(extra_meta or {})})
-
-
-def fuse_members(nets: list[ValueNet]) -> ValueNet:
-    """One ``ValueNet`` computing the mean of the members' values, for speed: the first layers
-    side by side, the later ones block-diagonal, the output layer ``concat(w_j) / M`` with the mean
-    bias, so a decision costs one pass instead of ``M``. Exact up to float rounding."""
-    nets = check_members(nets)
-    if len(nets) == 1:
-        return nets[0]
-    M = len(nets)
-    layers = []
-    n_layers = len(nets[0].weights)
-    for i in range(n_layers):
-        ws = [m.weights[i][0] for m in nets]
-        bs = [m.weights[i][1] for m in nets]
-        if i == 0:
-            layers.append((np.concatenate(ws, 1), np.concatenate(bs)))
-        elif i < n_layers - 1:
-            rows, cols = ws[0].shape
-            block = np.zeros((M * rows, M * cols), np.float32)
-            for j, w in enumerate(ws):
-                block[j * rows : (j + 1) * rows, j * cols : (j + 1) * cols] = w
-            layers.append((block, np.concatenate(bs)))
-        else:
-            layers.append((np.concatenate(ws, 0) / np.float32(M), np.mean(bs, 0)))
-    cfg = nets[0].config
-    wide = StrongNetConfig(**{**asdict(cfg), "hidden": tuple(M * h for h in cfg.hidden)})
-    return ValueNet(wide, layers)
 
 
 def check_members(nets: list[ValueNet]) -> list[ValueNet]:
