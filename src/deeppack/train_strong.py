@@ -98,6 +98,8 @@ class StrongTrainConfig:
     """Weight of the pairwise loss."""
     max_steps: int = 0
     """Stop once this many decisions were simulated, warm start included (0 = no limit)."""
+    snapshot_dir: str = ""
+    """Also write every validated model to ``DIR/round{N}`` (for snapshot ensembles)."""
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
@@ -406,23 +408,22 @@ def train(
             log_fh.flush()
         if verbose:
             print(json.dumps(row), flush=True)
+        meta = {
+            "train": cfg.to_dict(),
+            "iteration": it,
+            "episodes": episodes,
+            "val_pe": val,
+            "val_episodes": cfg.val_episodes,
+            "seconds": row["seconds"],
+        }
+        if cfg.snapshot_dir and it > 0:
+            save_model(net, Path(cfg.snapshot_dir) / f"round{it}", meta)
         untrained = it == 0 and (cfg.net.prior > 0 and not cfg.init)
         if untrained:  # the bare prior is a heuristic, not a learned model: measured, not kept
             prior_val["val_pe"] = val
         elif val >= best["val_pe"]:
             best = {"val_pe": val, "iteration": it}
-            save_model(
-                net,
-                out,
-                {
-                    "train": cfg.to_dict(),
-                    "iteration": it,
-                    "episodes": episodes,
-                    "val_pe": val,
-                    "val_episodes": cfg.val_episodes,
-                    "seconds": row["seconds"],
-                },
-            )
+            save_model(net, out, meta)
 
     episodes, steps = 0, 0
     # 1. warm start on max-contact returns
@@ -590,6 +591,7 @@ def main(argv: list[str] | None = None) -> int:
         "crn_pairs",
     ):
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
+    p.add_argument("--snapshot-dir", default=None, help="also keep every validated model here")
     for f in (
         "lam",
         "eps_start",
