@@ -1,8 +1,9 @@
 """What the shipped 10x10 model's parts contribute, on the same strip-cut sequences.
 
-Run: ``.venv/bin/python benchmarks/strong_ablation_10x10.py``. Compares the shipped model, its
-bare prior (the same model with the MLP's output zeroed: max contact over the top 3 placements,
-ties to the leftmost column) and the prior without the column tie-break (which is max contact).
+Run: ``.venv/bin/python benchmarks/strong_ablation_10x10.py``. Compares the shipped model (an
+ensemble: the mean ``V`` of its members), each member alone, the bare prior (the model with the
+MLP's output zeroed: max contact over the top 3 placements, ties to the leftmost column) and the
+prior without the column tie-break (which is max contact).
 """
 
 from __future__ import annotations
@@ -32,8 +33,13 @@ def main() -> None:
             continue
         seqs = b.sequences()
         ref = evaluate(learned, 10, 10, seqs)
+        members = [
+            (f"member {j} alone", StrongPolicy(m, name=f"member{j}"))
+            for j, m in enumerate(learned.nets)
+        ] if len(learned.nets) > 1 else []  # fmt: skip
         for label, pol in (
-            ("shipped (prior + learned correction)", None),
+            (f"shipped ({len(learned.nets)} members: prior + mean learned correction)", None),
+            *members,
             ("bare prior: top-3 max contact, leftmost-column ties", prior),
             ("prior without column ties (= max contact)", plain),
         ):

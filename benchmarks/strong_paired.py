@@ -1,7 +1,8 @@
 """Paired comparison on the same sequences: the strong model minus each baseline, per episode.
 
 Run: ``.venv/bin/python benchmarks/strong_paired.py docs/strong/eval/paper-5x5/episodes.csv ...``
-(the ``episodes.csv`` that ``deeppack evaluate --out DIR`` writes). Prints, per benchmark, the mean
+(the ``episodes.csv`` that ``deeppack evaluate --out DIR`` writes; ``--also NAME`` adds a named
+baseline besides the best one). Prints, per benchmark, the mean
 per-episode difference in PE with the half-width of its 95 % confidence interval (normal
 approximation), and the share of episodes where the strong model is better / worse.
 """
@@ -18,6 +19,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("csv", nargs="+")
     p.add_argument("--agent-prefix", default="agent:")
+    p.add_argument(
+        "--also",
+        action="append",
+        default=[],
+        help="a baseline to compare against besides the best one (repeatable), e.g. maxrects-bssf",
+    )
     a = p.parse_args()
     print("| benchmark | strong | baseline | mean diff (pp) | 95 % CI | better | worse |")
     print("| --- | --- | --- | ---: | ---: | ---: | ---: |")
@@ -32,9 +39,11 @@ def main() -> None:
         if not strong:
             continue
         s = strong[0]
-        for base in sorted(pe, key=lambda k: -sum(pe[k].values())):
-            if base.startswith(a.agent_prefix):
-                continue
+        ranked = sorted(
+            (k for k in pe if not k.startswith(a.agent_prefix)), key=lambda k: -sum(pe[k].values())
+        )
+        chosen = ranked[:1] + [k for k in a.also if k in pe and k not in ranked[:1]]
+        for base in chosen:
             eps = sorted(set(pe[s]) & set(pe[base]))
             d = [pe[s][e] - pe[base][e] for e in eps]
             n = len(d)
@@ -47,7 +56,6 @@ def main() -> None:
                 f"| {bench} | {s} | {base} | {100 * mean:+.2f} | ± {100 * ci:.2f} "
                 f"| {100 * better:.1f} % | {100 * worse:.1f} % |"
             )
-            break  # the best baseline only
 
 
 if __name__ == "__main__":
