@@ -231,7 +231,8 @@ def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> No
 
 
 @pytest.mark.parametrize(
-    "name", ["3x3", "4x4", "5x5", "5x5-cut", "6x6", "8x5", "10x10", "20x20", "random-5x5"]
+    "name",
+    ["3x3", "4x4", "5x5", "5x5-cut", "6x6", "8x5", "10x10", "20x20", "40x40", "random-5x5"],
 )
 def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
     from deeppack import load
@@ -239,7 +240,10 @@ def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
     policy = load(name)
     cfg = policy.config
     assert isinstance(policy, StrongPolicy) and policy.name == f"agent:{name}"
-    assert "benchmarks" in policy.meta
+    figures = policy.meta["benchmarks"]
+    assert figures and all(0 < f["mean_pe"] <= 1 and f["command"] for f in figures.values())
+    if policy.meta.get("ensemble"):
+        assert len(policy.nets) == len(policy.meta["members"]) > 1
     env = DeepPackEnv(cfg.width, cfg.height, generator=GuillotineCut())
     obs, info = env.reset(seed=0)
     assert info["action_mask"][policy.act(obs, info["action_mask"])] == 1
