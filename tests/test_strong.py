@@ -288,3 +288,15 @@ def test_load_model__corrupt_weights_file_is_a_clear_error(tmp_path) -> None:
     path.with_suffix(".safetensors").write_bytes(b"not safetensors at all")
     with pytest.raises(ValueError, match="not a readable safetensors file"):
         load_model(path)
+
+
+def test_load_model__bad_member_count_is_a_clear_error(tmp_path) -> None:
+    import json
+
+    path = save_model([_random_net(3, 3, seed=1), _random_net(3, 3, seed=2)], tmp_path / "e")
+    doc = json.loads(path.read_text())
+    for bad in ("two", 0, 3):
+        doc["members"] = bad
+        path.write_text(json.dumps(doc))
+        with pytest.raises(ValueError, match="members|missing tensors"):
+            load_model(path)

@@ -403,7 +403,9 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
     except Exception as e:  # safetensors raises its own error types for corrupt files
         raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
     n = len(cfg.hidden) + 1
-    n_members = int(doc.get("members", 1))
+    n_members = doc.get("members", 1)
+    if not isinstance(n_members, int) or isinstance(n_members, bool) or n_members < 1:
+        raise ValueError(f"{js}: 'members' must be a positive integer, got {n_members!r}")
     prefixes = [f"members.{j}." for j in range(n_members)] if n_members > 1 else [""]
     nets = []
     for prefix in prefixes:
