@@ -162,6 +162,51 @@ class ValueNet:
         return v
 
 
+class Ensemble:
+    """Members with one config evaluated together; ``V`` is the mean of the members' values.
+
+    It has :class:`ValueNet`'s scoring interface (``layer1_base``, ``rect_sums``,
+    ``perimeter_term``, ``head``) over the members' first-layer units side by side, and runs the
+    later layers as one stacked matmul per layer (about half the time of one pass per member).
+    The first-layer matrix-vector products stay per member: one wide product would make BLAS
+    start threads, which cost milliseconds on a busy machine.
+    """
+
+    def __init__(self, nets: list[ValueNet]) -> None:
+        self.members = check_members(nets)
+        self.config = nets[0].config
+        self.n = len(nets)
+        self._prefix = np.concatenate([m._prefix for m in nets], axis=2)
+        self._later = [
+            (np.stack([m.weights[i][0] for m in nets]), np.stack([m.weights[i][1] for m in nets]))
+            for i in range(1, len(nets[0].weights))
+        ]
+
+    def layer1_base(self, free: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
+        """The members' layer-1 pre-activations side by side: ``(M * h1,)``."""
+        return np.concatenate([m.layer1_base(free, counters) for m in self.members])
+
+    def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
+        """``(K, M * h1)``."""
+        return np.concatenate([m.perimeter_term(perimeter) for m in self.members], axis=1)
+
+    def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
+        """``(K, M * h1)``, one gather for all members."""
+        return ValueNet.rect_sums(self, rows, cols, w, h)  # type: ignore[arg-type]
+
+    def head(self, z1: np.ndarray) -> np.ndarray:
+        """From ``(K, M * h1)`` to the members' mean value ``(K,)``."""
+        K = z1.shape[0]
+        x = np.maximum(z1.reshape(K, self.n, -1).transpose(1, 0, 2), 0.0)  # (M, K, h1)
+        for w, b in self._later[:-1]:
+            x = np.maximum(np.matmul(x, w) + b[:, None, :], 0.0)
+        w, b = self._later[-1]
+        out = (np.matmul(x, w) + b[:, None, :])[:, :, 0].mean(axis=0)
+        if self.config.residual_scale != 1.0:
+            out = out * np.float32(self.config.residual_scale)
+        return out
+
+
 @dataclass
 class Decision:
     """What :func:`score_placements` found for one item."""
@@ -175,7 +220,7 @@ class Decision:
 
 
 def score_placements(
-    net: ValueNet | Sequence[ValueNet],
+    net: ValueNet | Ensemble | Sequence[ValueNet],
     free: np.ndarray,
     w: int,
     h: int,
@@ -186,15 +231,17 @@ def score_placements(
     """Score every feasible placement of a ``w x h`` item, and skip.
 
     Args:
-        net: the value net, or an ensemble of nets with one config (``V`` is their mean).
+        net: the value net, an :class:`Ensemble`, or a list of nets with one config (``V`` is
+            their mean).
         free: ``(H, W)`` uint8, 1 = free.
         w, h: the item.
         t: items seen before this one in the episode.
         discarded: area discarded before this item.
         feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
     """
-    nets = list(net) if isinstance(net, (list, tuple)) else [net]
-    cfg = nets[0].config
+    if isinstance(net, (list, tuple)):
+        net = Ensemble(list(net)) if len(net) > 1 else net[0]
+    cfg = net.config
     HW = cfg.width * cfg.height
     if feasible is None:
         feasible = G.feasible_map(free, w, h)
@@ -212,17 +259,13 @@ def score_placements(
     if cfg.perimeter:
         p0 = free_perimeter(free)
         per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
-    v = np.zeros(rows.size + 1, np.float32)
-    for member in nets:  # one small pass each: large fused matmuls make BLAS spawn threads
-        base = member.layer1_base(free, ex_place)
-        z = base[None, :] - member.rect_sums(rows, cols, w, h)  # (K, h1)
-        z_skip = member.layer1_base(free, ex_skip) if cfg.history else base
-        z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
-        if cfg.perimeter:
-            z += member.perimeter_term(per)
-        v += member.head(z)  # (K+1,)
-    if len(nets) > 1:
-        v /= np.float32(len(nets))
+    base = net.layer1_base(free, ex_place)
+    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
+    z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
+    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+    if cfg.perimeter:
+        z += net.perimeter_term(per)
+    v = net.head(z)  # (K+1,)
     if cfg.prior:
         v -= cfg.prior * per
     if cfg.column_bias:
@@ -269,6 +312,7 @@ class StrongPolicy(Policy):
     ) -> None:
         self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
         self.net = self.nets[0]
+        self._scorer = Ensemble(self.nets) if len(self.nets) > 1 else self.net
         self.name = name
         self.meta = meta or {}
         self.config = self.net.config
@@ -301,8 +345,7 @@ class StrongPolicy(Policy):
         if not feasible.any():
             action = skip
         else:
-            nets = self.nets if len(self.nets) > 1 else self.net
-            dec = score_placements(nets, free, w, h, self._t, self._discarded, feasible)
+            dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
             best = int(np.argmax(dec.scores))
             action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
         if action == skip:
