@@ -300,3 +300,20 @@ def test_load_model__bad_member_count_is_a_clear_error(tmp_path) -> None:
         path.write_text(json.dumps(doc))
         with pytest.raises(ValueError, match="members|missing tensors"):
             load_model(path)
+
+
+def test_cli_train__preset_strong_on_random_items_uses_the_staged_dp_trainer(tmp_path, capsys):
+    from deeppack import cli, load
+
+    out = tmp_path / "run"
+    rc = cli.main(
+        ["train", "--preset", "strong", "--bin", "3x3", "--generator", "paper-random",
+         "--out", str(out), "--no-progress", "--set", "strong.rounds=1",
+         "--set", "strong.episodes=500", "--set", "strong.steps_per_stage=20",
+         "--set", "strong.val_episodes=100"]
+    )  # fmt: skip
+    text = capsys.readouterr().out
+    assert rc == 0 and "staged DP" in text and "exact online optimum" in text
+    policy = load(str(out / "model.json"))
+    assert policy.meta["trainer"] == "deeppack.train_expected" and policy.config.width == 3
+    assert (out / "curve.csv").read_text().startswith("round,")

@@ -512,6 +512,61 @@ def preset(width: int, height: int, generator: str | None = None) -> StrongTrain
     )
 
 
+def _independent(generator: str) -> bool:
+    """Whether the generator draws items independently from a known distribution."""
+    return hasattr(make_generator(generator), "item_distribution")
+
+
+def _parse_sets(pairs, cfg) -> None:
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        section, _, name = key.partition(".")
+        if not sep or section != "strong" or not hasattr(cfg, name) or name == "net":
+            raise ValueError(f"--preset strong takes --set strong.FIELD=VALUE, got {pair!r}")
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError:
+            parsed = value
+        setattr(cfg, name, type(getattr(cfg, name))(parsed))
+
+
+def _run_expected_from_cli(args, W: int, H: int) -> int:
+    """Independent items (``paper-random``) on at most 25 cells: the staged-DP trainer of
+    :mod:`deeppack.train_expected`, regressing on the exact online optimum when its tables are
+    quick to build (numba installed, or at most 16 cells), else on exact expected backups."""
+    import importlib.util
+
+    from .train_expected import ExpectedTrainConfig
+    from .train_expected import train as train_dp
+
+    exact = importlib.util.find_spec("numba") is not None or W * H <= 16
+    cfg = ExpectedTrainConfig(
+        net=StrongNetConfig(width=W, height=H, hidden=(128, 64) if W * H <= 9 else (256, 64)),
+        generator=args.generator,
+        teacher="exact" if exact else "",
+    )
+    if args.seed is not None:
+        cfg.seed = args.seed
+    _parse_sets(getattr(args, "set", []), cfg)
+    n_items = make_generator(cfg.generator).item_distribution(W, H)[2]
+    if args.steps is not None:  # decisions budget -> rounds of `episodes` episodes
+        cfg.rounds = max(1, args.steps // (cfg.episodes * n_items))
+    how = "the exact online optimum" if cfg.teacher else "exact expected backups"
+    print(f"independent items: staged DP (deeppack.train_expected), targets from {how}")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out or Path("runs") / f"strong-{W}x{H}__{cfg.generator}__{cfg.seed}__{stamp}")
+    if (out / "model.json").is_file():
+        raise ValueError(f"{out} already holds a strong model")
+    out.mkdir(parents=True, exist_ok=True)
+    res = train_dp(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
+    print(
+        f"done: {len(res['curve']) - 1} rounds in {res['seconds']:.0f} s; best validation PE "
+        f"{res['best']['val_pe']:.4f} at round {res['best']['round']}"
+    )
+    print(f"run directory: {out}")
+    return 0
+
+
 def run_from_cli(args) -> int:
     """``deeppack train --preset strong``: the bin, generator, seed, ``--steps`` (decisions
     budget) and ``--out`` (a directory: ``model.json``, ``model.safetensors``, ``curve.csv``)
@@ -522,21 +577,14 @@ def run_from_cli(args) -> int:
     if getattr(args, "resume", False):
         raise ValueError("--preset strong does not resume; start a new run with --init via --set")
     W, H = args.bin
+    if args.generator and _independent(args.generator) and W * H <= 25:
+        return _run_expected_from_cli(args, W, H)
     cfg = preset(W, H, args.generator)
     if args.seed is not None:
         cfg.seed = args.seed
     if args.steps is not None:
         cfg.max_steps = args.steps
-    for pair in getattr(args, "set", []) or []:
-        key, sep, value = pair.partition("=")
-        section, _, name = key.partition(".")
-        if not sep or section != "strong" or not hasattr(cfg, name) or name == "net":
-            raise ValueError(f"--preset strong takes --set strong.FIELD=VALUE, got {pair!r}")
-        try:
-            parsed = json.loads(value)
-        except json.JSONDecodeError:
-            parsed = value
-        setattr(cfg, name, type(getattr(cfg, name))(parsed))
+    _parse_sets(getattr(args, "set", []), cfg)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.out or Path("runs") / f"strong-{W}x{H}__{cfg.generator}__{cfg.seed}__{stamp}")
     if (out / "model.json").is_file():
