@@ -317,3 +317,17 @@ def test_cli_train__preset_strong_on_random_items_uses_the_staged_dp_trainer(tmp
     policy = load(str(out / "model.json"))
     assert policy.meta["trainer"] == "deeppack.train_expected" and policy.config.width == 3
     assert (out / "curve.csv").read_text().startswith("round,")
+
+
+def test_save_model__float16_file_is_half_the_size_and_scores_alike(tmp_path) -> None:
+    net = _random_net(6, 5, perimeter=True, seed=3)
+    full = save_model(net, tmp_path / "f32")
+    half = save_model(net, tmp_path / "f16", dtype=np.float16)
+    size = full.with_suffix(".safetensors").stat().st_size
+    assert half.with_suffix(".safetensors").stat().st_size < 0.6 * size
+    loaded = load_model(half)
+    assert loaded.net.weights[0][0].dtype == np.float32  # computed in float32
+    free = np.ones((5, 6), np.uint8)
+    free[0, :2] = 0
+    a, b = score_placements(net, free, 2, 2, 1, 0), score_placements(loaded.net, free, 2, 2, 1, 0)
+    np.testing.assert_allclose(a.scores, b.scores, rtol=0.02, atol=0.05)

@@ -623,6 +623,7 @@ def main(argv: list[str] | None = None) -> int:
         metavar="A.json,B.json,...",
         help="no training: write the ensemble of these models (one config) to --out",
     )
+    p.add_argument("--half", action="store_true", help="with --combine: store float16 weights")
     for f in (
         "warm_episodes",
         "warm_updates",
@@ -655,7 +656,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.combine:
         members = [m for m in a.combine.split(",") if m]
         meta = {"ensemble_of": [str(Path(m).name) for m in members]}
-        print(combine_models(members, a.out, meta))
+        print(combine_models(members, a.out, meta, np.float16 if a.half else np.float32))
         return 0
     W, H = (int(v) for v in a.bin.lower().split("x"))
     net = StrongNetConfig(

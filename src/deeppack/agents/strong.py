@@ -372,12 +372,16 @@ def check_members(nets: list[ValueNet]) -> list[ValueNet]:
 
 
 def save_model(
-    net: ValueNet | Sequence[ValueNet], path: str | Path, meta: dict | None = None
+    net: ValueNet | Sequence[ValueNet],
+    path: str | Path,
+    meta: dict | None = None,
+    dtype: type = np.float32,
 ) -> Path:
     """Write the weights (safetensors) and config + metadata (JSON) atomically.
 
     An ensemble (a list of nets with one config) is stored as ``members.J.layers.I.*`` tensors
-    and ``"members": n`` in the JSON; a single net as ``layers.I.*``."""
+    and ``"members": n`` in the JSON; a single net as ``layers.I.*``. ``dtype=np.float16`` halves
+    the file; :class:`ValueNet` computes in float32 whatever the file holds."""
     from safetensors.numpy import save
 
     nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
@@ -387,8 +391,8 @@ def save_model(
     for j, member in enumerate(nets):
         prefix = f"members.{j}." if len(nets) > 1 else ""
         for i, (w, b) in enumerate(member.weights):
-            tensors[f"{prefix}layers.{i}.weight"] = np.ascontiguousarray(w)
-            tensors[f"{prefix}layers.{i}.bias"] = np.ascontiguousarray(b)
+            tensors[f"{prefix}layers.{i}.weight"] = np.ascontiguousarray(w, dtype)
+            tensors[f"{prefix}layers.{i}.bias"] = np.ascontiguousarray(b, dtype)
     atomic_write_bytes(stem.with_suffix(".safetensors"), save(tensors))
     cfg = asdict(nets[0].config)
     cfg["hidden"] = list(cfg["hidden"])
@@ -460,13 +464,15 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
     return StrongPolicy(nets, name=name or stem.name, meta=doc.get("meta", {}))
 
 
-def combine_models(paths: Sequence[str | Path], out: str | Path, meta: dict | None = None) -> Path:
+def combine_models(
+    paths: Sequence[str | Path], out: str | Path, meta: dict | None = None, dtype: type = np.float32
+) -> Path:
     """Write one ensemble model from several strong models of one config (their members in
     order); ``V`` of the ensemble is the mean of theirs. Returns the JSON path."""
     if len(paths) < 2:
         raise ValueError("combining needs at least two models")
     nets = [m for p in paths for m in load_model(p).nets]
-    return save_model(nets, out, meta)
+    return save_model(nets, out, meta, dtype)
 
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
