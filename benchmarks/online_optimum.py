@@ -24,20 +24,12 @@ import numpy as np
 from deeppack import benchmarks, policies
 from deeppack.evaluate import evaluate
 from deeppack.generators import PaperRandom
-from deeppack.online_dp import OnlineOptimalPolicy, online_values
+from deeppack.online_dp import OnlineOptimalPolicy, cached_online_values
 
 
 def tables_for(side: int, cache: Path | None) -> list[np.ndarray]:
     types, probs, n = PaperRandom().item_distribution(side, side)
-    files = [cache / f"V_s{s}.npy" for s in range(n)] if cache else []
-    if files and all(f.is_file() for f in files):
-        return [*(np.load(f, mmap_mode="r") for f in files), np.zeros(1 << n, np.float32)]
-    tables = online_values(side, side, types, probs, n)
-    if cache:
-        cache.mkdir(parents=True, exist_ok=True)
-        for f, t in zip(files, tables, strict=False):
-            np.save(f, t)
-    return tables
+    return cached_online_values(side, side, types, probs, n, cache)
 
 
 def main() -> None:

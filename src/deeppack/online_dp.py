@@ -19,6 +19,8 @@ with the optional numba kernel (``pip install numba``), far longer without it.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from .policies.base import Policy
@@ -26,7 +28,12 @@ from .policies.base import Policy
 MAX_CELLS = 25
 
 
-def _placement_masks(width: int, height: int, types: list[tuple[int, int]]):
+def placement_masks(
+    width: int, height: int, types: list[tuple[int, int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every placement of every item type on an empty bin as a cell bitmask (bit ``r * W + c``):
+    ``(flat, starts)``, type ``k``'s masks being ``flat[starts[k]:starts[k + 1]]`` in row-major
+    order of their top-left cells."""
     flat, starts = [], [0]
     for w, h in types:
         block = sum(1 << (r * width + c) for r in range(h) for c in range(w))
@@ -104,7 +111,7 @@ def online_values(
         if kernel == "numba":
             raise ImportError("kernel='numba' needs numba: pip install numba")
         stage = _stage_numpy
-    flat, starts = _placement_masks(width, height, types)
+    flat, starts = placement_masks(width, height, types)
     area = np.array([w * h / cells for w, h in types], np.float32)
     p = np.asarray(probs, np.float32)
     tables = [np.zeros(1 << cells, np.float32)]
@@ -114,6 +121,32 @@ def online_values(
         tables.insert(0, out)
         if progress is not None:
             progress(s)
+    return tables
+
+
+def cached_online_values(
+    width: int,
+    height: int,
+    types: list[tuple[int, int]],
+    probs: list[float],
+    n_items: int,
+    cache: str | Path | None = None,
+    progress=None,
+) -> list[np.ndarray]:
+    """:func:`online_values`, kept in ``cache`` as ``V_s{s}.npy`` (loaded memory-mapped when all
+    ``n_items`` files are there, written when they are not); ``V_N`` is not stored."""
+    cache = Path(cache) if cache else None
+    files = [cache / f"V_s{s}.npy" for s in range(n_items)] if cache else []
+    if files and all(f.is_file() for f in files):
+        tables = [np.load(f, mmap_mode="r") for f in files]
+        if any(t.shape != (1 << (width * height),) for t in tables):
+            raise ValueError(f"{cache} holds tables for another bin size than {width} x {height}")
+        return [*tables, np.zeros(1 << (width * height), np.float32)]
+    tables = online_values(width, height, types, probs, n_items, progress=progress)
+    if cache:
+        cache.mkdir(parents=True, exist_ok=True)
+        for f, t in zip(files, tables, strict=False):
+            np.save(f, t)
     return tables
 
 
@@ -127,6 +160,7 @@ class OnlineOptimalPolicy(Policy):
 
     def __init__(self, width: int, height: int, tables: list[np.ndarray]) -> None:
         self.width, self.height, self.tables = width, height, tables
+        self._masks: dict[tuple[int, int], np.ndarray] = {}
         self._t = 0
 
     def reset(self, seed: int | None = None) -> None:
@@ -144,13 +178,12 @@ class OnlineOptimalPolicy(Policy):
         bits = 1 << np.arange(W * H, dtype=np.int64)
         g = int((free.ravel().astype(np.int64) * bits).sum())
         V = self.tables[t]
+        if (w, h) not in self._masks:
+            self._masks[(w, h)] = placement_masks(W, H, [(w, h)])[0]
         best, action = float(V[g]), skip
-        block = sum(1 << (r * W + c) for r in range(h) for c in range(w))
-        for r in range(H - h + 1):
-            for c in range(W - w + 1):
-                m = block << (r * W + c)
-                if g & m == m:
-                    v = w * h / (W * H) + float(V[g & ~m])
-                    if v > best + 1e-7:
-                        best, action = v, r * W + c
+        for m in self._masks[(w, h)].tolist():
+            if g & m == m:
+                v = w * h / (W * H) + float(V[g & ~m])
+                if v > best + 1e-7:  # the lowest set bit of m is its top-left cell
+                    best, action = v, (m & -m).bit_length() - 1
         return action

@@ -40,6 +40,7 @@ import numpy as np
 
 from .agents.strong import StrongNetConfig, load_model, save_model
 from .generators import make_generator
+from .online_dp import cached_online_values, placement_masks
 from .train_strong import _export, _import, _torch_mlp, validate
 
 
@@ -105,17 +106,11 @@ class Placements:
         self.width, self.height, self.cells = width, height, width * height
         self.types = types
         self.area = np.array([w * h for w, h in types], np.float32)
-        n_max = max((width - w + 1) * (height - h + 1) for w, h in types)
-        self.mask = np.zeros((len(types), n_max), np.int64)
-        self.valid = np.zeros((len(types), n_max), bool)
-        for k, (w, h) in enumerate(types):
-            block = sum(1 << (r * width + c) for r in range(h) for c in range(w))
-            j = 0
-            for r in range(height - h + 1):
-                for c in range(width - w + 1):
-                    self.mask[k, j] = block << (r * width + c)
-                    self.valid[k, j] = True
-                    j += 1
+        flat, starts = placement_masks(width, height, types)
+        counts = np.diff(starts)
+        self.mask = np.zeros((len(types), int(counts.max())), np.int64)  # padded per type
+        self.valid = np.arange(self.mask.shape[1])[None, :] < counts[:, None]
+        self.mask[self.valid] = flat
         self.full = (1 << self.cells) - 1
         self._bits = np.arange(self.cells, dtype=np.int64)
 
@@ -192,30 +187,18 @@ def _distinct(free: np.ndarray, disc: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def _teacher_tables(cfg: ExpectedTrainConfig, types, probs, n_items: int, verbose: bool):
     """The exact tables ``[V_0 .. V_N]``, from ``teacher_cache`` when it holds them."""
-    from .online_dp import online_values
-
     if cfg.teacher != "exact":
         raise ValueError(f"teacher must be '' or 'exact', got {cfg.teacher!r}")
-    W, H = cfg.net.width, cfg.net.height
-    cache = Path(cfg.teacher_cache) if cfg.teacher_cache else None
-    files = [cache / f"V_s{s}.npy" for s in range(n_items)] if cache else []
-    if files and all(f.is_file() for f in files):
-        tables = [np.load(f, mmap_mode="r") for f in files]
-        if any(t.shape != (1 << (W * H),) for t in tables):
-            raise ValueError(f"{cache} holds tables for another bin size than {W} x {H}")
-        return [*tables, np.zeros(1 << (W * H), np.float32)]
     t0 = time.time()
 
     def progress(s: int) -> None:
         if verbose:
             print(f"exact tables: stage {s} ({time.time() - t0:.0f} s)", flush=True)
 
-    tables = online_values(W, H, types, list(probs), n_items, progress=progress)
-    if cache:
-        cache.mkdir(parents=True, exist_ok=True)
-        for f, t in zip(files, tables, strict=False):
-            np.save(f, t)
-    return tables
+    W, H = cfg.net.width, cfg.net.height
+    return cached_online_values(
+        W, H, types, list(probs), n_items, cfg.teacher_cache or None, progress
+    )
 
 
 # ---------------------------------------------------------------------- the loop
