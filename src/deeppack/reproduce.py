@@ -118,20 +118,27 @@ def load_agents(
     bins: list[tuple[int, int]],
 ) -> tuple[dict[str, dict[tuple[int, int], str]], dict[str, str]]:
     """Which agents load: ``({family: {(w, h): spec}}, {spec: why not})``."""
-    from . import policies
 
     found: dict[str, dict[tuple[int, int], str]] = {f: {} for f in AGENT_FAMILIES}
     missing: dict[str, str] = {}
     for family, pattern in AGENT_FAMILIES.items():
         for w, h in bins:
             spec = pattern.format(w=w, h=h)
-            try:
-                policies.get(spec)
-            except Exception as exc:  # any failure to load means "no agent column"
-                missing[spec] = f"{type(exc).__name__}: {exc}".splitlines()[0]
-            else:
+            if _loads(spec, missing):
                 found[family][(w, h)] = spec
     return found, missing
+
+
+def _loads(spec: str, missing: dict[str, str]) -> bool:
+    """Whether policy ``spec`` loads; if not, records why in ``missing``."""
+    from . import policies
+
+    try:
+        policies.get(spec)
+    except Exception as exc:  # any failure to load means "no agent column / row"
+        missing[spec] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        return False
+    return True
 
 
 def _deterministic(spec: str) -> bool:
@@ -195,11 +202,7 @@ def reproduce(cfg: ReproduceConfig) -> Report:
     specialists = {}
     if cfg.agent:
         for bench_name, spec in SPECIALISTS.items():
-            try:
-                policies.get(spec)
-            except Exception as exc:  # a missing specialist means no extra row
-                agent_missing[spec] = f"{type(exc).__name__}: {exc}".splitlines()[0]
-            else:
+            if _loads(spec, agent_missing):
                 specialists[bench_name] = spec
     agent_specs = sorted({spec for fam in agents.values() for spec in fam.values()})
     agent_specs += sorted(set(specialists.values()) - set(agent_specs))

@@ -530,6 +530,15 @@ def _parse_sets(pairs, cfg) -> None:
         setattr(cfg, name, type(getattr(cfg, name))(parsed))
 
 
+def _run_dir(out: str | None, W: int, H: int, generator: str, seed: int) -> Path:
+    """``--out``, or ``runs/strong-WxH__GEN__SEED__STAMP``; refuses one that holds a model."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = Path(out or Path("runs") / f"strong-{W}x{H}__{generator}__{seed}__{stamp}")
+    if (path / "model.json").is_file():
+        raise ValueError(f"{path} already holds a strong model")
+    return path
+
+
 def _run_expected_from_cli(args, W: int, H: int) -> int:
     """Independent items (``paper-random``) on at most 25 cells: the staged-DP trainer of
     :mod:`deeppack.train_expected`, regressing on the exact online optimum when its tables are
@@ -553,10 +562,7 @@ def _run_expected_from_cli(args, W: int, H: int) -> int:
         cfg.rounds = max(1, args.steps // (cfg.episodes * n_items))
     how = "the exact online optimum" if cfg.teacher else "exact expected backups"
     print(f"independent items: staged DP (deeppack.train_expected), targets from {how}")
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out or Path("runs") / f"strong-{W}x{H}__{cfg.generator}__{cfg.seed}__{stamp}")
-    if (out / "model.json").is_file():
-        raise ValueError(f"{out} already holds a strong model")
+    out = _run_dir(args.out, W, H, cfg.generator, cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
     res = train_dp(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
     print(
@@ -585,10 +591,7 @@ def run_from_cli(args) -> int:
     if args.steps is not None:
         cfg.max_steps = args.steps
     _parse_sets(getattr(args, "set", []), cfg)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out or Path("runs") / f"strong-{W}x{H}__{cfg.generator}__{cfg.seed}__{stamp}")
-    if (out / "model.json").is_file():
-        raise ValueError(f"{out} already holds a strong model")
+    out = _run_dir(args.out, W, H, cfg.generator, cfg.seed)
     res = train(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
     print(
         f"done: {res['steps']} decisions in {res['seconds']:.0f} s; best validation PE "

@@ -86,6 +86,11 @@ class StrongNetConfig:
         return self.width * self.height + self.n_extras
 
 
+def _rect_sums(P: np.ndarray, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Rectangle sums ``(K, units)`` of a 2-D prefix table ``P`` ``(H+1, W+1, units)``."""
+    return P[rows + h, cols + w] - P[rows, cols + w] - P[rows + h, cols] + P[rows, cols]
+
+
 class ValueNet:
     """The numpy afterstate value ``V``: ``F -> hidden[0] -> ... -> 1``, ReLU between.
 
@@ -139,8 +144,7 @@ class ValueNet:
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """Sum of layer-1 weight rows over the item's cells at each ``(row, col)``: ``(K, h1)``."""
-        P = self._prefix
-        return P[rows + h, cols + w] - P[rows, cols + w] - P[rows + h, cols] + P[rows, cols]
+        return _rect_sums(self._prefix, rows, cols, w, h)
 
     def head(self, z1: np.ndarray) -> np.ndarray:
         """From layer-1 pre-activations ``(K, h1)`` to values ``(K,)``."""
@@ -192,7 +196,7 @@ class Ensemble:
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """``(K, M * h1)``, one gather for all members."""
-        return ValueNet.rect_sums(self, rows, cols, w, h)  # type: ignore[arg-type]
+        return _rect_sums(self._prefix, rows, cols, w, h)
 
     def head(self, z1: np.ndarray) -> np.ndarray:
         """From ``(K, M * h1)`` to the members' mean value ``(K,)``."""
