@@ -9,9 +9,11 @@ import numpy as np
 from gymnasium import spaces
 
 from . import grid as G
-from .generators import Generator, Item, make_generator
+from . import transition
+from .generators import Generator, make_generator
 from .render import ids_to_rgb, ids_to_text, item_to_rgb, side_by_side
-from .rewards import Placement, Reward, make_reward
+from .rewards import Reward, make_reward
+from .types import ActionCodec, Item, PackState, Placement
 
 ENV_ID = "deeppack/DeepPack-v0"
 
@@ -101,21 +103,18 @@ class DeepPackEnv(gym.Env):
         self.reward_fn = make_reward(reward)
         self.layout = layout
         self.render_mode = render_mode
-        self.skip_action = self.width * self.height
-        self.action_space = spaces.Discrete(self.width * self.height + 1)
+        self.codec = ActionCodec(self.width, self.height)
+        self.skip_action = self.codec.skip
+        self.action_space = spaces.Discrete(self.codec.n)
         shape = (
             (2, self.height, self.width)
             if layout == "stacked"
             else (1, self.height, 2 * self.width)
         )
         self.observation_space = spaces.Box(0, 1, shape, dtype=np.uint8)
-        self._free = np.ones((self.height, self.width), dtype=np.uint8)
-        self._sat = G.occupied_sat(self._free)
-        self._ids = np.zeros((self.height, self.width), dtype=np.int32)
+        self._state = PackState.empty(self.width, self.height)
         self._items: list[Item] = []
-        self._t = 0
-        self._counts = {"placed": 0, "skipped": 0, "invalid": 0}
-        self._mask = np.ones(self.width * self.height + 1, dtype=np.int8)
+        self._mask = self.codec.mask(np.ones((self.height, self.width), bool))
         self._last_placement: Placement | None = None
 
     # ------------------------------------------------------------------ gymnasium API
@@ -128,45 +127,23 @@ class DeepPackEnv(gym.Env):
             items = list(options["items"])
         else:
             items = self.generator(self.np_random, self.width, self.height).items
-        self._items = [G.validate_item(it, self.width, self.height) for it in items]
-        self._free = np.ones((self.height, self.width), dtype=np.uint8)
-        self._sat = G.occupied_sat(self._free)
-        self._ids = np.zeros((self.height, self.width), dtype=np.int32)
-        self._t = 0
-        self._counts = {"placed": 0, "skipped": 0, "invalid": 0}
+        self._items = [Item.parse(it, self.width, self.height) for it in items]
+        self._state = PackState.empty(self.width, self.height)
         self._last_placement = None
         self._update_mask()
         return self._obs(), self._info(after_step=False)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Place (or skip) the current item; see the class docstring for the rules."""
-        if self._t >= len(self._items):
+        if transition.done(self._state, len(self._items)):
             raise RuntimeError("step() called after the episode ended; call reset()")
-        a = int(action)
-        if not 0 <= a <= self.skip_action:
-            raise ValueError(f"action {action!r} outside Discrete({self.skip_action + 1})")
-        w, h = self._items[self._t]
-        placement = None
-        invalid = False
-        if a == self.skip_action:
-            self._counts["skipped"] += 1
-        elif self._mask[a]:
-            r, c = divmod(a, self.width)
-            self._free[r : r + h, c : c + w] = 0
-            self._sat = G.occupied_sat(self._free)
-            self._counts["placed"] += 1
-            self._ids[r : r + h, c : c + w] = self._counts["placed"]
-            placement = Placement(r, c, w, h)
-        else:
-            invalid = True
-            self._counts["invalid"] += 1
-        reward = self.reward_fn.step(self._free, placement, invalid)
-        self._t += 1
-        if not self._free.any():  # bin full: the remaining items are not considered
-            self._t = len(self._items)
-        terminated = self._t >= len(self._items)
+        self._state, placement, invalid = transition.step(
+            self._state, self._items[self._state.t], action, self.codec
+        )
+        reward = self.reward_fn.step(self._state.free, placement, invalid)
+        terminated = transition.done(self._state, len(self._items))
         if terminated:
-            reward += self.reward_fn.terminal(self._free)
+            reward += self.reward_fn.terminal(self._state.free)
         self._last_placement = placement
         self._update_mask()
         return self._obs(), float(reward), terminated, False, self._info(after_step=True)
@@ -184,27 +161,34 @@ class DeepPackEnv(gym.Env):
                 if self.current_item
                 else f"PE {self.pe:.3f}"
             )
-            return head + "\n" + ids_to_text(self._ids) + "\n"
+            return head + "\n" + ids_to_text(self._state.ids) + "\n"
         mark = None if last is None else (last.row, last.col)
         return side_by_side(
-            ids_to_rgb(self._ids, mark=mark), item_to_rgb(*item, self.width, self.height)
+            ids_to_rgb(self._state.ids, mark=mark), item_to_rgb(*item, self.width, self.height)
         )
 
     # ------------------------------------------------------------------ state views
     @property
+    def state(self) -> PackState:
+        """The current :class:`~deeppack.types.PackState` (immutable by convention)."""
+        return self._state
+
+    @property
     def free(self) -> np.ndarray:
         """The bin, ``(H, W)`` uint8, 1 = free (a copy)."""
-        return self._free.copy()
+        return self._state.free.copy()
 
     @property
     def placement_ids(self) -> np.ndarray:
         """``(H, W)`` int32: 0 on free cells, ``k`` on the cells of the k-th placed item."""
-        return self._ids.copy()
+        return self._state.ids.copy()
 
     @property
     def current_item(self) -> Item | None:
-        """The item waiting to be placed, or ``None`` after the end."""
-        return self._items[self._t] if self._t < len(self._items) else None
+        """The item waiting to be placed, or ``None`` after the end (or once the bin is full)."""
+        if transition.done(self._state, len(self._items)):
+            return None
+        return self._items[self._state.t]
 
     @property
     def items(self) -> list[Item]:
@@ -212,40 +196,44 @@ class DeepPackEnv(gym.Env):
         return list(self._items)
 
     @property
+    def items_left(self) -> int:
+        """Items not yet considered, current included (0 once the bin is full)."""
+        if transition.done(self._state, len(self._items)):
+            return 0
+        return len(self._items) - self._state.t
+
+    @property
     def pe(self) -> float:
         """Packing efficiency so far."""
-        return G.packing_efficiency(self._free)
+        return self._state.pe
 
     # ------------------------------------------------------------------ helpers
     def _update_mask(self) -> None:
         item = self.current_item
-        if item is None:
-            self._mask = np.zeros(self.skip_action + 1, dtype=np.int8)
-            self._mask[-1] = 1
-        else:
-            self._mask = G.action_mask(self._free, *item, sat=self._sat)
+        feasible = None if item is None else G.feasible_map(self._state.free, *item)
+        self._mask = self.codec.mask(feasible)
 
     def _obs(self) -> np.ndarray:
         w, h = self.current_item or (0, 0)
         H, W = self.height, self.width
         if self.layout == "stacked":
             obs = np.empty((2, H, W), dtype=np.uint8)
-            obs[0] = self._free
+            obs[0] = self._state.free
             obs[1] = 1
             obs[1, :h, :w] = 0
             return obs
         obs = np.ones((1, H, 2 * W), dtype=np.uint8)
-        obs[0, :, :W] = self._free
+        obs[0, :, :W] = self._state.free
         obs[0, :h, W : W + w] = 0
         return obs
 
     def _info(self, after_step: bool) -> dict[str, Any]:
         info: dict[str, Any] = {
             "pe": self.pe,
-            **self._counts,
+            **self._state.counts(),
             "action_mask": self._mask.copy(),
             "item": self.current_item,
-            "items_left": len(self._items) - self._t,
+            "items_left": self.items_left,
         }
         if after_step:
             info["placement"] = (

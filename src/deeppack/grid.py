@@ -8,7 +8,8 @@ Conventions, fixed here and used everywhere in deeppack:
 - Cell ``(r, c)`` is row ``r`` from the top and column ``c`` from the left.
 - An item is ``(width, height)`` = (columns, rows). Placing it with its top-left cell at
   ``(r, c)`` covers rows ``r .. r + height - 1`` and columns ``c .. c + width - 1``.
-- Action ``a = r * W + c`` places the item's top-left cell at ``(r, c)``; ``a = W * H`` is skip.
+- Actions are encoded in one place, :class:`deeppack.types.ActionCodec` (``a = r * W + c``
+  places the item's top-left cell at ``(r, c)``; ``a = W * H`` is skip).
 
 Every function here is pure (inputs are never modified) unless its name ends in ``_``.
 """
@@ -210,18 +211,6 @@ def item_from_image(image: np.ndarray) -> tuple[int, int]:
     h = int(cells.any(axis=1).sum())
     w = int(cells.any(axis=0).sum())
     return w, h
-
-
-def decode_action(action: int, width: int, height: int) -> tuple[int, int] | None:
-    """Action index to ``(row, col)``, or ``None`` for skip (``action == width * height``)."""
-    if action == width * height:
-        return None
-    return divmod(int(action), width)
-
-
-def encode_action(row: int, col: int, width: int) -> int:
-    """``(row, col)`` to the action index ``row * width + col``."""
-    return row * width + col
 
 
 def contact_map(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:

@@ -12,19 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import grid as G
+from .types import Placement
 
-
-@dataclass(frozen=True)
-class Placement:
-    """A placement the env made: top-left cell ``(row, col)`` of a ``width x height`` item."""
-
-    row: int
-    col: int
-    width: int
-    height: int
-
-    def as_dict(self) -> dict[str, int]:
-        return {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
+__all__ = ["Reward", "DeepPackReward", "AreaReward", "Placement", "make_reward"]
 
 
 class Reward:

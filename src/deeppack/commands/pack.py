@@ -136,7 +136,7 @@ def choose_policy(name: str | None, grid: tuple[int, int]) -> tuple[object, str,
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .. import grid as G
+    from ..types import ActionCodec
     from ..vision import (
         Calibration,
         VisionError,
@@ -218,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     action = int(policy.act(obs, mask))  # type: ignore[attr-defined]
     if not (0 <= action < mask.size) or not mask[action]:
         raise VisionError(f"policy {policy_name} chose action {action}, not a feasible one")
-    cell = G.decode_action(action, *grid)
+    cell = ActionCodec(*grid).decode(action)
 
     result: dict[str, object] = {
         "action": action,

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import grid as G
+from ..types import ActionCodec
 from ..generators import GuillotineCut, make_generator
 from .camera import Box, DepthCamera, Scene
 from .depth import Calibration, GridReading, observation, parse_grid
@@ -206,7 +206,7 @@ def run_episode(
             obs, mask = observation(reading.free, seen)
             action = int(policy.act(obs, mask))
         except VisionError:
-            seen, action = None, W * H
+            seen, action = None, env.codec.skip
         free_true = env.free
         _obs, _r, terminated, truncated, info = env.step(action)
         done = terminated or truncated
@@ -218,7 +218,7 @@ def run_episode(
             scene.boxes.append(
                 Box((c + w / 2) * cw + dx, (r + h / 2) * ch + dy, w * cw, h * ch, height, yaw)
             )
-        invalid = placement is None and action != W * H
+        invalid = placement is None and action != env.codec.skip
         steps.append(
             Step(item, seen, free_true, reading, action, placement, invalid, bin_depth, item_depth)
         )
@@ -227,4 +227,4 @@ def run_episode(
 
 def decode(action: int, grid: tuple[int, int]) -> tuple[int, int] | None:
     """``(row, col)`` of an action, ``None`` for skip."""
-    return G.decode_action(action, *grid)
+    return ActionCodec(*grid).decode(action)

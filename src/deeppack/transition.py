@@ -1,0 +1,86 @@
+"""The one transition rule every simulator in deeppack goes through.
+
+:func:`step` moves a :class:`~deeppack.types.PackState` by one action on one item:
+
+- **skip** (``codec.skip``): nothing is placed; ``skipped += 1``, ``discarded += item area``;
+- **a feasible placement** (inside the bin, on free cells only): the item's cells become
+  occupied (``free = 0``) and carry the item's id (``placed`` after the step); ``placed += 1``;
+- **an infeasible placement** (outside the bin or overlapping): the grid is unchanged and the
+  item is discarded; ``invalid += 1``, ``discarded += item area``.
+
+In every case ``t += 1``. The rule is pure: the given state's arrays are never written. The
+env (:class:`~deeppack.env.DeepPackEnv`), the afterstate trainer, the staged-DP trainer (whose
+bitmask fast path is replayed against this function in the tests), the vision simulator and the
+evaluator all use it. Whether the episode is over is :func:`done`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from . import grid as G
+from .types import ActionCodec, Item, PackState, Placement
+
+
+def step(
+    state: PackState, item: Item | tuple[int, int], action: int, codec: ActionCodec | None = None
+) -> tuple[PackState, Placement | None, bool]:
+    """Apply ``action`` to ``item`` in ``state``.
+
+    Args:
+        state: the bin before the action.
+        item: ``(width, height)`` of the item being decided on.
+        action: a flat action of ``codec`` (default: the codec of the state's bin).
+        codec: the action encoding.
+
+    Returns:
+        ``(next_state, placement, invalid)``: the new state; what was placed, or ``None`` for a
+        skip or an infeasible action; whether the action was infeasible.
+
+    Raises:
+        ValueError: when ``action`` is outside the codec's ``Discrete(n)``.
+    """
+    codec = codec or ActionCodec(state.width, state.height)
+    w, h = item
+    pos = codec.decode(action)
+    if pos is None:
+        nxt = replace(
+            state, t=state.t + 1, skipped=state.skipped + 1, discarded=state.discarded + w * h
+        )
+        return nxt, None, False
+    r, c = pos
+    if not G.fits(state.free, w, h, r, c):
+        nxt = replace(
+            state, t=state.t + 1, invalid=state.invalid + 1, discarded=state.discarded + w * h
+        )
+        return nxt, None, True
+    free = state.free.copy()
+    ids = state.ids.copy()
+    free[r : r + h, c : c + w] = 0
+    ids[r : r + h, c : c + w] = state.placed + 1
+    nxt = replace(state, free=free, ids=ids, t=state.t + 1, placed=state.placed + 1)
+    return nxt, Placement(r, c, w, h), False
+
+
+def done(state: PackState, n_items: int) -> bool:
+    """Whether the episode is over: every one of ``n_items`` considered, or the bin full."""
+    return state.t >= n_items or state.full
+
+
+def rollout(
+    items: list[Item] | list[tuple[int, int]],
+    actions: list[int],
+    width: int,
+    height: int,
+) -> list[PackState]:
+    """Replay ``actions`` on ``items`` from an empty bin: the states after each action (stops
+    early when the bin is full, as the env does)."""
+    codec = ActionCodec(width, height)
+    state = PackState.empty(width, height)
+    out = []
+    for item, a in zip(items, actions, strict=False):
+        state, _, _ = step(state, item, a, codec)
+        out.append(state)
+        if done(state, len(items)):
+            break
+    return out

@@ -1,0 +1,205 @@
+"""The nouns of deeppack, typed in one place: :class:`Item`, :class:`Placement`,
+:class:`PackState` and :class:`ActionCodec`.
+
+Conventions (fixed here and in :mod:`deeppack.grid`, never flipped elsewhere):
+
+- A bin of width ``W`` and height ``H`` is an ``(H, W)`` grid, **rows first**; cell ``(r, c)`` is
+  row ``r`` from the top and column ``c`` from the left. In the free map **1 = free, 0 =
+  occupied**.
+- An item is ``(width, height)`` = (columns, rows). Placed with its top-left cell at
+  ``(r, c)`` it covers rows ``r .. r + height - 1`` and columns ``c .. c + width - 1``.
+- An action is one integer in ``Discrete(ActionCodec.n)``: ``a = r * W + c`` places the item's
+  top-left cell at ``(r, c)``; ``a = W * H`` (``ActionCodec.skip``) discards the item.
+
+Where a new variant goes: an item mask or an orientation is a new field of :class:`Item` with
+a default (callers that unpack ``w, h = item`` keep working); a rotated placement is a new
+field of :class:`Placement` and a new block of actions in :class:`ActionCodec`; a lookahead or a
+buffer is a new field of :class:`PackState`. The one rule that moves a state is
+:func:`deeppack.transition.step`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Item(NamedTuple):
+    """A rectangular item: ``width`` columns by ``height`` rows.
+
+    A ``NamedTuple``, so it equals and unpacks like the plain ``(w, h)`` pair that generators,
+    files and user code pass around (``Item(2, 3) == (2, 3)``).
+    """
+
+    width: int
+    height: int
+
+    @property
+    def area(self) -> int:
+        """Cells covered: ``width * height``."""
+        return self.width * self.height
+
+    @classmethod
+    def parse(cls, obj: object, bin_width: int, bin_height: int) -> Item:
+        """``obj`` as an :class:`Item` that fits a ``bin_width x bin_height`` bin, or a
+        ``ValueError`` naming the item (see :func:`deeppack.grid.validate_item`)."""
+        from .grid import validate_item
+
+        return cls(*validate_item(obj, bin_width, bin_height))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """An item placed with its top-left cell at ``(row, col)``, covering ``width x height``."""
+
+    row: int
+    col: int
+    width: int
+    height: int
+
+    @property
+    def area(self) -> int:
+        """Cells covered."""
+        return self.width * self.height
+
+    def as_dict(self) -> dict[str, int]:
+        """``{"row", "col", "width", "height"}`` (the env's ``info["placement"]``)."""
+        return {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
+
+
+@dataclass(frozen=True)
+class ActionCodec:
+    """The flat action encoding of a ``width x height`` bin, in one place.
+
+    ``Discrete(n)`` with ``n = W*H + 1``: ``a = r*W + c`` places the top-left cell at ``(r, c)``,
+    ``a = skip = W*H`` discards the item. Every module that turns a cell into an action (the env,
+    the heuristics, the agents, the trainers, the vision path) uses this class.
+    """
+
+    width: int
+    height: int
+
+    @property
+    def cells(self) -> int:
+        """``W * H``: the number of placement actions."""
+        return self.width * self.height
+
+    @property
+    def skip(self) -> int:
+        """The skip (discard) action, ``W * H``."""
+        return self.width * self.height
+
+    @property
+    def n(self) -> int:
+        """Number of actions, ``W*H + 1`` (also the action mask's length)."""
+        return self.width * self.height + 1
+
+    def encode(self, row: int, col: int) -> int:
+        """``(row, col)`` to the action ``row * W + col``."""
+        return int(row) * self.width + int(col)
+
+    def encode_many(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Vectorized :meth:`encode`: ``(K,)`` rows and columns to ``(K,)`` int64 actions."""
+        return np.asarray(rows, np.int64) * self.width + np.asarray(cols, np.int64)
+
+    def decode(self, action: int) -> tuple[int, int] | None:
+        """Action to ``(row, col)``, or ``None`` for skip.
+
+        Raises:
+            ValueError: when ``action`` is not in ``0 .. n - 1``.
+        """
+        a = self.check(action)
+        if a == self.skip:
+            return None
+        return divmod(a, self.width)
+
+    def check(self, action: object) -> int:
+        """``action`` as an int in ``0 .. n - 1``, or a ``ValueError`` naming it."""
+        try:
+            a = int(action)  # type: ignore[call-overload]
+        except (TypeError, ValueError):
+            raise ValueError(f"action {action!r} is not an integer") from None
+        if a != action or not 0 <= a < self.n:
+            raise ValueError(f"action {action!r} outside Discrete({self.n})")
+        return a
+
+    def mask(self, feasible: np.ndarray | None) -> np.ndarray:
+        """The action mask ``(n,)`` int8 from an ``(H, W)`` bool map of feasible top-left cells;
+        skip (last) is always 1. ``None`` (no item) gives a mask where only skip is allowed."""
+        out = np.zeros(self.n, dtype=np.int8)
+        out[-1] = 1
+        if feasible is not None:
+            out[:-1] = np.asarray(feasible).ravel()
+        return out
+
+    def feasible(self, mask: np.ndarray) -> np.ndarray:
+        """The ``(H, W)`` bool map of feasible top-left cells in an action mask."""
+        return np.asarray(mask[: self.cells], bool).reshape(self.height, self.width)
+
+
+@dataclass(frozen=True, eq=False)
+class PackState:
+    """Everything a policy or a trainer needs to know about one bin mid-episode.
+
+    Immutable by convention: :func:`deeppack.transition.step` returns a new state and never
+    writes into the arrays of the one it was given. :meth:`key` is a hashable summary for
+    tables and caches.
+    """
+
+    free: np.ndarray
+    """``(H, W)`` uint8, 1 = free, 0 = occupied."""
+    ids: np.ndarray
+    """``(H, W)`` int32: 0 on free cells, ``k`` on the cells of the k-th placed item."""
+    t: int = 0
+    """Items considered so far (placed, skipped or invalid)."""
+    placed: int = 0
+    """Items placed."""
+    skipped: int = 0
+    """Items skipped (the skip action)."""
+    invalid: int = 0
+    """Infeasible actions (their items are discarded)."""
+    discarded: int = 0
+    """Area (cells) of the items not placed: skipped or discarded by an infeasible action."""
+    extra: dict = field(default_factory=dict, compare=False)
+    """Room for a variant's fields (a lookahead, a buffer) until they are typed here."""
+
+    @classmethod
+    def empty(cls, width: int, height: int) -> PackState:
+        """An empty ``width x height`` bin at step 0."""
+        return cls(
+            np.ones((height, width), dtype=np.uint8), np.zeros((height, width), dtype=np.int32)
+        )
+
+    @property
+    def width(self) -> int:
+        """Bin width W (columns)."""
+        return int(self.free.shape[1])
+
+    @property
+    def height(self) -> int:
+        """Bin height H (rows)."""
+        return int(self.free.shape[0])
+
+    @property
+    def full(self) -> bool:
+        """No free cell left."""
+        return not self.free.any()
+
+    @property
+    def pe(self) -> float:
+        """Packing efficiency: occupied area over bin area."""
+        return float(self.free.size - int(self.free.sum())) / self.free.size
+
+    def copy(self) -> PackState:
+        """A deep copy (new arrays)."""
+        return replace(self, free=self.free.copy(), ids=self.ids.copy(), extra=dict(self.extra))
+
+    def key(self) -> tuple:
+        """Hashable ``(free bytes, shape, t, discarded)``: what the agents' values depend on."""
+        return (self.free.tobytes(), self.free.shape, self.t, self.discarded)
+
+    def counts(self) -> dict[str, int]:
+        """``{"placed", "skipped", "invalid"}``."""
+        return {"placed": self.placed, "skipped": self.skipped, "invalid": self.invalid}
