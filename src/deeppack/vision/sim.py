@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ..types import ActionCodec
 from ..generators import GuillotineCut, make_generator
+from ..types import ActionCodec
 from .camera import Box, DepthCamera, Scene
 from .depth import Calibration, GridReading, observation, parse_grid
 from .errors import VisionError
