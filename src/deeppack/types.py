@@ -1,6 +1,8 @@
 """The nouns of deeppack, typed in one place: :class:`Item`, :class:`Placement`,
 :class:`PackState` and :class:`ActionCodec`.
 
+Also the one parser of ``"WxH"`` size strings, :func:`parse_size`.
+
 Conventions (fixed here and in :mod:`deeppack.grid`, never flipped elsewhere):
 
 - A bin of width ``W`` and height ``H`` is an ``(H, W)`` grid, **rows first**; cell ``(r, c)`` is
@@ -203,3 +205,23 @@ class PackState:
     def counts(self) -> dict[str, int]:
         """``{"placed", "skipped", "invalid"}``."""
         return {"placed": self.placed, "skipped": self.skipped, "invalid": self.invalid}
+
+
+def parse_size(text: str, name: str = "size", number: type = int) -> tuple:
+    """``"WxH"`` (``×`` also accepted) as ``(W, H)``: the one parser of size strings.
+
+    ``number=int`` (bins, grids, images) requires positive whole numbers; ``number=float``
+    (millimetres) positive reals.
+
+    Raises:
+        ValueError: naming ``name`` and the text, when it is not two positive numbers.
+    """
+    unit = "whole numbers" if number is int else "numbers"
+    try:
+        a, b = str(text).strip().lower().replace("×", "x").split("x")
+        vals = (number(a), number(b))
+    except ValueError:
+        raise ValueError(f"{name} must look like WxH with positive {unit}, got {text!r}") from None
+    if not all(v > 0 and np.isfinite(v) for v in vals):
+        raise ValueError(f"{name} must look like WxH with positive {unit}, got {text!r}")
+    return vals
