@@ -18,7 +18,7 @@ from pathlib import Path
 from deeppack import benchmarks as B
 from deeppack.agents.strong import StrongNetConfig, load_model
 from deeppack.evaluate import evaluate, summarize
-from deeppack.train_strong import StrongTrainConfig, train
+from deeppack.training.afterstate import StrongTrainConfig, train
 
 VARIANTS = {
     "full (warm start, lambda 0.7, history, 256-64)": {},

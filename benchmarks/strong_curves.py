@@ -1,7 +1,7 @@
 """Training curves of the strong models: validation PE against episodes, one line per model.
 
 Run: ``.venv/bin/python benchmarks/strong_curves.py --out docs/strong/curves.png NAME=CSV ...``
-where each CSV is a ``train_strong`` log (``--log``); a dashed line marks each run's round-0
+where each CSV is a ``deeppack.training.afterstate`` log (``--log``); a dashed line marks each run's round-0
 value (the warm start or the max-contact prior).
 """
 

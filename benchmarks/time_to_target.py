@@ -64,7 +64,7 @@ def main() -> None:
     import torch
 
     from deeppack.agents.config import make_config
-    from deeppack.train import train
+    from deeppack.training.dqn import train
 
     torch.set_num_threads(1)
     W, H = (int(v) for v in args.bin.split("x"))

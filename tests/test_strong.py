@@ -20,7 +20,7 @@ from deeppack.agents.strong import (
 from deeppack.env import DeepPackEnv
 from deeppack.evaluate import evaluate, summarize
 from deeppack.generators import GuillotineCut, PaperRandom
-from deeppack.train_strong import Episode, StrongTrainConfig, lambda_targets, train
+from deeppack.training.afterstate import Episode, StrongTrainConfig, lambda_targets, train
 
 
 def _random_net(
@@ -211,7 +211,7 @@ def test_cli_train__preset_strong_writes_a_model_that_loads_by_path(tmp_path, ca
 
 
 def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> None:
-    from deeppack.train_strong import crn_pair, play
+    from deeppack.training.afterstate import crn_pair, play
 
     net = _random_net(5, 5, seed=5)
     rng = np.random.default_rng(0)
@@ -315,7 +315,7 @@ def test_cli_train__preset_strong_on_random_items_uses_the_staged_dp_trainer(tmp
     text = capsys.readouterr().out
     assert rc == 0 and "staged DP" in text and "exact online optimum" in text
     policy = load(str(out / "model.json"))
-    assert policy.meta["trainer"] == "deeppack.train_expected" and policy.config.width == 3
+    assert policy.meta["trainer"] == "deeppack.training.expected" and policy.config.width == 3
     assert (out / "curve.csv").read_text().startswith("round,")
 
 

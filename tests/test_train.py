@@ -19,7 +19,7 @@ torch = pytest.importorskip("torch")
 from deeppack import cli  # noqa: E402
 from deeppack.agents.config import make_config  # noqa: E402
 from deeppack.agents.loading import load  # noqa: E402
-from deeppack.train import train  # noqa: E402
+from deeppack.training.dqn import train  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -215,7 +215,7 @@ def test_train__learns_to_fill_a_2x2_bin_of_unit_items(tmp_path):
 
 
 def test_cli_train__default_preset_is_strong_and_resume_keeps_the_runs_own(monkeypatch, tmp_path):
-    import deeppack.train_strong as ts
+    import deeppack.training.afterstate as ts
 
     seen = []
     monkeypatch.setattr(ts, "run_from_cli", lambda args: seen.append(args.preset) or 0)

@@ -1,4 +1,4 @@
-"""The staged-DP trainer for independent items (deeppack.train_expected)."""
+"""The staged-DP trainer for independent items (deeppack.training.expected)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ from deeppack import grid as G
 from deeppack.agents.strong import StrongNetConfig, afterstate_features, load_model
 from deeppack.generators import PaperRandom
 from deeppack.online_dp import online_values
-from deeppack.train_expected import (
+from deeppack.training.expected import (
     ExpectedTrainConfig,
     Placements,
     expected_backup,
     rollout,
     train,
 )
-from deeppack.train_strong import _export, _torch_mlp
+from deeppack.training.afterstate import _export, _torch_mlp
 
 
 def _bits_to_free(g: int, width: int, height: int) -> np.ndarray:
@@ -87,7 +87,7 @@ def test_train__exact_teacher_on_3x3_gets_near_the_online_optimum(tmp_path) -> N
     assert res["best"]["val_pe"] > optimum - 0.015
     assert (tmp_path / "tables" / "V_s0.npy").is_file()
     policy = load_model(tmp_path / "m.json")
-    assert policy.meta["trainer"] == "deeppack.train_expected"
+    assert policy.meta["trainer"] == "deeppack.training.expected"
 
 
 def test_train__refuses_generators_without_independent_items(tmp_path) -> None:

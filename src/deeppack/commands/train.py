@@ -88,14 +88,14 @@ def run(args: argparse.Namespace) -> int:
     if args.preset is None:
         args.preset = "paper" if args.resume else CLI_DEFAULT_PRESET
     if args.preset == "strong":  # the strong agent (issue 6) has its own trainer
-        from ..train_strong import run_from_cli
+        from ..training.afterstate import run_from_cli
 
         return run_from_cli(args)
     import torch
 
     from ..agents.checkpoint import CHECKPOINT_FORMAT, read_json
     from ..agents.config import TrainConfig, make_config
-    from ..train import train
+    from ..training.dqn import train
 
     torch.set_num_threads(max(1, args.threads))
     W, H = args.bin

@@ -28,16 +28,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from . import benchmarks
-from .agents import checkpoint as ckpt
-from .agents.config import TrainConfig
-from .agents.dqn import LinearSchedule, dqn_loss, epsilon_greedy, update_target
-from .agents.loading import AgentPolicy
-from .agents.networks import build_network
-from .agents.replay import NStepAccumulator, ReplayBuffer
-from .env import DeepPackEnv
-from .evaluate import evaluate, summarize
-from .generators import make_generator
+from .. import benchmarks
+from ..agents import checkpoint as ckpt
+from ..agents.config import TrainConfig
+from ..agents.dqn import LinearSchedule, dqn_loss, epsilon_greedy, update_target
+from ..agents.loading import AgentPolicy
+from ..agents.networks import build_network
+from ..agents.replay import NStepAccumulator, ReplayBuffer
+from ..env import DeepPackEnv
+from ..evaluate import evaluate, summarize
+from ..generators import make_generator
 
 METRIC_FIELDS = (
     "step",

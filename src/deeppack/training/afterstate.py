@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import grid as G
-from .agents.strong import (
+from .. import grid as G
+from ..agents.strong import (
     StrongNetConfig,
     ValueNet,
     afterstate_features,
@@ -40,7 +40,7 @@ from .agents.strong import (
     save_model,
     score_placements,
 )
-from .generators import make_generator
+from ..generators import make_generator
 
 
 @dataclass
@@ -541,12 +541,12 @@ def _run_dir(out: str | None, W: int, H: int, generator: str, seed: int) -> Path
 
 def _run_expected_from_cli(args, W: int, H: int) -> int:
     """Independent items (``paper-random``) on at most 25 cells: the staged-DP trainer of
-    :mod:`deeppack.train_expected`, regressing on the exact online optimum when its tables are
+    :mod:`deeppack.training.expected`, regressing on the exact online optimum when its tables are
     quick to build (numba installed, or at most 16 cells), else on exact expected backups."""
     import importlib.util
 
-    from .train_expected import ExpectedTrainConfig
-    from .train_expected import train as train_dp
+    from .expected import ExpectedTrainConfig
+    from .expected import train as train_dp
 
     exact = importlib.util.find_spec("numba") is not None or W * H <= 16
     cfg = ExpectedTrainConfig(
@@ -561,7 +561,7 @@ def _run_expected_from_cli(args, W: int, H: int) -> int:
     if args.steps is not None:  # decisions budget -> rounds of `episodes` episodes
         cfg.rounds = max(1, args.steps // (cfg.episodes * n_items))
     how = "the exact online optimum" if cfg.teacher else "exact expected backups"
-    print(f"independent items: staged DP (deeppack.train_expected), targets from {how}")
+    print(f"independent items: staged DP (deeppack.training.expected), targets from {how}")
     out = _run_dir(args.out, W, H, cfg.generator, cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
     res = train_dp(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
@@ -602,7 +602,7 @@ def run_from_cli(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m deeppack.train_strong --bin 5x5 --generator cut --out PATH [...]``."""
+    """``python -m deeppack.training.afterstate --bin 5x5 --generator cut --out PATH [...]``."""
     import argparse
 
     import torch

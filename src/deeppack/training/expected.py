@@ -9,7 +9,7 @@ discarded so far, item type ``i`` of area ``a_i`` drawn with probability ``p_i``
                                   max_p a_i / (W*H) + V(g - p, s+1, d) )  # each placement p
 
 and ``V(., N, .) = 0`` after the last of the ``N`` items. The sampled lambda-returns of
-:mod:`deeppack.train_strong` estimate the same quantity from one drawn item per step; here the
+:mod:`deeppack.training.afterstate` estimate the same quantity from one drawn item per step; here the
 expectation over all item types is computed exactly, so the regression targets carry no sampling
 noise. One round, top to bottom:
 
@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .agents.strong import StrongNetConfig, load_model, save_model
-from .generators import make_generator
-from .online_dp import cached_online_values, placement_masks
-from .train_strong import _export, _import, _torch_mlp, validate
+from ..agents.strong import StrongNetConfig, load_model, save_model
+from ..generators import make_generator
+from ..online_dp import cached_online_values, placement_masks
+from .afterstate import _export, _import, _torch_mlp, validate
 
 
 @dataclass
@@ -226,7 +226,7 @@ def train(
     if dist is None:
         raise ValueError(
             f"generator {cfg.generator!r} does not draw items independently from a known "
-            "distribution; train it with deeppack.train_strong instead"
+            "distribution; train it with deeppack.training.afterstate instead"
         )
     types, probs, n_items = dist(W, H)
     probs = np.asarray(probs, np.float64)
@@ -238,7 +238,7 @@ def train(
 
     model = _torch_mlp(net_cfg)
     if cfg.init:
-        from .agents.strong import shipped
+        from ..agents.strong import shipped
 
         _import(model, load_model(shipped(cfg.init) or cfg.init).net, net_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -278,7 +278,7 @@ def train(
             print(json.dumps(row), flush=True)
         if val >= best["val_pe"]:
             best = {"val_pe": val, "round": rnd}
-            meta = {"train": cfg.to_dict(), "trainer": "deeppack.train_expected", "round": rnd,
+            meta = {"train": cfg.to_dict(), "trainer": "deeppack.training.expected", "round": rnd,
                     "episodes": episodes, "val_pe": val, "val_episodes": cfg.val_episodes,
                     "seconds": row["seconds"]}  # fmt: skip
             save_model(net, out, meta)
@@ -339,7 +339,7 @@ def train(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m deeppack.train_expected --bin 5x5 --out PATH [...]``."""
+    """``python -m deeppack.training.expected --bin 5x5 --out PATH [...]``."""
     import argparse
 
     import torch
