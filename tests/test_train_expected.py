@@ -9,6 +9,7 @@ from deeppack import grid as G
 from deeppack.agents.strong import StrongNetConfig, afterstate_features, load_model
 from deeppack.generators import PaperRandom
 from deeppack.online_dp import online_values
+from deeppack.training.afterstate import _export, _torch_mlp
 from deeppack.training.expected import (
     ExpectedTrainConfig,
     Placements,
@@ -16,7 +17,6 @@ from deeppack.training.expected import (
     rollout,
     train,
 )
-from deeppack.training.afterstate import _export, _torch_mlp
 
 
 def _bits_to_free(g: int, width: int, height: int) -> np.ndarray:

@@ -16,10 +16,7 @@ the same actions as one that never stopped.
 
 from __future__ import annotations
 
-import csv
 import math
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +35,7 @@ from ..agents.replay import NStepAccumulator, ReplayBuffer
 from ..env import DeepPackEnv
 from ..evaluate import evaluate, summarize
 from ..generators import make_generator
+from .common import RunLog, SigintFlag, progress_bar
 
 METRIC_FIELDS = (
     "step",
@@ -52,6 +50,9 @@ METRIC_FIELDS = (
     "recent_invalid",
     "eval_pe",
 )
+"""The columns of ``metrics.csv``."""
+EVAL_FIELDS = ("step", "seconds", "pe", "ci95", "invalid", "perfect")
+"""The columns of ``eval.csv``."""
 
 
 @dataclass
@@ -201,17 +202,13 @@ def train(
             "evals": evals,
         }
         ckpt.save_checkpoint(run_dir, step, online.state_dict(), state, meta)
-        _write_csv(run_dir / "metrics.csv", metrics, METRIC_FIELDS)
-        _write_csv(
-            run_dir / "eval.csv", evals, ("step", "seconds", "pe", "ci95", "invalid", "perfect")
-        )
         if final:
             ckpt.save_model(run_dir / "model", online.state_dict(), _model_meta(cfg, step, evals))
-        _plot_curves(run_dir / "curves.png", metrics, evals, f"{cfg.preset} {W}x{H}")
+        log.write()
 
     def validate() -> None:
         summary = summarize(evaluate(policy, W, H, val_sequences))
-        evals.append(
+        log.evaluation(
             {
                 "step": step,
                 "seconds": round(seconds_before + time.perf_counter() - t_start, 3),
@@ -221,13 +218,12 @@ def train(
                 "perfect": summary.perfect,
             }
         )
-        if tb is not None:
-            tb.add_scalar("eval/pe", summary.mean_pe, step)
 
     # ---------------------------------------------------------------- the loop
-    tb = _tensorboard(run_dir)
-    stop = _SigintFlag()
-    bar = _progress(progress, sched.total_steps, step)
+    log = RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, f"{cfg.preset} {W}x{H}", "pe", metrics, evals)
+    metrics, evals = log.metrics, log.evals  # the same lists, saved in every checkpoint
+    stop = SigintFlag()
+    bar = progress_bar(progress, sched.total_steps, step)
     t_start = time.perf_counter()
     t_log, step_log = t_start, step
     n = len(envs)
@@ -299,8 +295,7 @@ def train(
                     else math.nan,
                     "eval_pe": evals[-1]["pe"] if evals else math.nan,
                 }
-                metrics.append(row)
-                _write_csv(run_dir / "metrics.csv", metrics, METRIC_FIELDS)
+                log.metric(row, ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"))
                 losses = []
                 t_log, step_log = now, step
                 bar.set_postfix(
@@ -310,17 +305,13 @@ def train(
                     val=f"{row['eval_pe']:.3f}",
                     refresh=False,
                 )
-                if tb is not None:
-                    for key in ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"):
-                        tb.add_scalar(f"train/{key}", row[key], step)
             if _crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
                 save()
             bar.update(step - prev)
 
     bar.close()
     save(final=step >= sched.total_steps)
-    if tb is not None:
-        tb.close()
+    log.close()
     return TrainResult(
         run_dir,
         step,
@@ -411,79 +402,3 @@ def _model_meta(cfg: TrainConfig, step: int, evals: list[dict[str, Any]]) -> dic
         "step": step,
         "validation": evals[-1] if evals else None,
     }
-
-
-def _write_csv(path: Path, rows: list[dict[str, Any]], fields: tuple[str, ...]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(fields))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
-
-
-def _plot_curves(path: Path, metrics: list[dict], evals: list[dict], title: str) -> None:
-    """Fig. 5-style curves: loss (top) and PE (bottom) against training steps, as PNG."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ModuleNotFoundError:
-        return
-    if not metrics:
-        return
-    steps = [m["step"] for m in metrics]
-    fig, (ax_loss, ax_pe) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    ax_loss.plot(steps, [m["loss"] for m in metrics], lw=1)
-    ax_loss.set_ylabel("loss (Huber)")
-    ax_loss.set_title(title)
-    ax_pe.plot(steps, [m["recent_pe"] for m in metrics], lw=1, label="training episodes")
-    if evals:
-        ax_pe.plot(
-            [e["step"] for e in evals], [e["pe"] for e in evals], "o-", ms=3, label="validation"
-        )
-    ax_pe.set_ylabel("packing efficiency")
-    ax_pe.set_xlabel("environment steps")
-    ax_pe.set_ylim(0, 1.02)
-    ax_pe.legend(loc="lower right")
-    fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-
-
-def _tensorboard(run_dir: Path) -> Any:
-    """A TensorBoard ``SummaryWriter`` when tensorboard is installed, else ``None``."""
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except (ImportError, ModuleNotFoundError):
-        return None
-    return SummaryWriter(str(run_dir / "tb"))
-
-
-def _progress(enabled: bool, total: int, initial: int) -> Any:
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, initial=initial, disable=not enabled, unit="step", dynamic_ncols=True)
-
-
-class _SigintFlag:
-    """While active, Ctrl-C sets ``raised`` instead of raising, so the loop ends cleanly."""
-
-    def __init__(self) -> None:
-        self.raised = False
-        self._previous: Any = None
-
-    def __enter__(self) -> _SigintFlag:
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        self.raised = True
-
-    def __exit__(self, *exc: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)

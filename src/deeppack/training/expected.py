@@ -9,9 +9,9 @@ discarded so far, item type ``i`` of area ``a_i`` drawn with probability ``p_i``
                                   max_p a_i / (W*H) + V(g - p, s+1, d) )  # each placement p
 
 and ``V(., N, .) = 0`` after the last of the ``N`` items. The sampled lambda-returns of
-:mod:`deeppack.training.afterstate` estimate the same quantity from one drawn item per step; here the
-expectation over all item types is computed exactly, so the regression targets carry no sampling
-noise. One round, top to bottom:
+:mod:`deeppack.training.afterstate` estimate the same quantity from one drawn item per step;
+here the expectation over all item types is computed exactly, so the regression targets carry no
+sampling noise. One round, top to bottom:
 
 1. **Roll out** ``episodes`` episodes with the current ``V`` (epsilon-greedy) and keep, for each
    item count ``s``, the distinct afterstates they reached.

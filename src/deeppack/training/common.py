@@ -1,0 +1,292 @@
+"""The dull parts every trainer shares, in one place.
+
+- :func:`run_name` / :func:`new_run_dir`: run directories named ``{env}__{exp}__{seed}__{time}``
+  as CleanRL names them (``env`` is the generator and bin, ``exp`` the preset);
+- :class:`RunLog`: ``metrics.csv`` (one row per log point), ``eval.csv`` (one per validation),
+  TensorBoard scalars under ``tb/`` (when tensorboard is installed) and ``curves.png`` (loss and
+  packing efficiency against decisions);
+- :class:`SigintFlag`: Ctrl-C sets a flag the loop reads, so a run ends cleanly;
+- :func:`progress_bar`: the tqdm progress bar (rate and ETA);
+- :func:`apply_overrides`: the one ``--set KEY=VALUE`` parser, over nested dataclasses, for every
+  trainer's config.
+
+Nothing here imports torch or a trainer.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import re
+import signal
+import threading
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+C = TypeVar("C")
+
+
+# ---------------------------------------------------------------------- run directories
+def run_name(env: str, exp: str, seed: int, stamp: str | None = None) -> str:
+    """``{env}__{exp}__{seed}__{time}`` (CleanRL's run name), with characters that do not belong
+    in a file name (``/``, ``:``, ``,``, ...) replaced by ``_``."""
+    stamp = stamp or time.strftime("%Y%m%d-%H%M%S")
+    return "__".join(re.sub(r"[^A-Za-z0-9._=+-]", "_", str(p)) for p in (env, exp, seed, stamp))
+
+
+def new_run_dir(
+    out: str | Path | None, env: str, exp: str, seed: int, holds: Sequence[str]
+) -> Path:
+    """``out``, or ``runs/`` + :func:`run_name`; a directory that already holds one of the files
+    ``holds`` (a finished or resumable run) is refused with a ``ValueError``."""
+    path = Path(out) if out is not None else Path("runs") / run_name(env, exp, seed)
+    for name in holds:
+        if (path / name).is_file():
+            raise ValueError(f"{path} already holds a run ({name}); pass another --out")
+    return path
+
+
+# ---------------------------------------------------------------------- logs
+def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> None:
+    """Write ``rows`` as CSV atomically (a temporary file, then a rename); extra keys dropped."""
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(fields), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def plot_curves(
+    path: Path,
+    metrics: Sequence[dict[str, Any]],
+    evals: Sequence[dict[str, Any]],
+    title: str,
+    eval_key: str = "pe",
+) -> None:
+    """Fig. 5-style curves as PNG: the loss (top) and the packing efficiency of the training
+    episodes and of the validations (bottom) against decisions (environment steps).
+
+    Rows are keyed ``step``, ``loss``, ``recent_pe``; validations ``step`` and ``eval_key``.
+    Nothing is written without matplotlib or without a row.
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ModuleNotFoundError:
+        return
+    if not metrics:
+        return
+    steps = [m["step"] for m in metrics]
+    fig, (ax_loss, ax_pe) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    ax_loss.plot(steps, [m["loss"] for m in metrics], lw=1)
+    ax_loss.set_ylabel("loss")
+    ax_loss.set_title(title)
+    ax_pe.plot(steps, [m["recent_pe"] for m in metrics], lw=1, label="training episodes")
+    if evals:
+        ax_pe.plot(
+            [e["step"] for e in evals], [e[eval_key] for e in evals], "o-", ms=3, label="validation"
+        )
+    ax_pe.set_ylabel("packing efficiency")
+    ax_pe.set_xlabel("decisions (environment steps)")
+    ax_pe.set_ylim(0, 1.02)
+    ax_pe.legend(loc="lower right")
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def tensorboard(run_dir: Path) -> Any:
+    """A TensorBoard ``SummaryWriter`` on ``run_dir/tb`` when tensorboard is installed, else
+    ``None``."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except (ImportError, ModuleNotFoundError):
+        return None
+    return SummaryWriter(str(run_dir / "tb"))
+
+
+class RunLog:
+    """The logs of one run directory: ``metrics.csv``, ``eval.csv``, ``tb/`` and ``curves.png``.
+
+    Args:
+        run_dir: the directory (created).
+        metric_fields: the columns of ``metrics.csv``; rows need ``step``, ``loss`` and
+            ``recent_pe`` for the curves.
+        eval_fields: the columns of ``eval.csv``; rows need ``step`` and ``eval_key``.
+        title: the title of ``curves.png``.
+        eval_key: the validation figure's key (logged to TensorBoard as ``eval/pe``).
+        metrics, evals: rows already logged (a resumed run's).
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        metric_fields: Sequence[str],
+        eval_fields: Sequence[str],
+        title: str,
+        eval_key: str = "pe",
+        metrics: Iterable[dict[str, Any]] = (),
+        evals: Iterable[dict[str, Any]] = (),
+    ) -> None:
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.metric_fields, self.eval_fields = tuple(metric_fields), tuple(eval_fields)
+        self.title, self.eval_key = title, eval_key
+        self.metrics: list[dict[str, Any]] = list(metrics)
+        self.evals: list[dict[str, Any]] = list(evals)
+        self.tb = tensorboard(self.run_dir)
+
+    def metric(self, row: dict[str, Any], scalars: Iterable[str] = ()) -> None:
+        """Append a row to ``metrics.csv``; the keys in ``scalars`` go to TensorBoard as
+        ``train/KEY`` at ``row["step"]``."""
+        self.metrics.append(row)
+        write_csv(self.run_dir / "metrics.csv", self.metrics, self.metric_fields)
+        if self.tb is not None:
+            for key in scalars:
+                self.tb.add_scalar(f"train/{key}", row[key], row["step"])
+
+    def evaluation(self, row: dict[str, Any]) -> None:
+        """Append a validation row to ``eval.csv`` (and ``eval/pe`` to TensorBoard)."""
+        self.evals.append(row)
+        write_csv(self.run_dir / "eval.csv", self.evals, self.eval_fields)
+        if self.tb is not None:
+            self.tb.add_scalar("eval/pe", row[self.eval_key], row["step"])
+
+    def write(self) -> None:
+        """Rewrite both CSV files and ``curves.png``."""
+        write_csv(self.run_dir / "metrics.csv", self.metrics, self.metric_fields)
+        write_csv(self.run_dir / "eval.csv", self.evals, self.eval_fields)
+        plot_curves(
+            self.run_dir / "curves.png", self.metrics, self.evals, self.title, self.eval_key
+        )
+
+    def close(self) -> None:
+        """:meth:`write`, then close TensorBoard."""
+        self.write()
+        if self.tb is not None:
+            self.tb.close()
+
+
+def mean_or_nan(values: Sequence[float]) -> float:
+    """The mean of ``values``, ``nan`` when there are none."""
+    return float(sum(values) / len(values)) if len(values) else math.nan
+
+
+# ---------------------------------------------------------------------- Ctrl-C, progress
+class SigintFlag:
+    """While active (``with``), Ctrl-C sets :attr:`raised` instead of raising, so the loop ends
+    at a point of its choosing. Only the main thread can install the handler; elsewhere the flag
+    is inert."""
+
+    def __init__(self) -> None:
+        self.raised = False
+        self._previous: Any = None
+
+    def __enter__(self) -> SigintFlag:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.raised = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def progress_bar(enabled: bool, total: int | None, initial: int = 0, unit: str = "step") -> Any:
+    """A tqdm bar (counts, rate and ETA once ``total`` is known); disabled when not
+    ``enabled``."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, disable=not enabled, unit=unit, dynamic_ncols=True)
+
+
+# ---------------------------------------------------------------------- --set KEY=VALUE
+def apply_overrides(cfg: C, pairs: Iterable[str]) -> C:
+    """A copy of the dataclass ``cfg`` with ``--set KEY=VALUE`` overrides applied.
+
+    ``KEY`` is a dotted path through nested dataclasses (``dqn.batch_size``, ``net.hidden``,
+    ``warm_episodes``); ``VALUE`` is JSON (``3``, ``1e-4``, ``true``, ``[64, 32]``) or a bare
+    string. A value is checked against the field's current type: ints stay ints, a float field
+    takes an int, a tuple field takes a JSON list.
+
+    Raises:
+        ValueError: one line naming the pair, for a missing ``=``, an unknown key (with the known
+            keys) or a value of the wrong type.
+    """
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set expects KEY=VALUE, got {pair!r}")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text  # a bare string
+        cfg = _set_path(cfg, key.split("."), value, key)
+    return cfg
+
+
+def override_keys(cfg: Any, prefix: str = "") -> list[str]:
+    """Every key :func:`apply_overrides` accepts for ``cfg`` (nested fields dotted)."""
+    keys = []
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            keys += override_keys(value, f"{prefix}{f.name}.")
+        else:
+            keys.append(prefix + f.name)
+    return keys
+
+
+def _set_path(obj: Any, path: list[str], value: Any, key: str) -> Any:
+    names = {f.name for f in dataclasses.fields(obj)}
+    head = path[0]
+    if head not in names:
+        known = ", ".join(override_keys(obj))
+        raise ValueError(f"--set: unknown key {key!r} for {type(obj).__name__} (known: {known})")
+    current = getattr(obj, head)
+    if dataclasses.is_dataclass(current):
+        if len(path) == 1:
+            known = ", ".join(override_keys(current, f"{head}."))
+            raise ValueError(f"--set: {key!r} is a section; set one of its fields ({known})")
+        return dataclasses.replace(obj, **{head: _set_path(current, path[1:], value, key)})
+    if len(path) > 1:
+        raise ValueError(f"--set: unknown key {key!r} ({head!r} has no fields)")
+    return dataclasses.replace(obj, **{head: _coerce(current, value, key)})
+
+
+def _coerce(current: Any, value: Any, key: str) -> Any:
+    def bad() -> ValueError:
+        kind = type(current).__name__
+        return ValueError(f"--set: {key} takes a {kind} (now {current!r}), got {value!r}")
+
+    if isinstance(current, bool):
+        if not isinstance(value, bool):
+            raise bad()
+        return value
+    if isinstance(current, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad()
+        return value
+    if isinstance(current, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad()
+        return float(value)
+    if isinstance(current, str):
+        return value if isinstance(value, str) else json.dumps(value)
+    if isinstance(current, tuple):
+        if not isinstance(value, list):
+            raise bad()
+        return tuple(value)
+    return value
