@@ -19,9 +19,10 @@ import time
 import numpy as np
 import torch
 
-from deeppack.agents.config import make_config
-from deeppack.agents.loading import AgentPolicy, load, shipped_models
-from deeppack.agents.networks import build_network
+from deeppack.agents import load, shipped_models
+from deeppack.agents.dqn.config import make_config
+from deeppack.agents.dqn.network import build_network
+from deeppack.agents.dqn.policy import AgentPolicy
 from deeppack.env import DeepPackEnv
 
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import torch
 
 from deeppack import benchmarks
-from deeppack.agents import checkpoint as ckpt
-from deeppack.agents.loading import load
+from deeppack.agents import load
+from deeppack.agents.dqn import checkpoint as ckpt
 from deeppack.evaluate import evaluate, markdown_table, summarize
 
 MODELS = Path(__file__).resolve().parents[1] / "src" / "deeppack" / "models"

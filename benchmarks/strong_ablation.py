@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from deeppack import benchmarks as B
-from deeppack.agents.strong import StrongNetConfig, load_model
+from deeppack.agents.afterstate import StrongNetConfig, load_model
 from deeppack.evaluate import evaluate, summarize
 from deeppack.train_strong import StrongTrainConfig, train
 

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from deeppack import benchmarks as B
-from deeppack.agents.strong import StrongPolicy, ValueNet, load_model, shipped
+from deeppack.agents.afterstate import StrongPolicy, ValueNet, load_model, shipped
 from deeppack.evaluate import evaluate, summarize
 
 

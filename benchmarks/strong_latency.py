@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from deeppack import benchmarks as B
-from deeppack.agents.strong import load_model, shipped
+from deeppack.agents.afterstate import load_model, shipped
 from deeppack.env import DeepPackEnv
 
 MODELS = {

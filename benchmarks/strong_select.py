@@ -17,7 +17,7 @@ import platform
 import numpy as np
 
 from deeppack import policies
-from deeppack.agents.strong import load_model
+from deeppack.agents.afterstate import load_model
 from deeppack.evaluate import evaluate
 from deeppack.generators import make_generator
 

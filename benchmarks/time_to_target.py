@@ -63,7 +63,7 @@ def main() -> None:
 
     import torch
 
-    from deeppack.agents.config import make_config
+    from deeppack.agents.dqn.config import make_config
     from deeppack.train import train
 
     torch.set_num_threads(1)

@@ -10,17 +10,18 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from deeppack.agents import checkpoint as ckpt  # noqa: E402
-from deeppack.agents.config import PRESETS, TrainConfig, make_config  # noqa: E402
-from deeppack.agents.dqn import (  # noqa: E402
+from deeppack.agents import load  # noqa: E402
+from deeppack.agents.dqn import checkpoint as ckpt  # noqa: E402
+from deeppack.agents.dqn.config import PRESETS, TrainConfig, make_config  # noqa: E402
+from deeppack.agents.dqn.network import ObservationEncoder, build_network  # noqa: E402
+from deeppack.agents.dqn.policy import AgentPolicy  # noqa: E402
+from deeppack.agents.dqn.replay import NStepAccumulator, ReplayBuffer  # noqa: E402
+from deeppack.agents.dqn.update import (  # noqa: E402
     LinearSchedule,
     double_dqn_target,
     epsilon_greedy,
     masked_argmax,
 )
-from deeppack.agents.loading import AgentPolicy, load  # noqa: E402
-from deeppack.agents.networks import ObservationEncoder, build_network  # noqa: E402
-from deeppack.agents.replay import NStepAccumulator, ReplayBuffer  # noqa: E402
 from deeppack.env import DeepPackEnv  # noqa: E402
 
 # ------------------------------------------------------------------------- Double-DQN target

@@ -7,7 +7,7 @@ import pytest
 
 from deeppack import benchmarks as B
 from deeppack import grid as G
-from deeppack.agents.strong import (
+from deeppack.agents.afterstate import (
     StrongNetConfig,
     StrongPolicy,
     ValueNet,
@@ -70,7 +70,7 @@ def test_score_placements__prefix_sum_path_equals_plain_forward(
 
 
 def test_free_perimeter__hand_drawn() -> None:
-    from deeppack.agents.strong import free_perimeter
+    from deeppack.agents.afterstate import free_perimeter
 
     assert free_perimeter(np.ones((2, 3), np.uint8)) == 10
     free = np.array([[0, 1, 1], [1, 1, 1]], np.uint8)  # L-shape: still 10 edges
@@ -277,7 +277,7 @@ def test_ensemble__members_with_different_configs_are_refused(tmp_path) -> None:
         StrongPolicy([_random_net(5, 4), _random_net(5, 4, perimeter=True)])
     save_model(_random_net(5, 4), tmp_path / "a")
     save_model(_random_net(4, 4), tmp_path / "b")
-    from deeppack.agents.strong import combine_models
+    from deeppack.agents.afterstate import combine_models
 
     with pytest.raises(ValueError, match="member 1 has config"):
         combine_models([tmp_path / "a.json", tmp_path / "b.json"], tmp_path / "c")

@@ -17,8 +17,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from deeppack import cli  # noqa: E402
-from deeppack.agents.config import make_config  # noqa: E402
-from deeppack.agents.loading import load  # noqa: E402
+from deeppack.agents import load  # noqa: E402
+from deeppack.agents.dqn.config import make_config  # noqa: E402
 from deeppack.train import train  # noqa: E402
 
 torch.set_num_threads(1)

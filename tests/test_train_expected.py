@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from deeppack import grid as G
-from deeppack.agents.strong import StrongNetConfig, afterstate_features, load_model
+from deeppack.agents.afterstate import (
+    StrongNetConfig,
+    afterstate_features,
+    export_net,
+    load_model,
+    torch_mlp,
+)
 from deeppack.generators import PaperRandom
 from deeppack.online_dp import online_values
 from deeppack.train_expected import (
@@ -16,7 +22,6 @@ from deeppack.train_expected import (
     rollout,
     train,
 )
-from deeppack.train_strong import _export, _torch_mlp
 
 
 def _bits_to_free(g: int, width: int, height: int) -> np.ndarray:
@@ -30,8 +35,8 @@ def test_expected_backup__equals_enumerating_items_and_placements_on_the_grid() 
     W, H = 3, 2
     types, probs, _ = PaperRandom().item_distribution(W, H)
     cfg = StrongNetConfig(width=W, height=H, hidden=(8, 4))
-    model = _torch_mlp(cfg)
-    net = _export(model, cfg)
+    model = torch_mlp(cfg)
+    net = export_net(model, cfg)
     pl = Placements(W, H, types)
     states = np.array([0b111111, 0b110110, 0b000001, 0b011011], np.int64)
     disc = np.array([0.0, 2.0, 5.0, 1.0], np.float32)
@@ -59,7 +64,7 @@ def test_rollout__episodes_place_only_free_cells_and_count_pe() -> None:
     torch.manual_seed(1)
     W = H = 3
     types, probs, n = PaperRandom().item_distribution(W, H)
-    model = _torch_mlp(StrongNetConfig(width=W, height=H, hidden=(8, 4)))
+    model = torch_mlp(StrongNetConfig(width=W, height=H, hidden=(8, 4)))
     pl = Placements(W, H, types)
     states, pe = rollout(model, pl, np.array(probs), n, 50, 0.2, np.random.default_rng(0))
     assert len(states) == n

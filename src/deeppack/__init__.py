@@ -21,10 +21,11 @@ if ENV_ID not in gym.registry:
 
 
 def load(name_or_path: str, **kwargs: Any) -> Any:
-    """A trained agent as a policy: a shipped model's name (``"paper-5x5"``) or a checkpoint path.
+    """A trained agent as a policy: a shipped model's name (``"5x5"``, ``"paper-5x5"``) or a
+    model path; see :func:`deeppack.agents.load`.
 
-    Needs the ``[train]`` extra (torch).
+    A strong (afterstate) model needs numpy only; a DQN model needs the ``[train]`` extra (torch).
     """
-    from .agents.loading import load as _load
+    from .agents import load as load_agent
 
-    return _load(name_or_path, **kwargs)
+    return load_agent(name_or_path, **kwargs)

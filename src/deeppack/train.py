@@ -5,7 +5,7 @@ Q-network, Adam, a replay buffer, epsilon-greedy acting; every ``train_frequency
 steps one gradient step on a Huber loss against the Double-DQN target; the target network synced
 every ``target_update_interval`` steps; validation on a held-out benchmark; metrics CSV, plots and
 atomic checkpoints in the run directory. Everything is chosen by a
-:class:`~deeppack.agents.config.TrainConfig`.
+:class:`~deeppack.agents.dqn.config.TrainConfig`.
 
 Exact resumption: every random draw (item sequences, exploration, replay sampling) comes from
 one numpy ``Generator`` whose state is checkpointed, network initialisation is seeded, and the
@@ -29,12 +29,12 @@ import numpy as np
 import torch
 
 from . import benchmarks
-from .agents import checkpoint as ckpt
-from .agents.config import TrainConfig
-from .agents.dqn import LinearSchedule, dqn_loss, epsilon_greedy, update_target
-from .agents.loading import AgentPolicy
-from .agents.networks import build_network
-from .agents.replay import NStepAccumulator, ReplayBuffer
+from .agents.dqn import checkpoint as ckpt
+from .agents.dqn.config import TrainConfig
+from .agents.dqn.network import build_network
+from .agents.dqn.policy import AgentPolicy
+from .agents.dqn.replay import NStepAccumulator, ReplayBuffer
+from .agents.dqn.update import LinearSchedule, dqn_loss, epsilon_greedy, update_target
 from .env import DeepPackEnv
 from .evaluate import evaluate, summarize
 from .generators import make_generator

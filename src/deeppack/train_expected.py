@@ -22,7 +22,7 @@ noise. One round, top to bottom:
 3. **Validate** the greedy policy on held-out sequences (seeds disjoint from the training seeds
    and from the shipped benchmarks); the best weights are written atomically with the config.
 
-The model is the same afterstate-value MLP as :mod:`deeppack.agents.strong` (with the history
+The model is the same afterstate-value MLP as :mod:`deeppack.agents.afterstate` (with the history
 counters, which carry ``s``), so it loads with :func:`deeppack.load` and acts with the same
 one-step lookahead. Bins are encoded as bitmasks (bit ``r * W + c`` set = free), which limits this
 trainer to bins of at most 62 cells.
@@ -38,10 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .agents.strong import StrongNetConfig, load_model, save_model
+from .agents.afterstate import (
+    StrongNetConfig,
+    export_net,
+    import_net,
+    load_model,
+    save_model,
+    torch_mlp,
+)
 from .generators import make_generator
 from .online_dp import cached_online_values, placement_masks
-from .train_strong import _export, _import, _torch_mlp, validate
+from .train_strong import validate
 
 
 @dataclass
@@ -116,7 +123,7 @@ class Placements:
 
     def features(self, free: np.ndarray, seen: np.ndarray, discarded: np.ndarray) -> np.ndarray:
         """``(B, W*H + 2)`` float32 inputs of ``V``: the cells (1 = free), ``s/(W*H)``,
-        ``d/(W*H)``, as :func:`deeppack.agents.strong.afterstate_features` lays them out."""
+        ``d/(W*H)``, as :func:`deeppack.agents.afterstate.afterstate_features` lays them out."""
         x = np.empty((free.shape[0], self.cells + 2), np.float32)
         x[:, : self.cells] = (free[:, None] >> self._bits) & 1
         x[:, self.cells] = seen / self.cells
@@ -236,11 +243,11 @@ def train(
     val_rng = np.random.default_rng(cfg.val_seed)
     val_seqs = [gen(val_rng, W, H).items for _ in range(cfg.val_episodes)]
 
-    model = _torch_mlp(net_cfg)
+    model = torch_mlp(net_cfg)
     if cfg.init:
-        from .agents.strong import shipped
+        from .agents.afterstate import shipped
 
-        _import(model, load_model(shipped(cfg.init) or cfg.init).net, net_cfg)
+        import_net(model, load_model(shipped(cfg.init) or cfg.init).net, net_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     t0 = time.time()
     curve: list[dict] = []
@@ -253,7 +260,7 @@ def train(
 
     def record(rnd: int, episodes: int, rollout_pe: float, states: int, loss: float) -> None:
         nonlocal best
-        net = _export(model, net_cfg)
+        net = export_net(model, net_cfg)
         val = validate(net, val_seqs)
         row = dict(
             zip(

@@ -1,4 +1,4 @@
-"""Training the strong agent's afterstate value ``V`` (see :mod:`deeppack.agents.strong`).
+"""Training the strong agent's afterstate value ``V`` (see :mod:`deeppack.agents.afterstate`).
 
 The loop, top to bottom:
 
@@ -22,7 +22,6 @@ the shipped figures are measured through the env by :func:`deeppack.evaluate.eva
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -31,14 +30,18 @@ from pathlib import Path
 import numpy as np
 
 from . import grid as G
-from .agents.strong import (
+from .agents.afterstate import (
+    SampleReplay,
     StrongNetConfig,
     ValueNet,
     afterstate_features,
     combine_models,
+    export_net,
+    import_net,
     load_model,
     save_model,
     score_placements,
+    torch_mlp,
 )
 from .generators import make_generator
 
@@ -262,59 +265,6 @@ def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
     return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
 
 
-# ---------------------------------------------------------------------- the torch model
-def _torch_mlp(cfg: StrongNetConfig):
-    import torch
-    from torch import nn
-
-    sizes = [cfg.n_features, *cfg.hidden, 1]
-    layers: list[nn.Module] = []
-    for i in range(len(sizes) - 1):
-        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-        if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
-    return torch.nn.Sequential(*layers)
-
-
-def _export(model, cfg: StrongNetConfig, kappa: float = 1.0) -> ValueNet:
-    if kappa != 1.0:
-        cfg = dataclasses.replace(cfg, residual_scale=kappa)
-    lin = [m for m in model if hasattr(m, "weight")]
-    return ValueNet(
-        cfg,
-        [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in lin],
-    )
-
-
-def _import(model, net: ValueNet, cfg: StrongNetConfig) -> None:
-    import torch
-
-    if dataclasses.replace(net.config, residual_scale=1.0) != cfg:
-        raise ValueError(f"init model's net {net.config} differs from the run's {cfg}")
-    lin = [m for m in model if hasattr(m, "weight")]
-    with torch.no_grad():
-        for m, (w, b) in zip(lin, net.weights, strict=True):
-            m.weight.copy_(torch.from_numpy(w.T.copy()))
-            m.bias.copy_(torch.from_numpy(b))
-
-
-class _Replay:
-    def __init__(self, cap: int, n_features: int) -> None:
-        self.x = np.zeros((cap, n_features), np.float32)
-        self.y = np.zeros(cap, np.float32)
-        self.cap, self.n, self.i = cap, 0, 0
-
-    def add(self, x: np.ndarray, y: np.ndarray) -> None:
-        for k in range(len(y)):
-            self.x[self.i], self.y[self.i] = x[k], y[k]
-            self.i = (self.i + 1) % self.cap
-            self.n = min(self.n + 1, self.cap)
-
-    def sample(self, rng: np.random.Generator, b: int) -> tuple[np.ndarray, np.ndarray]:
-        idx = rng.integers(self.n, size=b)
-        return self.x[idx], self.y[idx]
-
-
 def train(
     cfg: StrongTrainConfig,
     out: str | Path,
@@ -338,15 +288,15 @@ def train(
     def draw() -> list[tuple[int, int]]:
         return gen(rng, W, H).items
 
-    model = _torch_mlp(cfg.net)
+    model = torch_mlp(cfg.net)
     if cfg.init:
-        _import(model, load_model(cfg.init).net, cfg.net)
+        import_net(model, load_model(cfg.init).net, cfg.net)
     elif cfg.net.prior:  # start exactly at the prior (max contact's choices)
         with torch.no_grad():
             model[-1].weight.zero_()
             model[-1].bias.zero_()
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    replay = _Replay(cfg.replay, cfg.net.n_features)
+    replay = SampleReplay(cfg.replay, cfg.net.n_features)
     t0 = time.time()
     curve: list[dict] = []
     best = {"val_pe": -1.0, "iteration": -1}
@@ -361,8 +311,8 @@ def train(
         )
         writer.writeheader()
 
-    pairs_a = _Replay(cfg.replay // 4, cfg.net.n_features)
-    pairs_b = _Replay(cfg.replay // 4, cfg.net.n_features)
+    pairs_a = SampleReplay(cfg.replay // 4, cfg.net.n_features)
+    pairs_b = SampleReplay(cfg.replay // 4, cfg.net.n_features)
 
     def value(xt):
         pred = model(xt)[:, 0]
@@ -391,7 +341,7 @@ def train(
 
     def record(it: int, episodes: int, train_pe: float, loss: float, kappa: float = 1.0) -> None:
         nonlocal best
-        net = _export(model, cfg.net, kappa)
+        net = export_net(model, cfg.net, kappa)
         val = validate(net, val_seqs)
         row = {
             "iteration": it,
@@ -445,7 +395,7 @@ def train(
         eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
         lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac)))
         kappa = cfg.kappa_start + frac * (cfg.kappa_end - cfg.kappa_start)
-        net = _export(model, cfg.net, kappa)
+        net = export_net(model, cfg.net, kappa)
         pes = []
         for _ in range(cfg.episodes_per_iter):
             ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)

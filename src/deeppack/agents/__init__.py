@@ -1,2 +1,62 @@
-"""Learned agents: config and presets, Q-networks, replay, the Double-DQN update, checkpoint I/O
-and loading trained models as policies. Needs the ``[train]`` extra (torch, safetensors)."""
+"""Learned agents, and :func:`load` to get a trained one as a policy.
+
+- :mod:`.afterstate`: the strong agent (afterstate value + one-step lookahead); numpy only.
+- :mod:`.dqn`: the paper's Double-DQN agent; needs torch (the ``[train]`` extra).
+
+:func:`load` reads a shipped model by name (``"5x5"``, ``"paper-5x5"``; they live in
+``deeppack/models/``) or a model by path. A strong model loads with numpy alone; only a DQN model
+imports torch.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .afterstate.io import MODELS_DIR, is_strong_checkpoint, load_model
+
+__all__ = ["load", "shipped_models"]
+
+
+def shipped_models() -> list[str]:
+    """Names of the models shipped in ``deeppack/models/``, sorted."""
+    if not MODELS_DIR.is_dir():
+        return []
+    return sorted(p.name[: -len(".json")] for p in MODELS_DIR.iterdir() if p.name.endswith(".json"))
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    """The model path for a path (given as is) or a shipped model's name."""
+    path = Path(name_or_path)
+    if path.exists() or path.with_suffix(".json").exists():
+        return path
+    if isinstance(name_or_path, str) and "/" not in name_or_path:
+        candidate = MODELS_DIR / f"{name_or_path}.json"
+        if candidate.is_file():
+            return candidate
+        known = ", ".join(shipped_models()) or "none"
+        raise ValueError(
+            f"no model named {name_or_path!r} and no such path; shipped models: {known}"
+        )
+    raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
+
+
+def load(name_or_path: str | Path, **kwargs: Any) -> Any:
+    """A trained agent as a policy.
+
+    Args:
+        name_or_path: a shipped model's name (``"5x5"``, ``"paper-5x5"``), a model file
+            (``.json``, ``.safetensors`` or their stem) or a DQN training run directory.
+        kwargs: for a DQN model, :func:`deeppack.agents.dqn.policy.load_dqn`'s options
+            (``masked``, ``device``, ``compiled``, ``threads``).
+
+    Raises:
+        ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
+        ImportError: a DQN model without torch installed.
+    """
+    path = _resolve(name_or_path)
+    if is_strong_checkpoint(path):
+        return load_model(path, name=f"agent:{Path(path).with_suffix('').name}")
+    from .dqn.policy import load_dqn
+
+    return load_dqn(path, **kwargs)

@@ -16,7 +16,7 @@ DEFAULT_BENCHMARK = "paper-5x5"
 
 def default_policies(width: int, height: int) -> list[str]:
     """Without ``--policy``: the shipped strong model for the bin (if one ships) and max contact."""
-    from ..agents.strong import shipped
+    from ..agents.afterstate import shipped
 
     name = f"{width}x{height}"
     return ([f"agent:{name}"] if shipped(name) else []) + [DEFAULT_BASELINE]

@@ -93,8 +93,8 @@ def run(args: argparse.Namespace) -> int:
         return run_from_cli(args)
     import torch
 
-    from ..agents.checkpoint import CHECKPOINT_FORMAT, read_json
-    from ..agents.config import TrainConfig, make_config
+    from ..agents.dqn.checkpoint import CHECKPOINT_FORMAT, read_json
+    from ..agents.dqn.config import TrainConfig, make_config
     from ..train import train
 
     torch.set_num_threads(max(1, args.threads))

@@ -27,7 +27,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from ..fileio import atomic_write_bytes
+from ...fileio import atomic_write_bytes
 
 MODEL_FORMAT = "deeppack-model"
 CHECKPOINT_FORMAT = "deeppack-checkpoint"

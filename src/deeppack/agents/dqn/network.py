@@ -1,7 +1,7 @@
 """Q-networks: a ``(B, 2, H, W)`` uint8 observation batch in, ``(B, W*H + 1)`` Q-values out.
 
 A network is an input encoder (which channels, in which layout, at which scale) followed by a
-body. Both are chosen by :class:`~deeppack.agents.config.NetworkConfig`:
+body. Both are chosen by :class:`~deeppack.agents.dqn.config.NetworkConfig`:
 
 - :data:`CHANNELS`: name -> function of the uint8 observation batch returning one float
   ``(B, H, W)`` channel. Add a key to give the network an extra input (a feasibility map, contact

@@ -1,14 +1,14 @@
-"""Trained agents as policies: :func:`load` and :class:`AgentPolicy`.
+"""A trained Q-network as a policy: :class:`AgentPolicy`, and :func:`load_dqn` to read one from
+a model file pair (``.json`` / ``.safetensors`` / their common stem) or a training run directory
+(its latest checkpoint). Weights are read with safetensors only.
 
-``load("paper-5x5")`` reads a model shipped in ``deeppack/models/``; ``load(PATH)`` reads a model
-file pair (``.json`` / ``.safetensors`` / their common stem) or a training run directory (its
-latest checkpoint). Weights are read with safetensors only.
+Names and shipped models are resolved by :func:`deeppack.agents.load`, which calls
+:func:`load_dqn` for a DQN file; this module needs torch.
 """
 
 from __future__ import annotations
 
 import warnings
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -18,8 +18,8 @@ from torch import nn
 
 from .checkpoint import check_compatible, model_files, read_tensors
 from .config import TrainConfig
-from .dqn import masked_argmax
-from .networks import build_network
+from .network import build_network
+from .update import masked_argmax
 
 
 class AgentPolicy:
@@ -123,42 +123,20 @@ class AgentPolicy:
         return f"<agent {self.name}: {self.width} x {self.height}>"
 
 
-def shipped_models() -> list[str]:
-    """Names of the models shipped in ``deeppack/models/``."""
-    root = resources.files("deeppack") / "models"
-    if not root.is_dir():
-        return []
-    return sorted(p.name[: -len(".json")] for p in root.iterdir() if p.name.endswith(".json"))
-
-
-def _resolve(name_or_path: str | Path) -> Path:
-    path = Path(name_or_path)
-    if path.exists() or path.with_suffix(".json").exists():
-        return path
-    if isinstance(name_or_path, str) and "/" not in name_or_path:
-        root = resources.files("deeppack") / "models"
-        candidate = root / f"{name_or_path}.json"
-        if candidate.is_file():
-            return Path(str(candidate))
-        known = ", ".join(shipped_models()) or "none"
-        raise ValueError(
-            f"no model named {name_or_path!r} and no such path; shipped models: {known}"
-        )
-    raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
-
-
-def load(
-    name_or_path: str | Path,
+def load_dqn(
+    path: str | Path,
+    name: str | None = None,
     masked: bool | None = None,
     device: str = "cpu",
     compiled: bool = True,
     threads: int | None = 1,
 ) -> AgentPolicy:
-    """A trained agent as a policy.
+    """A trained Q-network as a policy.
 
     Args:
-        name_or_path: a shipped model's name (``"paper-5x5"``), a model file (``.json``,
-            ``.safetensors`` or their stem) or a training run directory.
+        path: a model file (``.json``, ``.safetensors`` or their stem) or a training run
+            directory.
+        name: the policy's name (default: ``agent:`` and the model's own name or file stem).
         masked: override the model's own acting rule (its config's
             ``exploration.mask_actions``): ``True`` takes the argmax over feasible actions only.
         device: torch device for inference.
@@ -169,13 +147,8 @@ def load(
             ten times slower. ``None`` leaves torch's setting alone.
 
     Raises:
-        ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
+        ValueError: corrupt files, or weights that do not fit the saved config.
     """
-    path = _resolve(name_or_path)
-    from .strong import is_strong_checkpoint, load_model
-
-    if is_strong_checkpoint(path):  # the strong agent's afterstate-value model (issue 6)
-        return load_model(path, name=f"agent:{Path(path).with_suffix('').name}")
     meta, weights_path = model_files(path)
     cfg = TrainConfig.from_dict(meta["config"])
     W, H = meta["bin"]
@@ -189,12 +162,10 @@ def load(
         first = str(exc).splitlines()[0]
         raise ValueError(f"{weights_path} does not fit the network in its JSON: {first}") from None
     net.to(device)
-    name = meta.get("name") or Path(path).with_suffix("").name
+    name = name or f"agent:{meta.get('name') or Path(path).with_suffix('').name}"
     use_mask = cfg.exploration.mask_actions if masked is None else masked
     if threads is not None and device == "cpu":
         torch.set_num_threads(threads)
-    policy = AgentPolicy(
-        net, W, H, masked=use_mask, name=f"agent:{name}", meta=meta, compiled=compiled
-    )
+    policy = AgentPolicy(net, W, H, masked=use_mask, name=name, meta=meta, compiled=compiled)
     policy._single()  # trace now, so the first decision is as fast as the others
     return policy

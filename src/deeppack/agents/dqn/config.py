@@ -1,15 +1,16 @@
 """Training configuration: one typed dataclass per concern, and presets as named sets of values.
 
 Every field has a docstring and every field is read by the trainer (:mod:`deeppack.train`), the
-network builder (:mod:`deeppack.agents.networks`) or the Double-DQN update
-(:mod:`deeppack.agents.dqn`). The full :class:`TrainConfig` is saved, as JSON, next to every
-checkpoint, so a checkpoint says exactly how it was made.
+network builder (:mod:`deeppack.agents.dqn.network`) or the Double-DQN update
+(:mod:`deeppack.agents.dqn.update`). The full :class:`TrainConfig` is saved, as JSON, next to
+every checkpoint, so a checkpoint says exactly how it was made.
 
 Variants of the learner are values here, never code paths elsewhere: action masking when acting
 (:attr:`ExplorationConfig.mask_actions`) and in the target's argmax (:attr:`DQNConfig.mask_target`),
-the network (:attr:`NetworkConfig.arch`, a key of :data:`deeppack.agents.networks.NETWORKS`), its
-input channels (:attr:`NetworkConfig.channels`, keys of :data:`deeppack.agents.networks.CHANNELS`),
-n-step returns (:attr:`DQNConfig.n_step`) and vectorised acting (:attr:`EnvConfig.num_envs`).
+the network (:attr:`NetworkConfig.arch`, a key of :data:`deeppack.agents.dqn.network.NETWORKS`),
+its input channels (:attr:`NetworkConfig.channels`, keys of
+:data:`deeppack.agents.dqn.network.CHANNELS`), n-step returns (:attr:`DQNConfig.n_step`) and
+vectorised acting (:attr:`EnvConfig.num_envs`).
 
 A preset is a function of the bin size returning a :class:`TrainConfig`; :data:`PRESETS` maps
 names to them (``deeppack train --preset NAME``). :data:`DEFAULT_PRESET` is what the CLI uses when
@@ -46,10 +47,11 @@ class NetworkConfig:
     """The Q-network: a ``(B, 2, H, W)`` uint8 observation batch -> ``(B, W*H + 1)`` Q-values."""
 
     arch: str = "paper"
-    """Network family, a key of :data:`deeppack.agents.networks.NETWORKS`."""
+    """Network family, a key of :data:`deeppack.agents.dqn.network.NETWORKS`."""
     channels: tuple[str, ...] = ("bin", "item")
     """Input channels computed from the observation, keys of
-    :data:`deeppack.agents.networks.CHANNELS` (``"bin"``: 1 = free; ``"item"``: 0 on the item)."""
+    :data:`deeppack.agents.dqn.network.CHANNELS` (``"bin"``: 1 = free; ``"item"``: 0 on the
+    item)."""
     layout: str = "side_by_side"
     """``"side_by_side"``: the channels concatenated along the width into one ``(H, C*W)`` image,
     as in the paper's Fig. 1; ``"stacked"``: a ``(C, H, W)`` multi-channel image."""
@@ -214,7 +216,7 @@ def paper(width: int, height: int) -> TrainConfig:
     steps. ``total_steps`` is sized so one run takes about 15 minutes on one
     shared CPU core of the development machine, far below the paper's 300k-350k iterations.
     """
-    from ..benchmarks import BENCHMARKS
+    from ...benchmarks import BENCHMARKS
 
     bench = f"paper-{width}x{height}"
     steps = {3: 20_000, 4: 25_000, 5: 30_000}.get(max(width, height), 30_000)

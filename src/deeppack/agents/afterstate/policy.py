@@ -1,0 +1,85 @@
+"""The strong agent as a policy: :class:`StrongPolicy`, afterstate-value lookahead.
+
+For the current item the agent enumerates every feasible placement (and skip), builds the bin
+each would leave (the *afterstate*), and picks
+
+    argmax_a  placed_area(a) / (W*H)  +  V(afterstate(a))
+
+(:func:`~deeppack.agents.afterstate.scoring.score_placements`). Placements are masked by
+construction: only cells the env's action mask allows are ever scored, so the agent never takes
+an infeasible action.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ...policies.base import Policy
+from .net import Ensemble, ValueNet, check_members
+from .scoring import score_placements
+
+
+class StrongPolicy(Policy):
+    """The strong agent as a policy: afterstate-value lookahead over every feasible placement.
+
+    Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
+    and so does an empty bin.
+
+    Args:
+        net: one value net, or several with one config (an ensemble: ``V`` is their mean).
+        name: the policy's name in tables.
+        meta: the model file's metadata (figures, how it was made), kept for inspection.
+    """
+
+    description = "learned afterstate value + one-step lookahead over all feasible placements"
+
+    def __init__(
+        self,
+        net: ValueNet | Sequence[ValueNet],
+        name: str = "strong",
+        meta: dict | None = None,
+    ) -> None:
+        self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
+        self.net = self.nets[0]
+        self._scorer = Ensemble(self.nets) if len(self.nets) > 1 else self.net
+        self.name = name
+        self.meta = meta or {}
+        self.config = self.net.config
+        self._t = 0
+        self._discarded = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the episode counters."""
+        self._t = 0
+        self._discarded = 0
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
+        free, w, h = self.decode(observation)
+        H, W = free.shape
+        cfg = self.config
+        if (cfg.width, cfg.height) != (W, H):
+            raise ValueError(
+                f"this strong model is for a {cfg.width} x {cfg.height} bin, "
+                f"the observation is {W} x {H}"
+            )
+        skip = W * H
+        if w == 0:
+            return skip
+        free_sum = int(free.sum())
+        if free_sum == free.size:  # an empty bin starts a new episode
+            self._t, self._discarded = 0, 0
+        mask = self.mask_for(free, w, h, action_mask)
+        feasible = np.asarray(mask[:-1], bool).reshape(H, W)
+        if not feasible.any():
+            action = skip
+        else:
+            dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
+            best = int(np.argmax(dec.scores))
+            action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
+        if action == skip:
+            self._discarded += w * h
+        self._t += 1
+        return action

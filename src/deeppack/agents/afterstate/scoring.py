@@ -1,0 +1,116 @@
+"""Scoring every placement of one item by ``area / (W*H) + V(afterstate)``, and ``V``'s input.
+
+Input features of ``V`` (``F = W*H + 2`` floats, :func:`afterstate_features`):
+
+- the afterstate bin, ``(H, W)`` flattened row-major, 1 = free, 0 = occupied;
+- ``t / (W*H)``, the number of items seen so far in the episode, and
+- ``d / (W*H)``, the area of items discarded so far (skipped or not fitting);
+
+``history=False`` drops the two counters (then ``F = W*H``); ``perimeter=True`` appends the free
+region's perimeter over ``W*H`` (:func:`free_perimeter`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ... import grid as G
+from .net import Ensemble, ValueNet
+
+
+@dataclass
+class Decision:
+    """What :func:`score_placements` found for one item."""
+
+    rows: np.ndarray
+    """``(K,)`` int rows of the scored placements."""
+    cols: np.ndarray
+    """``(K,)`` int columns."""
+    scores: np.ndarray
+    """``(K + 1,)`` float32: ``area / (W*H) + V(afterstate)`` per placement, then skip last."""
+
+
+def score_placements(
+    net: ValueNet | Ensemble | Sequence[ValueNet],
+    free: np.ndarray,
+    w: int,
+    h: int,
+    t: int,
+    discarded: int,
+    feasible: np.ndarray | None = None,
+) -> Decision:
+    """Score every feasible placement of a ``w x h`` item, and skip.
+
+    Args:
+        net: the value net, an :class:`Ensemble`, or a list of nets with one config (``V`` is
+            their mean).
+        free: ``(H, W)`` uint8, 1 = free.
+        w, h: the item.
+        t: items seen before this one in the episode.
+        discarded: area discarded before this item.
+        feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
+    """
+    if isinstance(net, (list, tuple)):
+        net = Ensemble(list(net)) if len(net) > 1 else net[0]
+    cfg = net.config
+    HW = cfg.width * cfg.height
+    if feasible is None:
+        feasible = G.feasible_map(free, w, h)
+    rows, cols = np.nonzero(feasible)
+    contact = None
+    if cfg.perimeter or (cfg.top_k and rows.size > cfg.top_k):
+        contact = G.contact_map(free, w, h)[rows, cols]
+    if cfg.top_k and rows.size > cfg.top_k:
+        keep = np.argsort(-contact, kind="stable")[: cfg.top_k]
+        keep.sort()
+        rows, cols, contact = rows[keep], cols[keep], contact[keep]
+    area = w * h
+    ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
+    ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
+    if cfg.perimeter:
+        p0 = free_perimeter(free)
+        per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
+    base = net.layer1_base(free, ex_place)
+    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
+    z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
+    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+    if cfg.perimeter:
+        z += net.perimeter_term(per)
+    v = net.head(z)  # (K+1,)
+    if cfg.prior:
+        v -= cfg.prior * per
+    if cfg.column_bias:
+        v[:-1] -= cfg.column_bias * (cols + rows / cfg.height) / cfg.width
+    v[:-1] += area / HW
+    return Decision(rows, cols, v)
+
+
+def free_perimeter(free: np.ndarray) -> int:
+    """Unit edges between a free cell and an occupied cell or a wall, in an ``(H, W)`` free map."""
+    f = np.pad(free.astype(np.int32), 1)  # walls = 0
+    inner = f[1:-1, 1:-1]
+    nbrs = f[:-2, 1:-1] + f[2:, 1:-1] + f[1:-1, :-2] + f[1:-1, 2:]
+    return int((inner * (4 - nbrs)).sum())
+
+
+def afterstate_features(
+    free: np.ndarray, t: int, discarded: int, history: bool = True, perimeter: bool = False
+) -> np.ndarray:
+    """The ``(F,)`` float32 input of ``V`` for an afterstate (counters already updated).
+
+    Args:
+        free: ``(H, W)`` uint8 afterstate bin, 1 = free.
+        t: items seen, this one included.
+        discarded: area discarded, this item included if it was skipped.
+        history, perimeter: which extras to append (as in :class:`StrongNetConfig`).
+    """
+    HW = free.size
+    parts = [free.ravel().astype(np.float32)]
+    if history:
+        parts.append(np.array([t / HW, discarded / HW], np.float32))
+    if perimeter:
+        parts.append(np.array([free_perimeter(free) / HW], np.float32))
+    return np.concatenate(parts)
