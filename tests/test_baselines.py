@@ -32,6 +32,7 @@ from deeppack.policies.guillotine import free_cover
 from deeppack.policies.maxrects import maximal_free_rects
 from deeppack.policies.simple import contact_scores
 from deeppack.policies.stateful import StatefulHeuristic
+from deeppack.types import ActionCodec
 
 HEURISTICS = [
     "shelf",
@@ -263,7 +264,7 @@ def test_properties__feasible_on_grids_the_policy_did_not_make(name):
         free = random_grid(rng, W, H)
         w, h = int(rng.integers(1, W + 1)), int(rng.integers(1, H + 1))
         obs = np.stack([free, G.item_image(w, h, W, H)])
-        mask = G.action_mask(free, w, h)
+        mask = ActionCodec(free.shape[1], free.shape[0]).mask(G.feasible_map(free, w, h))
         policy = policies.get(name)
         policy.reset()
         a = policy.act(obs, mask)
@@ -350,7 +351,7 @@ def test_max_contact__fast_scores_equal_contact_map_where_the_item_fits():
         assert (contact_scores(free, w, h)[fits] == ref[fits]).all()
         # MaxContact's choice: most contact, ties to the lowest action index.
         obs = np.stack([free, G.item_image(w, h, W, H)])
-        mask = G.action_mask(free, w, h)
+        mask = ActionCodec(free.shape[1], free.shape[0]).mask(G.feasible_map(free, w, h))
         full = np.where(mask[:-1].astype(bool), G.contact_map(free, w, h).ravel(), -1)
         want = int(np.argmax(full)) if mask[:-1].any() else W * H
         assert policies.get("max-contact").act(obs, mask) == want

@@ -11,6 +11,7 @@ import deeppack
 from deeppack import grid as G
 from deeppack.env import DeepPackEnv, SideBySide
 from deeppack.generators import GuillotineCut
+from deeppack.types import ActionCodec
 
 SHIPPED_CONFIGS = [
     dict(width=3, height=3, generator="paper-random"),
@@ -193,5 +194,5 @@ def test_env__properties_under_random_actions(W, H, seed, actions):
         if term:
             break
         item = info["item"]
-        expected = G.action_mask(env.free, *item)
+        expected = ActionCodec(env.width, env.height).mask(G.feasible_map(env.free, *item))
         assert (info["action_mask"] == expected).all()

@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from deeppack import grid as G
+from deeppack.types import ActionCodec
 
 
 def grid_from(rows: list[str]) -> np.ndarray:
@@ -69,7 +70,7 @@ def test_feasible_map__item_larger_than_bin_is_nowhere():
 
 
 def test_action_mask__skip_always_allowed_and_int8():
-    m = G.action_mask(np.zeros((2, 2), np.uint8), 1, 1)
+    m = ActionCodec(2, 2).mask(G.feasible_map(np.zeros((2, 2), np.uint8), 1, 1))
     assert m.dtype == np.int8 and m.tolist() == [0, 0, 0, 0, 1]
 
 

@@ -109,15 +109,6 @@ def feasible_map(
     return out
 
 
-def action_mask(
-    free: np.ndarray, item_width: int, item_height: int, sat: np.ndarray | None = None
-) -> np.ndarray:
-    """The env's action mask: ``(W*H + 1,)`` int8, 1 where feasible; skip (last) is always 1."""
-    mask = np.ones(free.size + 1, dtype=np.int8)
-    mask[:-1] = feasible_map(free, item_width, item_height, sat).ravel()
-    return mask
-
-
 def fits(free: np.ndarray, item_width: int, item_height: int, row: int, col: int) -> bool:
     """Whether the item with its top-left cell at ``(row, col)`` is inside and on free cells."""
     H, W = free.shape

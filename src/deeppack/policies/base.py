@@ -7,6 +7,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .. import grid as G
+from ..types import ActionCodec
 
 
 @runtime_checkable
@@ -50,15 +51,17 @@ class Policy:
         return free, w, h
 
     @staticmethod
+    def codec(free: np.ndarray) -> ActionCodec:
+        """The action encoding of the ``(H, W)`` bin ``free``."""
+        return ActionCodec(free.shape[1], free.shape[0])
+
+    @staticmethod
     def mask_for(free: np.ndarray, w: int, h: int, action_mask: np.ndarray | None) -> np.ndarray:
         """The action mask, computed from the grid when not given."""
         if action_mask is not None:
             return np.asarray(action_mask)
-        if w == 0:
-            mask = np.zeros(free.size + 1, dtype=np.int8)
-            mask[-1] = 1
-            return mask
-        return G.action_mask(free, w, h)
+        codec = ActionCodec(free.shape[1], free.shape[0])
+        return codec.mask(None if w == 0 else G.feasible_map(free, w, h))
 
     def __repr__(self) -> str:
         return f"<policy {self.name}>"

@@ -17,7 +17,7 @@ class FirstFit(Policy):
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
         feasible = np.flatnonzero(mask[:-1])
-        return int(feasible[0]) if feasible.size else free.size
+        return int(feasible[0]) if feasible.size else self.codec(free).skip
 
 
 def contact_scores(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:
@@ -68,17 +68,17 @@ class MaxContact(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
+        codec = self.codec(free)
         H, W = free.shape
         if w == 0:
-            return free.size
+            return codec.skip
         nr, nc = H - h + 1, W - w + 1
-        feasible = mask[:-1].reshape(H, W)[:nr, :nc].astype(bool)
+        feasible = codec.feasible(mask)[:nr, :nc]
         if not feasible.any():
-            return free.size
+            return codec.skip
         # Row-major argmax over (nr, nc) = lowest action index among the best.
         k = int(np.argmax(np.where(feasible, contact_scores(free, w, h), -1)))
-        r, c = divmod(k, nc)
-        return r * W + c
+        return codec.encode(*divmod(k, nc))
 
 
 class RandomPolicy(Policy):
@@ -99,4 +99,4 @@ class RandomPolicy(Policy):
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
         feasible = np.flatnonzero(mask[:-1])
-        return int(self._rng.choice(feasible)) if feasible.size else free.size
+        return int(self._rng.choice(feasible)) if feasible.size else self.codec(free).skip

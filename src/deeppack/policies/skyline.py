@@ -68,13 +68,13 @@ class SkylineBL(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        H, W = free.shape
+        codec = self.codec(free)
         if w == 0:
-            return H * W
+            return codec.skip
         pos = skyline_position(free, w, h)
         if pos is None:
-            return H * W
-        a = pos[0] * W + pos[1]
+            return codec.skip
+        a = codec.encode(*pos)
         if action_mask is not None and not action_mask[a]:
-            return H * W  # cannot happen on a grid the env made; never act infeasibly
+            return codec.skip  # cannot happen on a grid the env made; never act infeasibly
         return a

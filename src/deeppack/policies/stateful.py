@@ -41,8 +41,8 @@ class StatefulHeuristic(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        H, W = free.shape
-        skip = H * W
+        codec = self.codec(free)
+        skip = codec.skip
         if w == 0:
             return skip
         expected = self._expected
@@ -52,12 +52,12 @@ class StatefulHeuristic(Policy):
             self._resync(free)
         mask = self.mask_for(free, w, h, action_mask)
         pos = self._choose(free, w, h)
-        if pos is not None and not mask[pos[0] * W + pos[1]]:
+        if pos is not None and not mask[codec.encode(*pos)]:
             # The state disagrees with the grid or the mask: rebuild it from the grid, ask again.
             self.resyncs += 1
             self._resync(free)
             pos = self._choose(free, w, h)
-            if pos is not None and not mask[pos[0] * W + pos[1]]:
+            if pos is not None and not mask[codec.encode(*pos)]:
                 pos = None
         self._expected = free.copy()
         if pos is None:
@@ -65,7 +65,7 @@ class StatefulHeuristic(Policy):
         r, c = pos
         self._commit(r, c, w, h)
         self._expected[r : r + h, c : c + w] = 0
-        return r * W + c
+        return codec.encode(r, c)
 
     # ------------------------------------------------------------------ for subclasses
     def _resync(self, free: np.ndarray) -> None:

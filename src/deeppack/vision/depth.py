@@ -55,6 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import grid as G
+from ..types import ActionCodec
 from .errors import VisionError, real, show
 
 DEFAULT_THRESHOLD_MM = 15.0
@@ -690,4 +691,4 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
             what = f"{show(item[0])} x {show(item[1])} cells"
         raise VisionError(f"item {what} does not fit the {W} x {H} bin") from None
     obs = np.stack([f, G.item_image(w, h, W, H)])
-    return obs, G.action_mask(f, w, h)
+    return obs, ActionCodec(f.shape[1], f.shape[0]).mask(G.feasible_map(f, w, h))
