@@ -5,10 +5,10 @@ Run: ``.venv/bin/python benchmarks/online_optimum.py --cache /tmp/online-5x5`` (
 written to ``--cache`` and reused; 2 x 2 to 4 x 4 take seconds with numpy).
 
 Prints, for ``W*H`` independent items with sides uniform in ``1..W`` x ``1..H`` (the paper's random
-items), the best expected PE any online policy can reach (``V_0`` of :mod:`deeppack.online_dp`),
-then evaluates the exact online-optimal policy and the ``--policy`` list on the ``random-5x5``
-benchmark sequences: mean PE, its 95 % CI, the paired gap to the optimum and the share of the
-optimum reached.
+items), the best expected PE any online policy can reach (``V_0`` of
+:mod:`deeppack.solvers.online`), then evaluates the exact online-optimal policy and the
+``--policy`` list on the ``random-5x5`` benchmark sequences: mean PE, its 95 % CI, the paired gap
+to the optimum and the share of the optimum reached.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ import numpy as np
 from deeppack import benchmarks, policies
 from deeppack.evaluate import evaluate
 from deeppack.generators import PaperRandom
-from deeppack.online_dp import OnlineOptimalPolicy, cached_online_values
+from deeppack.policies.online_optimum import OnlineOptimalPolicy
+from deeppack.solvers.online import cached_online_values
 
 
 def tables_for(side: int, cache: Path | None) -> list[np.ndarray]:

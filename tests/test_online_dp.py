@@ -1,4 +1,4 @@
-"""The exact online optimum for independent items (deeppack.online_dp)."""
+"""The exact online optimum for independent items (deeppack.solvers.online)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,8 @@ import pytest
 from deeppack import policies
 from deeppack.evaluate import evaluate
 from deeppack.generators import PaperRandom
-from deeppack.online_dp import OnlineOptimalPolicy, online_values
+from deeppack.policies.online_optimum import OnlineOptimalPolicy
+from deeppack.solvers.online import online_values
 
 
 def test_online_values__one_item_on_2x2_is_the_mean_area_that_fits():

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from deeppack import grid as G
-from deeppack import optimum as O
 from deeppack import policies
 from deeppack.evaluate import evaluate
 from deeppack.generators import GuillotineCut, PaperRandom
+from deeppack.solvers import offline as O
 
 pytest.importorskip("ortools")
 

@@ -8,7 +8,7 @@ import pytest
 from deeppack import grid as G
 from deeppack.agents.strong import StrongNetConfig, afterstate_features, load_model
 from deeppack.generators import PaperRandom
-from deeppack.online_dp import online_values
+from deeppack.solvers.online import online_values
 from deeppack.train_expected import (
     ExpectedTrainConfig,
     Placements,

@@ -31,7 +31,7 @@ from typing import Any
 from . import benchmarks as B
 from .evaluate import Job, Summary, evaluate_many, markdown_table, summarize
 from .generators import TABLE1
-from .optimum import OptimumCache, benchmark_optima
+from .solvers.offline import OptimumCache, benchmark_optima
 
 SIDES = (3, 4, 5)
 

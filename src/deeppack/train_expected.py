@@ -40,7 +40,7 @@ import numpy as np
 
 from .agents.strong import StrongNetConfig, load_model, save_model
 from .generators import make_generator
-from .online_dp import cached_online_values, placement_masks
+from .solvers.online import cached_online_values, placement_masks
 from .train_strong import _export, _import, _torch_mlp, validate
 
 
@@ -76,7 +76,7 @@ class ExpectedTrainConfig:
     """Stop after the round that passes this many seconds (0 = no limit)."""
     teacher: str = ""
     """Where the targets come from: ``""``, the staged expected backups above; ``"exact"``, the
-    exact online-optimal values of :func:`deeppack.online_dp.online_values` (every bin
+    exact online-optimal values of :func:`deeppack.solvers.online.online_values` (every bin
     tabulated; at most 25 cells), so ``V`` is regressed on the optimum itself."""
     teacher_cache: str = ""
     """Directory for the exact tables (``V_s{s}.npy``): loaded when present, written when not."""

@@ -64,9 +64,9 @@ def run(args: argparse.Namespace) -> int:
     from .. import benchmarks
     from ..env import DeepPackEnv
     from ..evaluate import Job, evaluate_many, markdown_table, run_episode, summarize
-    from ..optimum import benchmark_optima
     from ..policies import get as get_policy
     from ..render import ids_to_text
+    from ..solvers.offline import benchmark_optima
     from .reproduce import _with_extra_hint
 
     if args.episodes is not None and args.episodes < 1:

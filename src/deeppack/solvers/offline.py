@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import grid as G
-from .generators import Item, Position
+from .. import grid as G
+from ..generators import Item, Position
 
 CACHE_VERSION = 1
 

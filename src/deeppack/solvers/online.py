@@ -8,9 +8,10 @@ expectation is given by backward induction over the item count ``s`` and the fre
     V_s(g) = sum_i p_i * max( V_{s+1}(g),  max_p a_i / (W*H) + V_{s+1}(g - p) ),
 
 over item types ``i`` (area ``a_i``, probability ``p_i``) and their feasible placements ``p``.
-``V_0(full bin)`` is the online optimum's expected PE; acting greedily on ``V_{s+1}`` is an
-optimal online policy. Unlike the offline optimum (:mod:`deeppack.optimum`, which knows the whole
-sequence), this is the ceiling for the agents and the heuristics alike.
+``V_0(full bin)`` is the online optimum's expected PE; acting greedily on ``V_{s+1}`` is an optimal
+online policy (:class:`deeppack.policies.online_optimum.OnlineOptimalPolicy`). Unlike the offline
+optimum (:mod:`deeppack.solvers.offline`, which knows the whole sequence), this is the ceiling for
+the agents and the heuristics alike.
 
 Every one of the ``2^(W*H)`` bins is a table entry, so this is for small bins: a 4 x 4 bin takes
 about a second with numpy, a 5 x 5 bin (33.5 M bins, 134 MB a table) about 6 minutes on one core
@@ -22,8 +23,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from .policies.base import Policy
 
 MAX_CELLS = 25
 
@@ -148,42 +147,3 @@ def cached_online_values(
         for f, t in zip(files, tables, strict=False):
             np.save(f, t)
     return tables
-
-
-class OnlineOptimalPolicy(Policy):
-    """Acts greedily on exact tables from :func:`online_values`: an optimal online policy for
-    the distribution they were computed for (a reference, not a shipped agent: 5 x 5 tables take
-    3.4 GB)."""
-
-    name = "online-optimum"
-    description = "exact online-optimal policy for independent items (DP tables)"
-
-    def __init__(self, width: int, height: int, tables: list[np.ndarray]) -> None:
-        self.width, self.height, self.tables = width, height, tables
-        self._masks: dict[tuple[int, int], np.ndarray] = {}
-        self._t = 0
-
-    def reset(self, seed: int | None = None) -> None:
-        """Start a new episode (the item count is kept from reset to reset, not from the bin)."""
-        self._t = 0
-
-    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
-        free, w, h = self.decode(observation)
-        H, W = free.shape
-        skip = W * H
-        t = min(self._t + 1, len(self.tables) - 1)  # the afterstate has t items seen
-        self._t += 1
-        if w == 0:
-            return skip
-        bits = 1 << np.arange(W * H, dtype=np.int64)
-        g = int((free.ravel().astype(np.int64) * bits).sum())
-        V = self.tables[t]
-        if (w, h) not in self._masks:
-            self._masks[(w, h)] = placement_masks(W, H, [(w, h)])[0]
-        best, action = float(V[g]), skip
-        for m in self._masks[(w, h)].tolist():
-            if g & m == m:
-                v = w * h / (W * H) + float(V[g & ~m])
-                if v > best + 1e-7:  # the lowest set bit of m is its top-left cell
-                    best, action = v, (m & -m).bit_length() - 1
-        return action
