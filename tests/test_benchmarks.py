@@ -7,7 +7,7 @@ import json
 import pytest
 
 from deeppack import benchmarks
-from deeppack.generators import TABLE1
+from deeppack.paper import TABLE1
 
 
 @pytest.mark.parametrize("name", list(benchmarks.BENCHMARKS))

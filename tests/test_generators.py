@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from deeppack.generators import (
-    TABLE1,
     FromFile,
     GuillotineCut,
     PaperRandom,
@@ -17,6 +16,7 @@ from deeppack.generators import (
     make_generator,
     read_jsonl,
 )
+from deeppack.paper import TABLE1
 
 SIZES = [(3, 3), (4, 4), (5, 5), (8, 5), (10, 10), (20, 20), (40, 40)]
 ALL = [

@@ -17,9 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import paper as P
 from .generators import (
-    TABLE1,
-    TABLE1_PAPER_PE,
     Generator,
     GuillotineCut,
     Item,
@@ -73,7 +72,7 @@ def _paper_cut(side: int) -> Benchmark:
         seed=100 + side,
         description=f"guillotine cuts of a {side} x {side} bin, sides <= ceil({side}/2): "
         "the paper's Table II test protocol, every sequence perfectly packable",
-        paper_pe={3: 0.90, 4: 0.95, 5: 0.91}[side],
+        paper_pe=P.TABLE2_CUT_PE[side],
         tags=("paper", "table2"),
     )
 
@@ -90,7 +89,7 @@ def _builtin() -> dict[str, Benchmark]:
             100,
             seed=200 + side,
             description=f"{side * side} unit items (Fig. 6, unit line)",
-            paper_pe=1.0,
+            paper_pe=P.FIG6_UNIT_PE[side],
             tags=("paper", "fig6", "unit"),
         )
         out[f"paper-squares-{side}x{side}"] = Benchmark(
@@ -101,19 +100,19 @@ def _builtin() -> dict[str, Benchmark]:
             5000,
             seed=300 + side,
             description=f"random square tilings of a {side} x {side} bin (Fig. 6, square line)",
-            paper_pe={3: 1.0, 4: 0.94, 5: 0.95}[side],
+            paper_pe=P.FIG6_SQUARES_PE[side],
             tags=("paper", "fig6", "squares"),
         )
-    for key, (side, _) in TABLE1.items():
+    for key, (side, _) in P.TABLE1.items():
         out[f"table1-{key}"] = Benchmark(
             f"table1-{key}",
             side,
             side,
             partial(PaperTable1, key),
             5000,
-            seed=400 + sorted(TABLE1).index(key),
+            seed=400 + sorted(P.TABLE1).index(key),
             description=f"Table I sequence {key} in random orders",
-            paper_pe=TABLE1_PAPER_PE[key],
+            paper_pe=P.TABLE1_PAPER_PE[key],
             optimum="compute",
             tags=("paper", "table1"),
         )
@@ -155,7 +154,7 @@ def _builtin() -> dict[str, Benchmark]:
 BENCHMARKS: dict[str, Benchmark] = _builtin()
 
 GROUPS: dict[str, tuple[str, ...]] = {
-    "paper-table1": tuple(f"table1-{key}" for key in TABLE1),
+    "paper-table1": tuple(f"table1-{key}" for key in P.TABLE1),
     "paper-table2": ("paper-3x3", "paper-4x4", "paper-5x5"),
     "paper-unit": ("paper-unit-3x3", "paper-unit-4x4", "paper-unit-5x5"),
     "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .paper import TABLE1
+
 Item = tuple[int, int]
 Position = tuple[int, int]
 
@@ -48,6 +50,18 @@ class Generator:
         self._last = self.generate(rng, width, height)
         return self._last
 
+    def item_distribution(
+        self, width: int, height: int
+    ) -> tuple[list[Item], list[float], int] | None:
+        """For generators whose items are drawn independently from a fixed distribution:
+        ``(item types, their probabilities, number of items)``, which the exact online optimum
+        and the staged-DP trainer need; ``None`` (the default) for every other generator."""
+        return None
+
+    def independent(self, width: int, height: int) -> bool:
+        """Whether items are independent draws (:meth:`item_distribution` is not ``None``)."""
+        return self.item_distribution(width, height) is not None
+
     def solution(self) -> list[Position] | None:
         """The perfect packing of the last sequence drawn, when the generator knows one."""
         return None if self._last is None else self._last.solution
@@ -70,7 +84,9 @@ class PaperRandom(Generator):
         super().__init__()
         self.n_items = n_items
 
-    def item_distribution(self, width: int, height: int) -> tuple[list[Item], list[float], int]:
+    def item_distribution(
+        self, width: int, height: int
+    ) -> tuple[list[Item], list[float], int] | None:
         """Items are independent: every ``(w, h)`` with probability ``1 / (W*H)``; returns the
         types, their probabilities and the number of items (for exact expected backups)."""
         types = [(w, h) for w in range(1, width + 1) for h in range(1, height + 1)]
@@ -238,43 +254,6 @@ def _composition(rng: np.random.Generator, total: int, parts: int) -> list[int]:
     cuts = np.sort(rng.choice(np.arange(1, total), size=parts - 1, replace=False))
     edges = np.concatenate(([0], cuts, [total]))
     return np.diff(edges).astype(int).tolist()
-
-
-# The paper's Table I, as corrected in the issue: name -> (bin side, [(count, w, h), ...]).
-TABLE1: dict[str, tuple[int, list[tuple[int, int, int]]]] = {
-    "4x4-unit": (4, [(16, 1, 1)]),
-    "4x4-one": (4, [(1, 4, 4)]),
-    "4x4-s1": (4, [(1, 3, 3), (7, 1, 1)]),
-    "4x4-s2": (4, [(3, 2, 2), (4, 1, 1)]),
-    "4x4-r1": (4, [(1, 3, 2), (1, 1, 4), (1, 2, 2), (1, 1, 2)]),
-    "4x4-r2": (4, [(1, 1, 1), (1, 1, 3), (1, 3, 1), (1, 3, 3)]),
-    "4x4-r3": (4, [(1, 4, 2), (2, 2, 2)]),
-    "5x5-unit": (5, [(25, 1, 1)]),
-    "5x5-one": (5, [(1, 5, 5)]),
-    "5x5-s1": (5, [(4, 2, 2), (9, 1, 1)]),
-    "5x5-s2": (5, [(1, 3, 3), (3, 2, 2), (4, 1, 1)]),
-    "5x5-r1": (5, [(4, 2, 2), (1, 1, 4), (1, 4, 1), (1, 1, 1)]),
-    "5x5-r2": (5, [(1, 2, 5), (1, 3, 3), (1, 3, 2)]),
-    "5x5-r3": (5, [(1, 4, 4), (1, 1, 4), (1, 4, 1), (1, 1, 1)]),
-}
-
-# The paper's reported efficiency for each Table I sequence.
-TABLE1_PAPER_PE: dict[str, float] = {
-    "4x4-unit": 1.0,
-    "4x4-one": 1.0,
-    "4x4-s1": 0.84,
-    "4x4-s2": 0.97,
-    "4x4-r1": 0.93,
-    "4x4-r2": 0.98,
-    "4x4-r3": 1.0,
-    "5x5-unit": 1.0,
-    "5x5-one": 1.0,
-    "5x5-s1": 0.91,
-    "5x5-s2": 0.95,
-    "5x5-r1": 0.93,
-    "5x5-r2": 1.0,
-    "5x5-r3": 1.0,
-}
 
 
 class PaperTable1(Generator):

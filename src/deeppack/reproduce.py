@@ -29,15 +29,12 @@ from pathlib import Path
 from typing import Any
 
 from . import benchmarks as B
+from . import paper as P
 from .evaluate import Job, Summary, evaluate_many, markdown_table, summarize
-from .generators import TABLE1
 from .solvers.offline import OptimumCache, benchmark_optima
 
 SIDES = (3, 4, 5)
 
-# The paper's Table II(c): its own method's name in that table and each baseline's figure.
-PAPER_TABLE2C: dict[str, float] = {"shelf": 0.72, "shelf-next-fit": 0.73, "skyline": 0.85}
-PAPER_TABLE2C_AGENT = 0.91
 # The paper's Fig. 6 (read from its text: unit 1.0 for every W; squares 1.0 / 0.94 / 0.95;
 # rectangles and squares 0.90 / 0.95 / 0.91), the same numbers as the benchmarks' paper_pe.
 FIG6_LINES: dict[str, str] = {
@@ -58,7 +55,6 @@ BEYOND = ("strip-10x10", "strip-20x20", "strip-40x40", "cut-8x5")
 # The published strip-cut files (JeepWay/PaT test data) and that project's figures (masked PPO
 # with a transformer, thesis abstract), read when ReproduceConfig.pat names their folder.
 PAT_FILES = {s: f"strip-{s}x{s}.jsonl" for s in (10, 20, 40)}
-PAT_PUBLISHED: dict[int, float] = {20: 0.872, 40: 0.831}
 _FIG6_TITLES = {
     "unit": "unit items (W² of 1 x 1)",
     "squares": "squares only (tilings)",
@@ -154,7 +150,7 @@ def _pct(x: float | None, digits: int = 1) -> str:
 
 
 def _sequence_text(key: str) -> str:
-    return ", ".join(f"{n} – {w}x{h}" for n, w, h in TABLE1[key][1])
+    return ", ".join(f"{n} – {w}x{h}" for n, w, h in P.TABLE1[key][1])
 
 
 def _row(cells: list[str]) -> str:
@@ -179,7 +175,7 @@ def reproduce(cfg: ReproduceConfig) -> Report:
     for n in names:
         policies.get(n)  # unknown name: ValueError before any work
 
-    table1 = [B.BENCHMARKS[f"table1-{k}"] for k in TABLE1]
+    table1 = [B.BENCHMARKS[f"table1-{k}"] for k in P.TABLE1]
     table2 = [B.BENCHMARKS[f"paper-{s}x{s}"] for s in SIDES]
     fig6 = {line: [B.BENCHMARKS[p.format(s=s)] for s in SIDES] for line, p in FIG6_LINES.items()}
     limit = B.BENCHMARKS["random-5x5"]
@@ -293,10 +289,10 @@ def reproduce(cfg: ReproduceConfig) -> Report:
         "| method | paper | ours: mean PE | 95 % CI | perfect | µs / decision |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
-    rows = [(f"`{n}`", n, PAPER_TABLE2C.get(n)) for n in names]
+    rows = [(f"`{n}`", n, P.TABLE2C.get(n)) for n in names]
     for family, pattern in AGENT_FAMILIES.items():
         spec = pattern.format(w=5, h=5)
-        paper = PAPER_TABLE2C_AGENT if family == "paper agent" else None
+        paper = P.TABLE2C_AGENT if family == "paper agent" else None
         note = " (the paper's method)" if family == "paper agent" else ""
         rows.append((f"{family} `{spec}`{note}", spec, paper))
     for label, spec, paper in rows:
@@ -372,7 +368,7 @@ def reproduce(cfg: ReproduceConfig) -> Report:
                         f"published {PAT_FILES[side]}",
                         f"{b.width}x{b.height}",
                         str(len(seqs[b.name])),
-                        _pct(PAT_PUBLISHED.get(side)),
+                        _pct(P.PAT_PUBLISHED.get(side)),
                         *agent_cells(b),
                         *cells(b),
                     ]
@@ -408,8 +404,8 @@ def reproduce(cfg: ReproduceConfig) -> Report:
             }
             for name, b in benches.items()
         },
-        "paper_table2c": {**PAPER_TABLE2C, "agent": PAPER_TABLE2C_AGENT},
-        "pat_published": {f"{s}x{s}": v for s, v in PAT_PUBLISHED.items()},
+        "paper_table2c": {**P.TABLE2C, "agent": P.TABLE2C_AGENT},
+        "pat_published": {f"{s}x{s}": v for s, v in P.PAT_PUBLISHED.items()},
     }
     (cfg.out / "reproduce.md").write_text(text)
     (cfg.out / "reproduce.json").write_text(json.dumps(data, indent=1) + "\n")
