@@ -79,7 +79,8 @@ def run_episode(
 _POLICIES: dict[str, PolicyProtocol] = {}
 
 
-def _policy(spec: str | PolicyProtocol) -> PolicyProtocol:
+def cached_policy(spec: str | PolicyProtocol) -> PolicyProtocol:
+    """The policy named ``spec``, built once per process (an object is returned as is)."""
     if not isinstance(spec, str):
         return spec
     if spec not in _POLICIES:
@@ -99,7 +100,7 @@ def _run_chunk(
     name: str | None = None,
 ) -> list[EpisodeRecord]:
     """Run episodes ``chunk = [(index, items), ...]``; episode ``index`` is reset with that seed."""
-    policy = _policy(spec)
+    policy = cached_policy(spec)
     env = DeepPackEnv(width, height, reward="area")
     name = name or _label(spec)
     out = []

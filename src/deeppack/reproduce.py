@@ -138,11 +138,11 @@ def _loads(spec: str, missing: dict[str, str]) -> bool:
 
 
 def _deterministic(spec: str) -> bool:
-    from .evaluate import _policy
+    from .evaluate import cached_policy
 
     if spec == "random":
         return False
-    return bool(getattr(_policy(spec), "deterministic", True))
+    return bool(getattr(cached_policy(spec), "deterministic", True))
 
 
 def _pct(x: float | None, digits: int = 1) -> str:

@@ -6,15 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
+from . import size_arg
+
 HELP = "pack a generated sequence seen through a synthetic depth camera; write a strip and a GIF"
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        a, b = text.lower().split("x")
-        return int(a), int(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS like 320x240, got {text!r}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="policy (default agent:WxH for the grid when it loads, else max-contact)",
     )
     cam = parser.add_argument_group("synthetic camera")
-    cam.add_argument("--resolution", type=_size, default=(320, 240), help="COLSxROWS pixels")
+    cam.add_argument(
+        "--resolution", type=size_arg("--resolution"), default=(320, 240), help="COLSxROWS pixels"
+    )
     cam.add_argument("--noise-mm", type=float, default=1.0, help="Gaussian depth noise (mm)")
     cam.add_argument("--dropout", type=float, default=0.01, help="fraction of missing pixels")
     cam.add_argument("--tilt-deg", type=float, default=0.0, help="camera tilt from vertical")
@@ -51,19 +47,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..types import parse_size
     from ..vision import DepthCamera, VisionError
-    from ..vision.annotate import RED, _caption, depth_panel, fig8, hstack, save_gif, save_png
+    from ..vision.annotate import RED, caption, depth_panel, fig8, hstack, save_gif, save_png
     from ..vision.depth import parse_grid
     from ..vision.sim import decode, run_episode
-    from .pack import _pair, choose_policy
+    from .pack import choose_policy
 
     grid = parse_grid(args.grid)
     try:
-        bin_mm = _pair(args.bin_mm)
-    except argparse.ArgumentTypeError as exc:
-        raise VisionError(f"--bin-mm: {exc}") from None
-    if not (bin_mm[0] > 0 and bin_mm[1] > 0):
-        raise VisionError(f"--bin-mm must be positive, got {args.bin_mm}")
+        bin_mm = parse_size(args.bin_mm, "--bin-mm", float)
+    except ValueError as exc:
+        raise VisionError(str(exc)) from None
     if not 0 <= args.dropout < 1:
         raise VisionError(f"--dropout must be in [0, 1), got {args.dropout}")
     if args.noise_mm < 0:
@@ -105,10 +100,10 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{k:>4}  {s.item[0]}x{s.item[1]:<3}  {seen:>5}  {ok:>3}/{s.free_true.size:<5}  {act}"
         )
-        a = _caption(
+        a = caption(
             depth_panel(s.item_depth, cal, None, size_px=args.panel_px, grid_lines=False), f"{k}(a)"
         )
-        b = _caption(
+        b = caption(
             depth_panel(
                 s.bin_depth, cal, cell, colour=RED, size_px=args.panel_px, item=s.item_seen
             ),
@@ -138,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
                 "infeasible": s.invalid,
             }
         )
-    final = _caption(
+    final = caption(
         depth_panel(ep.final_depth, cal, None, size_px=args.panel_px), f"end: PE {ep.pe:.2f}"
     )
     per_row = 4

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from ..policies import get as get_policy
     from ..render import ids_to_text
     from ..solvers.offline import benchmark_optima
-    from .reproduce import _with_extra_hint
+    from . import with_extra_hint
 
     if args.episodes is not None and args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     for b in benches:
         optimum, proven = (None, None)
         if not args.no_optimum:
-            optimum, proven = _with_extra_hint(
+            optimum, proven = with_extra_hint(
                 benchmark_optima,
                 b.optimum,
                 seqs[b.name],

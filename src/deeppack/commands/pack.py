@@ -6,18 +6,12 @@ import argparse
 import json
 from pathlib import Path
 
+from . import size_arg
+
 HELP = "choose where to put an item from an overhead depth frame of the bin (and draw it)"
 
 AGENT_DEFAULT = "agent:6x6"
 FALLBACK_POLICY = "max-contact"
-
-
-def _pair(text: str) -> tuple[float, float]:
-    try:
-        a, b = text.lower().replace("×", "x").split("x")
-        return float(a), float(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH like 600x600, got {text!r}") from None
 
 
 def _numbers(text: str) -> list[float]:
@@ -55,8 +49,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--mm-per-px", type=float, default=None, help="the mask's scale (with --item-mask)"
     )
-    g.add_argument("--item-mm", type=_pair, metavar="WxH", help="the item's size in mm instead")
-    g.add_argument("--item-cells", type=_pair, metavar="WxH", help="the item's size in cells")
+    g.add_argument(
+        "--item-mm",
+        type=size_arg("--item-mm", float),
+        metavar="WxH",
+        help="the item's size in mm instead",
+    )
+    g.add_argument(
+        "--item-cells",
+        type=size_arg("--item-cells", float),
+        metavar="WxH",
+        help="the item's size in cells",
+    )
     g.add_argument("--units", choices=("auto", "mm", "m"), default="auto", help="depth units")
     c = parser.add_argument_group("calibration")
     c.add_argument("--grid", default="6x6", help="grid WxH in cells (default 6x6)")
@@ -67,7 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: detected in the reference frame)",
     )
     c.add_argument(
-        "--bin-mm", type=_pair, metavar="WxH", help="the floor's size in mm (reports positions)"
+        "--bin-mm",
+        type=size_arg("--bin-mm", float),
+        metavar="WxH",
+        help="the floor's size in mm (reports positions)",
     )
     c.add_argument(
         "--focal-px",

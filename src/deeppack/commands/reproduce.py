@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
 
-T = TypeVar("T")
+from . import with_extra_hint
 
 HELP = "regenerate the paper's tables and Fig. 6 (ours beside the paper's numbers)"
 
@@ -62,24 +60,8 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress and sys.stderr.isatty(),
     )
     t0 = time.perf_counter()
-    report = _with_extra_hint(reproduce, cfg)
+    report = with_extra_hint(reproduce, cfg)
     print(report.markdown)
     names = ", ".join(str(p) for p in report.files)
     print(f"wrote {names} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
-
-
-def _with_extra_hint(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-    """Call ``fn``; a missing OR-Tools or matplotlib becomes a one-line error naming ``[eval]``."""
-    from ..cli import CLIError
-
-    try:
-        return fn(*args, **kwargs)
-    except ModuleNotFoundError as exc:
-        root = (exc.name or "").split(".")[0]
-        if root in ("ortools", "matplotlib"):
-            raise CLIError(
-                f"missing optional dependency {root!r}; "
-                "install it with: pip install 'deeppack[eval]'"
-            ) from None
-        raise

@@ -43,7 +43,8 @@ def _font(size: int) -> object:
         return ImageFont.load_default()
 
 
-def _caption(img: np.ndarray, text: str, size: int = 14) -> np.ndarray:
+def caption(img: np.ndarray, text: str, size: int = 14) -> np.ndarray:
+    """``img`` (``(h, w, 3)`` uint8) with a line of ``text`` drawn on a white band above it."""
     from PIL import Image, ImageDraw
 
     h, w = img.shape[:2]
@@ -206,17 +207,17 @@ def fig8(
         a = depth_panel(item_depth, calibration, None, grid_lines=True, size_px=size_px)
     else:
         a = item_panel(item, bin_cells, size_px=size_px)
-    a = _caption(a, f"(a) item {item[0]} x {item[1]} cells")
-    b = _caption(
+    a = caption(a, f"(a) item {item[0]} x {item[1]} cells")
+    b = caption(
         depth_panel(bin_depth, calibration, corner, item=item, size_px=size_px), "(b) depth frame"
     )
     where = "skip" if corner is None else f"row {corner[0]}, col {corner[1]}"
-    c = _caption(
+    c = caption(
         grid_panel(reading.free, reading.unknown, corner, item, size_px=size_px),
         f"(c) grid, action: {where}",
     )
     row = hstack([a, b, c], gap=12)
-    return _caption(row, title, size=15) if title else row
+    return caption(row, title, size=15) if title else row
 
 
 def save_png(image: np.ndarray, path: str | Path, colours: int | None = None) -> Path:

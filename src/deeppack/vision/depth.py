@@ -525,10 +525,10 @@ class Calibration:
         that on both sides (a "flying pixel": a time-of-flight sensor's mix of two surfaces at
         an edge) counts as missing.
         """
-        _occ, u, v, t, valid = self._feet(depth, threshold_mm, units, name, flying_mm)
+        _occ, u, v, t, valid = self.feet_with_mask(depth, threshold_mm, units, name, flying_mm)
         return u, v, t, valid
 
-    def _feet(
+    def feet_with_mask(
         self,
         depth: object,
         threshold_mm: float,

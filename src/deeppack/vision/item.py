@@ -124,7 +124,7 @@ def item_from_depth(
     pixels, whichever is larger (the measurement is good to about a pixel: an item up to that
     much over a whole number of cells gets that number).
     """
-    occ, u, v, t, _valid = calibration._feet(depth, threshold_mm, units, name, None)
+    occ, u, v, t, _valid = calibration.feet_with_mask(depth, threshold_mm, units, name, None)
     if u.size == 0:
         raise VisionError(
             f"no item in the item frame (nothing stands {threshold_mm:g} mm above the floor)"
