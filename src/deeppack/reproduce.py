@@ -55,11 +55,6 @@ BEYOND = ("strip-10x10", "strip-20x20", "strip-40x40", "cut-8x5")
 # The published strip-cut files (JeepWay/PaT test data) and that project's figures (masked PPO
 # with a transformer, thesis abstract), read when ReproduceConfig.pat names their folder.
 PAT_FILES = {s: f"strip-{s}x{s}.jsonl" for s in (10, 20, 40)}
-_FIG6_TITLES = {
-    "unit": "unit items (W² of 1 x 1)",
-    "squares": "squares only (tilings)",
-    "rectangles": "rectangles and squares (cuts)",
-}
 # Column order: the paper's three baselines first, then the rest by name.
 _FIRST = ("shelf", "shelf-next-fit", "skyline")
 
@@ -162,9 +157,92 @@ def _header(first: list[str], cols: list[str]) -> list[str]:
     return [_row(head), _row(["---"] * len(first[:1]) + ["---:"] * (len(head) - 1))]
 
 
-def reproduce(cfg: ReproduceConfig) -> Report:
-    """Run the paper's evaluation and write the report files into ``cfg.out``."""
-    t_start = time.perf_counter()
+@dataclass
+class Measurements:
+    """Everything :func:`measure` ran and found; the tables and the JSON are built from this."""
+
+    names: list[str]
+    """Heuristics, in column order."""
+    benches: dict[str, B.Benchmark]
+    """Every benchmark evaluated, by name."""
+    groups: dict[str, Any]
+    """``table1``, ``table2``, ``fig6`` (line -> benchmarks), ``limit``, ``beyond``, ``pat``
+    (side -> benchmark)."""
+    seqs: dict[str, list]
+    """Each benchmark's sequences."""
+    agents: dict[str, dict[tuple[int, int], str]]
+    """Agent family -> ``{(w, h): spec}`` of the models that load."""
+    agent_missing: dict[str, str]
+    """Agent spec -> why it did not load."""
+    specialists: dict[str, str]
+    """Benchmark name -> the specialist model run on it."""
+    summaries: dict[str, dict[str, Summary]]
+    """Benchmark name -> policy spec -> summary."""
+    optima: dict[str, dict[str, Any]]
+    """Benchmark name -> ``{"kind", "mean", "proven"}`` of its offline optima."""
+    seconds: dict[str, float]
+    """``episodes`` and ``optimum`` timings."""
+
+    @property
+    def agent_specs(self) -> list[str]:
+        """Every agent spec evaluated: the families' in name order, then the specialists'."""
+        specs = sorted({spec for fam in self.agents.values() for spec in fam.values()})
+        return specs + sorted(set(self.specialists.values()) - set(specs))
+
+    def specs_for(self, b: B.Benchmark) -> list[str]:
+        """The policies run on ``b``: the heuristics, its bin's agents, its specialist."""
+        key = (b.width, b.height)
+        fams = [fam[key] for fam in self.agents.values() if key in fam]
+        return (
+            self.names + fams + ([self.specialists[b.name]] if b.name in self.specialists else [])
+        )
+
+    def agent_cells(self, b: B.Benchmark) -> list[str]:
+        """Mean PE (%) of each agent family on ``b``, "—" where none loads."""
+        out = []
+        for fam in self.agents.values():
+            spec = fam.get((b.width, b.height))
+            out.append(_pct(self.summaries[b.name][spec].mean_pe) if spec else "—")
+        return out
+
+    def cells(self, b: B.Benchmark) -> list[str]:
+        """Mean PE (%) of each heuristic on ``b``."""
+        return [_pct(self.summaries[b.name][n].mean_pe) for n in self.names]
+
+    def count(self, bs: list[B.Benchmark]) -> str:
+        """The benchmarks' episode counts, e.g. ``"5000"``."""
+        return "/".join(sorted({str(len(self.seqs[b.name])) for b in bs}))
+
+    @property
+    def columns(self) -> list[str]:
+        """The policy columns of the benchmark tables."""
+        return list(AGENT_FAMILIES) + [f"`{n}`" for n in self.names]
+
+
+def benchmark_groups(cfg: ReproduceConfig) -> dict[str, Any]:
+    """The benchmarks of each table (``pat`` read from ``cfg.pat`` when given)."""
+    pat: dict[int, B.Benchmark] = {}
+    if cfg.pat is not None:
+        for side, fname in PAT_FILES.items():
+            path = Path(cfg.pat) / fname
+            if not path.exists():
+                raise FileNotFoundError(f"--pat {cfg.pat}: no {fname} there")
+            pat[side] = B.from_file(path)
+    return {
+        "table1": [B.BENCHMARKS[f"table1-{k}"] for k in P.TABLE1],
+        "table2": [B.BENCHMARKS[f"paper-{s}x{s}"] for s in SIDES],
+        "fig6": {
+            line: [B.BENCHMARKS[p.format(s=s)] for s in SIDES] for line, p in FIG6_LINES.items()
+        },
+        "limit": B.BENCHMARKS["random-5x5"],
+        "beyond": [B.BENCHMARKS[n] for n in BEYOND] if cfg.beyond else [],
+        "pat": pat,
+    }
+
+
+def measure(cfg: ReproduceConfig) -> Measurements:
+    """Evaluate every policy on every benchmark of the report and solve the offline optima
+    (cached in ``cfg.out / "optima.json"``)."""
     if cfg.workers < 1:
         raise ValueError("workers must be at least 1")
     if cfg.episodes is not None and cfg.episodes < 1:
@@ -174,21 +252,10 @@ def reproduce(cfg: ReproduceConfig) -> Report:
     names = list(cfg.policies) if cfg.policies else heuristics(cfg.include_random)
     for n in names:
         policies.get(n)  # unknown name: ValueError before any work
-
-    table1 = [B.BENCHMARKS[f"table1-{k}"] for k in P.TABLE1]
-    table2 = [B.BENCHMARKS[f"paper-{s}x{s}"] for s in SIDES]
-    fig6 = {line: [B.BENCHMARKS[p.format(s=s)] for s in SIDES] for line, p in FIG6_LINES.items()}
-    limit = B.BENCHMARKS["random-5x5"]
-    beyond = [B.BENCHMARKS[n] for n in BEYOND] if cfg.beyond else []
-    pat: dict[int, B.Benchmark] = {}
-    if cfg.pat is not None:
-        for side, fname in PAT_FILES.items():
-            path = Path(cfg.pat) / fname
-            if not path.exists():
-                raise FileNotFoundError(f"--pat {cfg.pat}: no {fname} there")
-            pat[side] = B.from_file(path)
-    all_benches = [*table1, *table2, *(b for v in fig6.values() for b in v), limit, *beyond]
-    all_benches += list(pat.values())
+    groups = benchmark_groups(cfg)
+    all_benches = [*groups["table1"], *groups["table2"]]
+    all_benches += [b for v in groups["fig6"].values() for b in v]
+    all_benches += [groups["limit"], *groups["beyond"], *groups["pat"].values()]
     benches = {b.name: b for b in all_benches}
 
     bins = sorted({(b.width, b.height) for b in benches.values()})
@@ -200,277 +267,183 @@ def reproduce(cfg: ReproduceConfig) -> Report:
         for bench_name, spec in SPECIALISTS.items():
             if _loads(spec, agent_missing):
                 specialists[bench_name] = spec
-    agent_specs = sorted({spec for fam in agents.values() for spec in fam.values()})
-    agent_specs += sorted(set(specialists.values()) - set(agent_specs))
-
-    def specs_for(b: B.Benchmark) -> list[str]:
-        fams = [fam[(b.width, b.height)] for fam in agents.values() if (b.width, b.height) in fam]
-        return names + fams + ([specialists[b.name]] if b.name in specialists else [])
-
     seqs = {name: b.sequences(cfg.episodes) for name, b in benches.items()}
-    det = {n: _deterministic(n) for n in names + agent_specs}
+    m = Measurements(names, benches, groups, seqs, agents, agent_missing, specialists, {}, {}, {})
+    det = {n: _deterministic(n) for n in names + m.agent_specs}
     jobs = [
         Job((name, spec), spec, b.width, b.height, seqs[name], dedupe=det[spec])
         for name, b in benches.items()
-        for spec in specs_for(b)
+        for spec in m.specs_for(b)
     ]
     t0 = time.perf_counter()
     results = evaluate_many(jobs, workers=cfg.workers, progress=cfg.progress, desc="reproduce")
-    t_eval = time.perf_counter() - t0
+    m.seconds["episodes"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     cfg.out.mkdir(parents=True, exist_ok=True)
     cache = OptimumCache(cfg.out / "optima.json")
-    summaries: dict[str, dict[str, Summary]] = {}
-    opt_info: dict[str, dict[str, Any]] = {}
     for name, b in benches.items():
         opt, proven = benchmark_optima(
             b.optimum, seqs[name], b.width, b.height, cache=cache, time_limit=cfg.optimum_time_limit
         )
-        opt_info[name] = {
+        m.optima[name] = {
             "kind": b.optimum,
             "mean": None if opt is None else sum(opt) / len(opt),
             "proven": proven,
         }
-        summaries[name] = {
-            spec: summarize(results[(name, spec)], opt, proven) for spec in specs_for(b)
+        m.summaries[name] = {
+            spec: summarize(results[(name, spec)], opt, proven) for spec in m.specs_for(b)
         }
     cache.save()
-    t_opt = time.perf_counter() - t0
+    m.seconds["optimum"] = time.perf_counter() - t0
+    return m
 
-    def agent_cells(b: B.Benchmark) -> list[str]:
-        out = []
-        for fam in agents.values():
-            spec = fam.get((b.width, b.height))
-            out.append(_pct(summaries[b.name][spec].mean_pe) if spec else "—")
-        return out
 
-    def cells(b: B.Benchmark) -> list[str]:
-        return [_pct(summaries[b.name][n].mean_pe) for n in names]
-
-    def count(bs: list[B.Benchmark]) -> str:
-        return "/".join(sorted({str(len(seqs[b.name])) for b in bs}))
-
-    fam_cols = list(AGENT_FAMILIES)
-    cols = fam_cols + [f"`{n}`" for n in names]
-    md: list[str] = [
-        f"### Table I: fixed item sets, {count(table1)} random orders each (mean PE, %)",
+def table1_md(m: Measurements) -> list[str]:
+    """Table I: each fixed item set in random orders, the paper's figure and the optimum."""
+    bs = m.groups["table1"]
+    md = [
+        f"### Table I: fixed item sets, {m.count(bs)} random orders each (mean PE, %)",
         "",
-        *_header(["bin", "sequence (count – w x h)", "paper (DRL)", "optimum"], cols),
+        *_header(["bin", "sequence (count – w x h)", "paper (DRL)", "optimum"], m.columns),
     ]
-    for b in table1:
+    for b in bs:
         key = b.name[len("table1-") :]
-        md.append(
-            _row(
-                [
-                    f"{b.width}x{b.height}",
-                    _sequence_text(key),
-                    _pct(b.paper_pe),
-                    _pct(opt_info[b.name]["mean"]),
-                    *agent_cells(b),
-                    *cells(b),
-                ]
-            )
-        )
-    md += [
-        "",
-        f"### Table II: guillotine-cut rectangles and squares, {count(table2)} sequences per bin "
+        first = [f"{b.width}x{b.height}", _sequence_text(key), _pct(b.paper_pe)]
+        md.append(_row([*first, _pct(m.optima[b.name]["mean"]), *m.agent_cells(b), *m.cells(b)]))
+    return md
+
+
+def table2_md(m: Measurements) -> list[str]:
+    """Table II: guillotine cuts per bin side, the paper's figure beside ours."""
+    bs = m.groups["table2"]
+    md = [
+        f"### Table II: guillotine-cut rectangles and squares, {m.count(bs)} sequences per bin "
         "(mean PE, %)",
         "",
-        *_header(["bin", "paper (DRL)"], cols),
+        *_header(["bin", "paper (DRL)"], m.columns),
     ]
-    for b in table2:
-        md.append(_row([f"{b.width}x{b.height}", _pct(b.paper_pe), *agent_cells(b), *cells(b)]))
+    for b in bs:
+        md.append(_row([f"{b.width}x{b.height}", _pct(b.paper_pe), *m.agent_cells(b), *m.cells(b)]))
+    return md
+
+
+def table2c_md(m: Measurements) -> list[str]:
+    """Table II(c): every method on the paper-5x5 sequences, with CI, perfect share and speed."""
     b5 = B.BENCHMARKS["paper-5x5"]
-    md += [
-        "",
-        f"### Table II(c): every method on the same {len(seqs[b5.name])} paper-5x5 sequences",
+    md = [
+        f"### Table II(c): every method on the same {len(m.seqs[b5.name])} paper-5x5 sequences",
         "",
         "| method | paper | ours: mean PE | 95 % CI | perfect | µs / decision |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
-    rows = [(f"`{n}`", n, P.TABLE2C.get(n)) for n in names]
+    rows = [(f"`{n}`", n, P.TABLE2C.get(n)) for n in m.names]
     for family, pattern in AGENT_FAMILIES.items():
         spec = pattern.format(w=5, h=5)
         paper = P.TABLE2C_AGENT if family == "paper agent" else None
         note = " (the paper's method)" if family == "paper agent" else ""
         rows.append((f"{family} `{spec}`{note}", spec, paper))
     for label, spec, paper in rows:
-        s = summaries[b5.name].get(spec)
+        s = m.summaries[b5.name].get(spec)
         if s is None:
             md.append(_row([label, _pct(paper, 0), "—", "—", "—", "—"]))
             continue
-        md.append(
-            _row(
-                [
-                    label,
-                    _pct(paper, 0),
-                    _pct(s.mean_pe, 2),
-                    f"± {_pct(s.ci95, 2)}",
-                    _pct(s.perfect),
-                    f"{s.us_per_decision:.1f}",
-                ]
-            )
-        )
-    md += [
-        "",
+        stats = [_pct(s.mean_pe, 2), f"± {_pct(s.ci95, 2)}", _pct(s.perfect)]
+        md.append(_row([label, _pct(paper, 0), *stats, f"{s.us_per_decision:.1f}"]))
+    return md
+
+
+def fig6_md(m: Measurements) -> list[str]:
+    """Fig. 6 as a table (the figure itself is :func:`deeppack.plots.fig6`)."""
+    md = [
         "### Fig. 6: mean PE (%) against the bin side W, by item type",
         "",
-        *_header(["items", "W", "episodes", "paper (DRL)"], cols),
+        *_header(["items", "W", "episodes", "paper (DRL)"], m.columns),
     ]
-    for line, bs in fig6.items():
+    for line, bs in m.groups["fig6"].items():
         for b in bs:
-            md.append(
-                _row(
-                    [
-                        line,
-                        str(b.width),
-                        str(len(seqs[b.name])),
-                        _pct(b.paper_pe),
-                        *agent_cells(b),
-                        *cells(b),
-                    ]
-                )
-            )
-    md += ["", "![Fig. 6](fig6.png)", ""]
-    md.append(
-        markdown_table(
-            list(summaries[limit.name].values()),
-            f"Distance to the limit: {limit.name} ({len(seqs[limit.name])} sequences of 25 random "
-            "items on 5 x 5) against each sequence's offline optimum",
-        )
-    )
-    if beyond or pat:
-        md += [
-            "",
-            "### Beyond the paper: strip cuts, a rectangular bin, the published strip-cut files "
-            "(mean PE, %; every sequence perfectly packable)",
-            "",
-            *_header(["benchmark", "bin", "episodes", "published"], cols),
-        ]
-        for b in beyond:
-            md.append(
-                _row(
-                    [
-                        b.name,
-                        f"{b.width}x{b.height}",
-                        str(len(seqs[b.name])),
-                        "—",
-                        *agent_cells(b),
-                        *cells(b),
-                    ]
-                )
-            )
-        for side, b in pat.items():
-            md.append(
-                _row(
-                    [
-                        f"published {PAT_FILES[side]}",
-                        f"{b.width}x{b.height}",
-                        str(len(seqs[b.name])),
-                        _pct(P.PAT_PUBLISHED.get(side)),
-                        *agent_cells(b),
-                        *cells(b),
-                    ]
-                )
-            )
-    loaded = ", ".join(agent_specs) if agent_specs else "none"
-    md += ["", f"Agents loaded: {loaded}."]
-    text = "\n".join(md) + "\n"
+            first = [line, str(b.width), str(len(m.seqs[b.name])), _pct(b.paper_pe)]
+            md.append(_row([*first, *m.agent_cells(b), *m.cells(b)]))
+    return [*md, "", "![Fig. 6](fig6.png)", ""]
 
-    files = [cfg.out / "reproduce.md", cfg.out / "reproduce.json", cache.path]
-    if cfg.plot:
-        files.append(plot_fig6(cfg.out / "fig6.png", summaries, fig6, names, agents))
-    seconds = time.perf_counter() - t_start
-    data = {
+
+def limit_md(m: Measurements) -> list[str]:
+    """Distance to the limit: every policy against each sequence's offline optimum."""
+    limit = m.groups["limit"]
+    title = (
+        f"Distance to the limit: {limit.name} ({len(m.seqs[limit.name])} sequences of 25 random "
+        "items on 5 x 5) against each sequence's offline optimum"
+    )
+    return [markdown_table(list(m.summaries[limit.name].values()), title)]
+
+
+def beyond_md(m: Measurements) -> list[str]:
+    """Beyond the paper: strip cuts, a rectangular bin, the published strip-cut files."""
+    beyond, pat = m.groups["beyond"], m.groups["pat"]
+    if not beyond and not pat:
+        return []
+    md = [
+        "",
+        "### Beyond the paper: strip cuts, a rectangular bin, the published strip-cut files "
+        "(mean PE, %; every sequence perfectly packable)",
+        "",
+        *_header(["benchmark", "bin", "episodes", "published"], m.columns),
+    ]
+    rows = [(b.name, b, None) for b in beyond]
+    rows += [
+        (f"published {PAT_FILES[side]}", b, P.PAT_PUBLISHED.get(side)) for side, b in pat.items()
+    ]
+    for label, b, published in rows:  # _pct(None) is "—"
+        first = [label, f"{b.width}x{b.height}", str(len(m.seqs[b.name])), _pct(published)]
+        md.append(_row([*first, *m.agent_cells(b), *m.cells(b)]))
+    return md
+
+
+def report_json(cfg: ReproduceConfig, m: Measurements, seconds: float) -> dict[str, Any]:
+    """``reproduce.json``: the configuration, machine, timings and every summary."""
+    return {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
             "cpu_count": os.cpu_count(),
         },
-        "seconds": {"total": seconds, "episodes": t_eval, "optimum": t_opt},
-        "policies": names,
-        "agents": {f: {f"{w}x{h}": s for (w, h), s in fam.items()} for f, fam in agents.items()},
-        "agents_missing": agent_missing,
+        "seconds": {"total": seconds, **m.seconds},
+        "policies": m.names,
+        "agents": {f: {f"{w}x{h}": s for (w, h), s in fam.items()} for f, fam in m.agents.items()},
+        "agents_missing": m.agent_missing,
         "benchmarks": {
             name: {
                 "bin": [b.width, b.height],
-                "episodes": len(seqs[name]),
+                "episodes": len(m.seqs[name]),
                 "seed": b.seed,
                 "paper_pe": b.paper_pe,
-                "optimum": opt_info[name],
-                "summaries": {k: s.as_dict() for k, s in summaries[name].items()},
+                "optimum": m.optima[name],
+                "summaries": {k: s.as_dict() for k, s in m.summaries[name].items()},
             }
-            for name, b in benches.items()
+            for name, b in m.benches.items()
         },
         "paper_table2c": {**P.TABLE2C, "agent": P.TABLE2C_AGENT},
         "pat_published": {f"{s}x{s}": v for s, v in P.PAT_PUBLISHED.items()},
     }
+
+
+def reproduce(cfg: ReproduceConfig) -> Report:
+    """Run the paper's evaluation and write the report files into ``cfg.out``."""
+    t_start = time.perf_counter()
+    m = measure(cfg)
+    md = table1_md(m) + [""] + table2_md(m) + [""] + table2c_md(m) + [""] + fig6_md(m)
+    md += limit_md(m) + beyond_md(m)
+    loaded = ", ".join(m.agent_specs) if m.agent_specs else "none"
+    md += ["", f"Agents loaded: {loaded}."]
+    text = "\n".join(md) + "\n"
+
+    files = [cfg.out / "reproduce.md", cfg.out / "reproduce.json", cfg.out / "optima.json"]
+    if cfg.plot:
+        from .plots import fig6
+
+        files.append(fig6(cfg.out / "fig6.png", m.summaries, m.groups["fig6"], m.names, m.agents))
+    data = report_json(cfg, m, time.perf_counter() - t_start)
     (cfg.out / "reproduce.md").write_text(text)
     (cfg.out / "reproduce.json").write_text(json.dumps(data, indent=1) + "\n")
-    return Report(text, data, [f for f in files if f is not None])
-
-
-def plot_fig6(
-    path: Path,
-    summaries: dict[str, dict[str, Summary]],
-    fig6: dict[str, list[B.Benchmark]],
-    names: list[str],
-    agents: dict[str, dict[tuple[int, int], str]],
-) -> Path:
-    """Fig. 6 as a PNG: one panel per item type, PE against W, the paper's line beside ours."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ModuleNotFoundError(
-            "fig6.png needs matplotlib; install it with: pip install 'deeppack[eval]'",
-            name="matplotlib",
-        ) from exc
-    fig, axes = plt.subplots(1, len(fig6), figsize=(4.2 * len(fig6) + 2.0, 4.0), sharey=True)
-    cmap = plt.get_cmap("tab10")
-    agent_styles = {"paper agent": "r-s", "strong agent": "m-^"}
-    for ax, (line, bs) in zip(axes, fig6.items(), strict=True):
-        sides = [b.width for b in bs]
-        ax.plot(sides, [b.paper_pe for b in bs], "k--o", lw=2.5, label="paper (DRL)", zorder=5)
-        for family, fam in agents.items():
-            pts = [
-                (b.width, summaries[b.name][fam[(b.width, b.height)]].mean_pe)
-                for b in bs
-                if (b.width, b.height) in fam
-            ]
-            if pts:
-                xs, ys = zip(*pts, strict=True)
-                style = agent_styles.get(family, "-s")
-                ax.plot(xs, ys, style, lw=2.5, label=family, zorder=6)
-        for i, n in enumerate(names):
-            ax.plot(
-                sides,
-                [summaries[b.name][n].mean_pe for b in bs],
-                "-",
-                marker=".",
-                color=cmap(i % 10),
-                lw=1.2,
-                label=n,
-            )
-        ax.set_title(_FIG6_TITLES.get(line, line))
-        ax.set_xlabel("bin side W")
-        ax.set_xticks(sides)
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("mean packing efficiency")
-    handles, labels = [], []
-    for ax in axes:  # every label once, whichever panel has it
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-    fig.legend(handles, labels, fontsize=8, loc="center right")
-    fig.suptitle("Fig. 6 reproduced: the paper's DRL figures beside ours")
-    fig.tight_layout(rect=(0, 0, 0.85, 1))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return Report(text, data, files)
