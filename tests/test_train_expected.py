@@ -14,7 +14,7 @@ from deeppack.agents.afterstate import (
     torch_mlp,
 )
 from deeppack.generators import PaperRandom
-from deeppack.online_dp import online_values
+from deeppack.solvers.online import online_values
 from deeppack.training.expected import (
     ExpectedTrainConfig,
     Placements,

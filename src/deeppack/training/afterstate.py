@@ -464,7 +464,7 @@ def preset(width: int, height: int, generator: str | None = None) -> StrongTrain
 
 def _independent(generator: str) -> bool:
     """Whether the generator draws items independently from a known distribution."""
-    return hasattr(make_generator(generator), "item_distribution")
+    return make_generator(generator).item_distribution(5, 5) is not None
 
 
 def _parse_sets(pairs, cfg) -> None:

@@ -47,7 +47,7 @@ from ..agents.afterstate import (
     torch_mlp,
 )
 from ..generators import make_generator
-from ..online_dp import cached_online_values, placement_masks
+from ..solvers.online import cached_online_values, placement_masks
 from .afterstate import validate
 
 
@@ -83,7 +83,7 @@ class ExpectedTrainConfig:
     """Stop after the round that passes this many seconds (0 = no limit)."""
     teacher: str = ""
     """Where the targets come from: ``""``, the staged expected backups above; ``"exact"``, the
-    exact online-optimal values of :func:`deeppack.online_dp.online_values` (every bin
+    exact online-optimal values of :func:`deeppack.solvers.online.online_values` (every bin
     tabulated; at most 25 cells), so ``V`` is regressed on the optimum itself."""
     teacher_cache: str = ""
     """Directory for the exact tables (``V_s{s}.npy``): loaded when present, written when not."""
@@ -229,13 +229,13 @@ def train(
         )
     W, H = net_cfg.width, net_cfg.height
     gen = make_generator(cfg.generator)
-    dist = getattr(gen, "item_distribution", None)
+    dist = gen.item_distribution(W, H)
     if dist is None:
         raise ValueError(
             f"generator {cfg.generator!r} does not draw items independently from a known "
             "distribution; train it with deeppack.training.afterstate instead"
         )
-    types, probs, n_items = dist(W, H)
+    types, probs, n_items = dist
     probs = np.asarray(probs, np.float64)
     pl = Placements(W, H, types)
     torch.manual_seed(cfg.seed)

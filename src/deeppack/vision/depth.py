@@ -55,6 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import grid as G
+from ..types import ActionCodec
 from .errors import VisionError, real, show
 
 DEFAULT_THRESHOLD_MM = 15.0
@@ -524,10 +525,10 @@ class Calibration:
         that on both sides (a "flying pixel": a time-of-flight sensor's mix of two surfaces at
         an edge) counts as missing.
         """
-        _occ, u, v, t, valid = self._feet(depth, threshold_mm, units, name, flying_mm)
+        _occ, u, v, t, valid = self.feet_with_mask(depth, threshold_mm, units, name, flying_mm)
         return u, v, t, valid
 
-    def _feet(
+    def feet_with_mask(
         self,
         depth: object,
         threshold_mm: float,
@@ -690,4 +691,4 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
             what = f"{show(item[0])} x {show(item[1])} cells"
         raise VisionError(f"item {what} does not fit the {W} x {H} bin") from None
     obs = np.stack([f, G.item_image(w, h, W, H)])
-    return obs, G.action_mask(f, w, h)
+    return obs, ActionCodec(f.shape[1], f.shape[0]).mask(G.feasible_map(f, w, h))
