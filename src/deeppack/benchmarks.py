@@ -79,7 +79,7 @@ def _paper_cut(side: int) -> Benchmark:
 
 def _builtin() -> dict[str, Benchmark]:
     out: dict[str, Benchmark] = {}
-    for side in (3, 4, 5):
+    for side in P.BIN_SIDES:
         out[f"paper-{side}x{side}"] = _paper_cut(side)
         out[f"paper-unit-{side}x{side}"] = Benchmark(
             f"paper-unit-{side}x{side}",

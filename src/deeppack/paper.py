@@ -45,6 +45,9 @@ TABLE1_PAPER_PE: dict[str, float] = {
     "5x5-r3": 1.0,
 }
 
+BIN_SIDES: tuple[int, ...] = (3, 4, 5)
+"""The square bins the paper trains and tests on (Table II, Fig. 6)."""
+
 # Table II (and Fig. 6's "rectangles and squares" line): the paper's agent on guillotine cuts.
 TABLE2_CUT_PE: dict[int, float] = {3: 0.90, 4: 0.95, 5: 0.91}
 # Fig. 6: unit items (1.0 for every bin side) and squares only.

@@ -33,7 +33,7 @@ from . import paper as P
 from .evaluate import Job, Summary, evaluate_many, markdown_table, summarize
 from .solvers.offline import OptimumCache, benchmark_optima
 
-SIDES = (3, 4, 5)
+SIDES = P.BIN_SIDES
 
 # The paper's Fig. 6 (read from its text: unit 1.0 for every W; squares 1.0 / 0.94 / 0.95;
 # rectangles and squares 0.90 / 0.95 / 0.91), the same numbers as the benchmarks' paper_pe.
