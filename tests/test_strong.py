@@ -21,6 +21,7 @@ from deeppack.env import DeepPackEnv
 from deeppack.evaluate import evaluate, summarize
 from deeppack.generators import GuillotineCut, PaperRandom
 from deeppack.training.afterstate import Episode, StrongTrainConfig, lambda_targets, train
+from deeppack.types import PackState
 
 
 def _random_net(
@@ -200,9 +201,9 @@ def test_cli_train__preset_strong_writes_a_model_that_loads_by_path(tmp_path, ca
     out = tmp_path / "run"
     rc = cli.main(
         ["train", "--preset", "strong", "--bin", "3x3", "--steps", "500", "--out", str(out),
-         "--no-progress", "--set", "strong.warm_episodes=100", "--set", "strong.warm_updates=50",
-         "--set", "strong.episodes_per_iter=50", "--set", "strong.updates_per_iter=50",
-         "--set", "strong.val_every=1", "--set", "strong.val_episodes=50"]
+         "--no-progress", "--set", "warm_episodes=100", "--set", "warm_updates=50",
+         "--set", "episodes_per_iter=50", "--set", "updates_per_iter=50",
+         "--set", "val_every=1", "--set", "val_episodes=50"]
     )  # fmt: skip
     assert rc == 0 and "done:" in capsys.readouterr().out
     policy = load(str(out / "model.json"))
@@ -226,7 +227,14 @@ def test_crn_pair__both_branches_share_the_future_and_return_placed_area() -> No
         assert 0.0 <= g <= x[:25].sum() / 25 + 1e-6
     # play() from a mid-episode start continues the counters
     free = np.ones((5, 5), np.uint8)
-    ep = play(net, [(1, 1)], 5, 5, True, start=(free, 7, 3))
+    ep = play(
+        net,
+        [(1, 1)],
+        5,
+        5,
+        True,
+        start=PackState(free, np.zeros((5, 5), np.int32), t=7, discarded=3),
+    )
     np.testing.assert_allclose(ep.x[0][-2:], [8 / 25, 3 / 25])
 
 
@@ -308,15 +316,16 @@ def test_cli_train__preset_strong_on_random_items_uses_the_staged_dp_trainer(tmp
     out = tmp_path / "run"
     rc = cli.main(
         ["train", "--preset", "strong", "--bin", "3x3", "--generator", "paper-random",
-         "--out", str(out), "--no-progress", "--set", "strong.rounds=1",
-         "--set", "strong.episodes=500", "--set", "strong.steps_per_stage=20",
-         "--set", "strong.val_episodes=100"]
+         "--out", str(out), "--no-progress", "--set", "rounds=1",
+         "--set", "episodes=500", "--set", "steps_per_stage=20",
+         "--set", "val_episodes=100"]
     )  # fmt: skip
     text = capsys.readouterr().out
     assert rc == 0 and "staged DP" in text and "exact online optimum" in text
     policy = load(str(out / "model.json"))
     assert policy.meta["trainer"] == "deeppack.training.expected" and policy.config.width == 3
-    assert (out / "curve.csv").read_text().startswith("round,")
+    assert (out / "eval.csv").read_text().startswith("step,round,")
+    assert (out / "metrics.csv").read_text().startswith("step,round,")
 
 
 def test_save_model__float16_file_is_half_the_size_and_scores_alike(tmp_path) -> None:

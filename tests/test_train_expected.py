@@ -66,7 +66,7 @@ def test_rollout__episodes_place_only_free_cells_and_count_pe() -> None:
     types, probs, n = PaperRandom().item_distribution(W, H)
     model = torch_mlp(StrongNetConfig(width=W, height=H, hidden=(8, 4)))
     pl = Placements(W, H, types)
-    states, pe = rollout(model, pl, np.array(probs), n, 50, 0.2, np.random.default_rng(0))
+    states, pe, _, _ = rollout(model, pl, np.array(probs), n, 50, 0.2, np.random.default_rng(0))
     assert len(states) == n
     free_cells = np.array([bin(int(g)).count("1") for g in states[-1][0]])
     np.testing.assert_allclose(pe, 1 - free_cells / 9)  # placed area = the cells no longer free

@@ -1,33 +1,65 @@
-"""``deeppack train``: train a Double-DQN agent from a preset, with checkpoints and curves."""
+"""``deeppack train``: train an agent from a preset, one command for every trainer.
+
+Presets (:data:`PRESETS`): ``paper``, the paper's Double DQN (:mod:`deeppack.training.dqn`);
+``strong`` (the default), the strong afterstate agent: fitted value iteration
+(:mod:`deeppack.training.afterstate`), or on independent items (``paper-random``) in bins of at
+most 25 cells the staged-DP trainer (:mod:`deeppack.training.expected`); ``afterstate`` and
+``expected`` name those two trainers directly.
+
+What the flags mean is the same for every preset: ``--steps N`` is a budget of N decisions
+(environment steps: one per item decided), honoured to within one round of the trainer (a
+vector step of the DQN's envs, one episode of the afterstate trainer, one episode of N items of
+the staged-DP trainer); ``--set KEY=VALUE`` sets any field of the preset's config by its dotted
+path (:func:`deeppack.training.common.apply_overrides`). A flag that does not apply to the preset
+is an error naming it. This module only parses and dispatches; the loops are in
+:mod:`deeppack.training`.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
-import time
+import dataclasses
 from pathlib import Path
+
+from . import size_arg
 
 HELP = "train an agent: the strong afterstate-value agent (default) or the paper's Double DQN"
 
-
-def _bin(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--bin must look like 5x5, got {text!r}") from None
-    if w < 1 or h < 1:
-        raise argparse.ArgumentTypeError(f"--bin sides must be positive, got {text!r}")
-    return w, h
-
-
-# The CLI's default preset: the strong agent (issue 6). ``--resume`` without ``--preset`` continues
-# a Double-DQN run with its own saved config.
 CLI_DEFAULT_PRESET = "strong"
+"""The preset without ``--preset`` (``--resume`` without ``--preset`` continues a Double-DQN
+run with its own saved config)."""
+
+PRESETS: dict[str, str] = {
+    "paper": "the paper's Double DQN (deeppack.training.dqn)",
+    "strong": "the strong afterstate agent: fitted value iteration, or on independent items "
+    "(paper-random) in bins of at most 25 cells the staged-DP trainer",
+    "afterstate": "the strong agent by fitted value iteration on afterstates, any generator "
+    "(deeppack.training.afterstate)",
+    "expected": "the strong agent on independent items by staged DP or regression on the exact "
+    "online optimum (deeppack.training.expected)",
+}
+"""Every preset ``deeppack train --preset`` takes, with what it trains."""
+
+DQN_ONLY = {
+    "resume": "--resume",
+    "device": "--device",
+    "eval_interval": "--eval-interval",
+    "checkpoint_interval": "--checkpoint-interval",
+}
+"""Flags (argparse dest -> flag) of the Double-DQN trainer alone: the afterstate and staged-DP
+trainers run on the CPU, validate every round (or every ``val_every`` rounds), keep the best
+validated model instead of checkpoints, and do not resume."""
+
+STRONG_DP_CELLS = 25
+"""``--preset strong`` on independent items uses the staged-DP trainer up to this many cells."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--bin", type=_bin, default=None, help="bin size WxH (default 5x5, or the resumed run's)"
+        "--bin",
+        type=size_arg("--bin"),
+        default=None,
+        help="bin size WxH (default 5x5, or the resumed run's)",
     )
     parser.add_argument(
         "--generator", default=None, help="training item generator (default: the preset's)"
@@ -35,50 +67,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--preset",
         default=None,
-        help=f"named config: {CLI_DEFAULT_PRESET} (default) or paper; with --resume, the run's own",
+        help=f"named config: {', '.join(PRESETS)} (default {CLI_DEFAULT_PRESET}; with --resume, "
+        "the run's own)",
     )
-    parser.add_argument("--steps", type=int, default=None, help="environment steps to train")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="decisions (environment steps) to train for, every preset",
+    )
     parser.add_argument("--seed", type=int, default=None, help="run seed (default: the preset's)")
     parser.add_argument(
-        "--out", type=Path, default=None, help="run directory (default runs/NAME__SEED__TIME)"
+        "--out",
+        type=Path,
+        default=None,
+        help="run directory (default runs/GENERATOR-WxH__PRESET__SEED__TIME)",
     )
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue the run in --out from its checkpoint, with its saved config (options "
-        "given here override it; only schedule values may change)",
+        help="paper: continue the run in --out from its checkpoint, with its saved config "
+        "(options given here override it; only schedule values may change)",
     )
-    parser.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    parser.add_argument("--eval-interval", type=int, default=None, help="steps between validations")
+    parser.add_argument("--device", default=None, help="paper: cpu (default) or cuda")
     parser.add_argument(
-        "--checkpoint-interval", type=int, default=None, help="steps between checkpoints"
+        "--eval-interval", type=int, default=None, help="paper: steps between validations"
     )
     parser.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads (default 1, deterministic)"
+        "--checkpoint-interval", type=int, default=None, help="paper: steps between checkpoints"
+    )
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch CPU threads (default 1, deterministic)"
     )
     parser.add_argument(
         "--set",
         action="append",
         default=[],
-        metavar="SECTION.FIELD=JSON",
-        help="override any config value, e.g. --set dqn.batch_size=32 --set optim.lr=1e-4",
+        metavar="KEY=VALUE",
+        help="override any field of the preset's config by its dotted path, e.g. paper: --set "
+        "dqn.batch_size=32; strong: --set warm_episodes=100 --set net.hidden=[128,64]",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-
-
-def _overrides(pairs: list[str]) -> dict[str, dict]:
-    out: dict[str, dict] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        section, dot, name = key.partition(".")
-        if not sep or not dot:
-            raise ValueError(f"--set expects SECTION.FIELD=VALUE, got {pair!r}")
-        try:
-            parsed = json.loads(value)
-        except json.JSONDecodeError:
-            parsed = value  # a bare string
-        out.setdefault(section, {})[name] = parsed
-    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,17 +116,101 @@ def run(args: argparse.Namespace) -> int:
         args.bin = (5, 5)
     if args.preset is None:
         args.preset = "paper" if args.resume else CLI_DEFAULT_PRESET
-    if args.preset == "strong":  # the strong agent (issue 6) has its own trainer
-        from ..training.afterstate import run_from_cli
-
-        return run_from_cli(args)
+    if args.preset not in PRESETS:
+        listing = "; ".join(f"{name}: {what}" for name, what in PRESETS.items())
+        raise ValueError(f"unknown preset {args.preset!r}; the presets are {listing}")
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be at least 1, got {args.steps}")
     import torch
 
+    torch.set_num_threads(max(1, args.threads or 1))
+    if args.preset == "paper":
+        return _run_dqn(args, bin_given)
+    for dest, flag in DQN_ONLY.items():
+        if args.resume if dest == "resume" else getattr(args, dest) is not None:
+            raise ValueError(
+                f"{flag} does not apply to --preset {args.preset} (a --preset paper flag: the "
+                "afterstate and staged-DP trainers run on the CPU, validate every round or "
+                "every val_every rounds, keep the best validated model and do not resume)"
+            )
+    W, H = args.bin
+    trainer = args.preset
+    if trainer == "strong":
+        trainer = "afterstate"
+        if args.generator and W * H <= STRONG_DP_CELLS:
+            from ..generators import make_generator
+
+            if make_generator(args.generator).independent(W, H):
+                trainer = "expected"
+    if trainer == "expected":
+        return _run_expected(args, W, H)
+    return _run_afterstate(args, W, H)
+
+
+def _budget_and_seed(cfg, args: argparse.Namespace):
+    """``--seed`` and ``--steps`` (as ``max_steps``), then the ``--set`` overrides."""
+    from ..training.common import apply_overrides
+
+    if args.seed is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
+    if args.steps is not None:
+        cfg = dataclasses.replace(cfg, max_steps=args.steps)
+    return apply_overrides(cfg, args.set)
+
+
+def _report(res: dict, out: Path, round_key: str) -> int:
+    status = "interrupted" if res["interrupted"] else "done"
+    print(
+        f"{status}: {res['steps']} decisions ({res['episodes']} episodes) in "
+        f"{res['seconds']:.0f} s; best validation PE {res['best']['val_pe']:.4f} at round "
+        f"{res['best'][round_key]}"
+    )
+    print(f"run directory: {out}")
+    return 130 if res["interrupted"] else 0
+
+
+def _run_afterstate(args: argparse.Namespace, W: int, H: int) -> int:
+    from ..training import afterstate
+    from ..training.common import new_run_dir
+
+    cfg = _budget_and_seed(afterstate.preset(W, H, args.generator), args)
+    env = f"{cfg.generator}-{W}x{H}"
+    out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
+    res = afterstate.train(
+        cfg,
+        out / "model",
+        verbose=not args.no_progress,
+        run_dir=out,
+        progress=not args.no_progress,
+    )
+    return _report(res, out, "iteration")
+
+
+def _run_expected(args: argparse.Namespace, W: int, H: int) -> int:
+    from ..training import expected
+    from ..training.common import new_run_dir
+
+    cfg = _budget_and_seed(expected.preset(W, H, args.generator), args)
+    how = "the exact online optimum" if cfg.teacher else "exact expected backups"
+    print(f"independent items: staged DP (deeppack.training.expected), targets from {how}")
+    env = f"{cfg.generator}-{W}x{H}"
+    out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
+    res = expected.train(
+        cfg,
+        out / "model",
+        verbose=not args.no_progress,
+        run_dir=out,
+        progress=not args.no_progress,
+    )
+    return _report(res, out, "round")
+
+
+def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
     from ..agents.dqn.checkpoint import CHECKPOINT_FORMAT, read_json
     from ..agents.dqn.config import TrainConfig, make_config
+    from ..training.common import apply_overrides, new_run_dir
     from ..training.dqn import train
 
-    torch.set_num_threads(max(1, args.threads))
     W, H = args.bin
     sections: dict[str, dict] = {}
     if args.resume:  # the run's own config; what is given here is checked against it by train()
@@ -111,37 +224,36 @@ def run(args: argparse.Namespace) -> int:
         cfg = make_config(args.preset, W, H)
     if args.generator:
         sections.setdefault("env", {})["generator"] = args.generator
-    sched = {}
-    for key, value in (
-        ("total_steps", args.steps),
-        ("seed", args.seed),
-        ("eval_interval", args.eval_interval),
-        ("checkpoint_interval", args.checkpoint_interval),
-    ):
-        if value is not None:
-            sched[key] = value
+    sched = {
+        key: value
+        for key, value in (
+            ("total_steps", args.steps),
+            ("seed", args.seed),
+            ("eval_interval", args.eval_interval),
+            ("checkpoint_interval", args.checkpoint_interval),
+        )
+        if value is not None
+    }
     if sched:
         sections["schedule"] = sched
-    for section, values in _overrides(args.set).items():
-        sections.setdefault(section, {}).update(values)
-    try:
-        cfg = cfg.replace(**sections)
-    except TypeError as exc:
-        raise ValueError(f"bad config override: {exc}") from None
-    out = args.out
-    if out is None:
-        if args.resume:
-            raise ValueError("--resume needs --out DIR, the run to continue")
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        out = (
-            Path("runs")
-            / f"{cfg.preset}-{W}x{H}__{cfg.env.generator}__{cfg.schedule.seed}__{stamp}"
+    cfg = apply_overrides(cfg.replace(**sections), args.set)
+    if args.resume:
+        out = args.out
+        if not (out / "checkpoint.json").is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint.json in {out}")
+    else:
+        env = f"{cfg.env.generator}-{cfg.env.width}x{cfg.env.height}"
+        out = new_run_dir(
+            args.out,
+            env,
+            cfg.preset,
+            cfg.schedule.seed,
+            ("checkpoint.json",),
+            "pass --resume to continue it",
         )
-    if args.resume and not (out / "checkpoint.json").is_file():
-        raise FileNotFoundError(f"--resume: no checkpoint.json in {out}")
-    if not args.resume and (out / "checkpoint.json").is_file():
-        raise ValueError(f"{out} already holds a run; pass --resume to continue it")
-    result = train(cfg, out, resume=args.resume, device=args.device, progress=not args.no_progress)
+    result = train(
+        cfg, out, resume=args.resume, device=args.device or "cpu", progress=not args.no_progress
+    )
     last = result.evals[-1] if result.evals else None
     status = "interrupted, checkpoint written" if result.interrupted else "done"
     line = f"{status}: {result.step} steps in {result.seconds:.0f} s"

@@ -1,6 +1,6 @@
 """Training the strong agent's afterstate value ``V`` (see :mod:`deeppack.agents.afterstate`).
 
-The loop, top to bottom:
+The loop, top to bottom (:func:`train`):
 
 1. **Warm start.** Play ``warm_episodes`` episodes with max contact; regress ``V`` on the
    returns that followed each afterstate (the area the rest of the episode placed).
@@ -14,15 +14,24 @@ The loop, top to bottom:
    disjoint from the training seeds and from the shipped benchmarks); the best weights so far
    are written atomically to ``out`` with the config, step and figures.
 
-Rewards are ``placed area / (W*H)`` per step, gamma = 1, so episode return = final PE.
-Simulation uses the grid functions directly (the same rules as :class:`~deeppack.env.DeepPackEnv`);
-the shipped figures are measured through the env by :func:`deeppack.evaluate.evaluate`.
+Rewards are ``placed area / (W*H)`` per step, gamma = 1, so episode return = final PE. The
+episodes step a :class:`~deeppack.types.PackState` with :func:`deeppack.transition.step`, the
+rule the env uses (``tests/test_simulators.py`` steps both side by side); the history counters
+of ``V`` are the state's ``t`` and ``discarded``. The shipped figures are measured through the
+env by :func:`deeppack.evaluate.evaluate`.
+
+Budget: ``max_steps`` (``deeppack train --steps``) counts decisions, one per item decided (an
+env step), warm start included; a round is cut short at the episode that reaches it, fitted and
+validated, and the run ends there. ``iterations`` sets the schedule's length (exploration,
+learning rate and ``kappa`` reach their end values at round ``iterations``); with a budget the
+rounds go on at the end values until it is spent.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import grid as G
+from .. import transition
 from ..agents.afterstate import (
     SampleReplay,
     StrongNetConfig,
@@ -44,6 +54,25 @@ from ..agents.afterstate import (
     torch_mlp,
 )
 from ..generators import make_generator
+from ..types import ActionCodec, PackState, parse_size
+from .common import RunLog, SigintFlag, progress_bar
+
+METRIC_FIELDS = (
+    "step",
+    "round",
+    "episodes",
+    "seconds",
+    "steps_per_s",
+    "epsilon",
+    "lr",
+    "kappa",
+    "loss",
+    "recent_pe",
+    "eval_pe",
+)
+"""The columns of ``metrics.csv``: one row per round (round 0: the warm start or the prior)."""
+EVAL_FIELDS = ("step", "iteration", "seconds", "episodes", "train_pe", "loss", "val_pe", "kappa")
+"""The columns of ``eval.csv``: one row per validation (the ``log`` CSV's, with ``step``)."""
 
 
 @dataclass
@@ -59,7 +88,8 @@ class StrongTrainConfig:
     warm_updates: int = 3000
     """Adam steps on the warm-start returns."""
     iterations: int = 60
-    """Rounds of play + fit."""
+    """Rounds of play + fit, and the length of the exploration / learning-rate / ``kappa``
+    schedules."""
     episodes_per_iter: int = 500
     """Episodes played per round."""
     updates_per_iter: int = 400
@@ -100,7 +130,9 @@ class StrongTrainConfig:
     crn_weight: float = 1.0
     """Weight of the pairwise loss."""
     max_steps: int = 0
-    """Stop once this many decisions were simulated, warm start included (0 = no limit)."""
+    """Decision budget (``deeppack train --steps``): stop at the episode that reaches this many
+    decisions, warm start included, after fitting and validating that round; the rounds go on
+    past ``iterations`` until it is spent (0 = no budget: ``iterations`` rounds)."""
     snapshot_dir: str = ""
     """Also write every validated model to ``DIR/round{N}`` (for snapshot ensembles)."""
 
@@ -109,324 +141,6 @@ class StrongTrainConfig:
         d = asdict(self)
         d["net"]["hidden"] = list(d["net"]["hidden"])
         return d
-
-
-# ---------------------------------------------------------------------- simulation
-@dataclass
-class Episode:
-    """One simulated episode: per decision, the chosen afterstate and the lookahead scores."""
-
-    x: np.ndarray
-    """``(T, F)`` float32 afterstate features."""
-    r: np.ndarray
-    """``(T,)`` reward of the chosen action (placed area / bin area)."""
-    q: np.ndarray
-    """``(T,)`` best lookahead score at each decision (nan under the prior policy)."""
-    explored: np.ndarray
-    """``(T,)`` bool, whether the action was exploratory."""
-    pe: float
-
-
-def play(
-    net: ValueNet | None,
-    items: list[tuple[int, int]],
-    width: int,
-    height: int,
-    history: bool,
-    eps: float = 0.0,
-    rng: np.random.Generator | None = None,
-    perimeter: bool = False,
-    start: tuple[np.ndarray, int, int] | None = None,
-) -> Episode:
-    """Play one episode; ``net=None`` plays max contact (the warm-start prior).
-
-    ``start = (free, t, discarded)`` continues from a mid-episode state instead of an empty bin
-    (``items`` are then the items still to come).
-    """
-    free = np.ones((height, width), np.uint8) if start is None else start[0].copy()
-    t_start, discarded = (0, 0) if start is None else (start[1], start[2])
-    HW = width * height
-    xs, rs, qs, ex = [], [], [], []
-    for t, (w, h) in enumerate(items, start=t_start):
-        feas = G.feasible_map(free, w, h)
-        explored = False
-        q = np.nan
-        if not feas.any():
-            pos = None
-        elif net is None:
-            score = np.where(feas, G.contact_map(free, w, h), -1)
-            pos = divmod(int(np.argmax(score)), width)
-        else:
-            dec = score_placements(net, free, w, h, t, discarded, feas)
-            best = int(np.argmax(dec.scores))
-            q = float(dec.scores[best])
-            if rng is not None and eps > 0 and rng.random() < eps:
-                best = int(rng.integers(dec.rows.size))  # random placement (not skip)
-                explored = True
-            pos = None if best == dec.rows.size else (int(dec.rows[best]), int(dec.cols[best]))
-        if pos is None:
-            discarded += w * h
-            rs.append(0.0)
-        else:
-            free[pos[0] : pos[0] + h, pos[1] : pos[1] + w] = 0
-            rs.append(w * h / HW)
-        xs.append(afterstate_features(free, t + 1, discarded, history, perimeter))
-        qs.append(q)
-        ex.append(explored)
-        if not free.any():
-            break
-    if not xs:  # nothing left to play
-        xs.append(afterstate_features(free, t_start, discarded, history, perimeter))
-        rs.append(0.0)
-        qs.append(np.nan)
-        ex.append(False)
-    return Episode(
-        np.stack(xs),
-        np.array(rs, np.float32),
-        np.array(qs, np.float32),
-        np.array(ex, bool),
-        G.packing_efficiency(free),
-    )
-
-
-def crn_pair(
-    net: ValueNet, items: list[tuple[int, int]], rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, float, float] | None:
-    """Two placements of one item compared on the same future (common random numbers).
-
-    Plays greedily up to a random decision with at least two scored placements, then places the
-    item at the greedy placement A and at another scored placement B, and plays the rest of the
-    *same* sequence greedily from each. Returns ``(x_A, x_B, G_A, G_B)``: the two afterstates'
-    features and the area (over ``W*H``) placed after them; ``None`` if no such decision came.
-    """
-    cfg = net.config
-    W, H = cfg.width, cfg.height
-    free = np.ones((H, W), np.uint8)
-    discarded = 0
-    branch = int(rng.integers(len(items)))
-    for t, (w, h) in enumerate(items):
-        feas = G.feasible_map(free, w, h)
-        if not feas.any():
-            discarded += w * h
-            continue
-        dec = score_placements(net, free, w, h, t, discarded, feas)
-        if t >= branch and dec.rows.size >= 2:
-            a = int(np.argmax(dec.scores[:-1]))
-            b = int(rng.integers(dec.rows.size - 1))
-            b += b >= a
-            out = []
-            for k in (a, b):
-                f = G.place(free, w, h, int(dec.rows[k]), int(dec.cols[k]))
-                x = afterstate_features(f, t + 1, discarded, cfg.history, cfg.perimeter)
-                rest = play(
-                    net,
-                    items[t + 1 :],
-                    W,
-                    H,
-                    cfg.history,
-                    perimeter=cfg.perimeter,
-                    start=(f, t + 1, discarded),
-                )
-                out.append((x, float(rest.r.sum()) if t + 1 < len(items) else 0.0))
-            return out[0][0], out[1][0], out[0][1], out[1][1]
-        best = int(np.argmax(dec.scores))
-        if best == dec.rows.size:
-            discarded += w * h
-        else:
-            free[dec.rows[best] : dec.rows[best] + h, dec.cols[best] : dec.cols[best] + w] = 0
-        if not free.any():
-            return None
-    return None
-
-
-def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
-    """Targets for ``V(x_t)``: Watkins lambda-returns (Monte Carlo returns when ``q`` is nan).
-
-    ``y_{T-1} = 0``; ``y_t = (1 - lam) q_{t+1} + lam (r_{t+1} + y_{t+1})``, or ``q_{t+1}`` when
-    the action at ``t+1`` was exploratory.
-    """
-    T = len(ep.r)
-    y = np.zeros(T, np.float32)
-    for t in range(T - 2, -1, -1):
-        mc = ep.r[t + 1] + y[t + 1]
-        q = ep.q[t + 1]
-        if np.isnan(q):
-            y[t] = mc
-        elif ep.explored[t + 1]:
-            y[t] = q
-        else:
-            y[t] = (1 - lam) * q + lam * mc
-    return y
-
-
-def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
-    """Mean PE of the greedy policy on ``sequences``."""
-    cfg = net.config
-    return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
-
-
-def train(
-    cfg: StrongTrainConfig,
-    out: str | Path,
-    log: str | Path | None = None,
-    verbose: bool = True,
-) -> dict:
-    """Train ``V`` and write the best validated model to ``out`` (``.json`` + ``.safetensors``).
-
-    Returns a summary: best validation PE, iterations, seconds, and the curve.
-    """
-    import torch
-
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    W, H, hist, per = cfg.net.width, cfg.net.height, cfg.net.history, cfg.net.perimeter
-    gen = make_generator(cfg.generator)
-    val_gen = make_generator(cfg.generator)
-    val_rng = np.random.default_rng(cfg.val_seed)
-    val_seqs = [val_gen(val_rng, W, H).items for _ in range(cfg.val_episodes)]
-
-    def draw() -> list[tuple[int, int]]:
-        return gen(rng, W, H).items
-
-    model = torch_mlp(cfg.net)
-    if cfg.init:
-        import_net(model, load_model(cfg.init).net, cfg.net)
-    elif cfg.net.prior:  # start exactly at the prior (max contact's choices)
-        with torch.no_grad():
-            model[-1].weight.zero_()
-            model[-1].bias.zero_()
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    replay = SampleReplay(cfg.replay, cfg.net.n_features)
-    t0 = time.time()
-    curve: list[dict] = []
-    best = {"val_pe": -1.0, "iteration": -1}
-    prior_val = {"val_pe": float("nan")}
-    log_fh = None
-    writer = None
-    if log is not None:
-        Path(log).parent.mkdir(parents=True, exist_ok=True)
-        log_fh = open(log, "w", newline="")  # noqa: SIM115 (closed at the end of train)
-        writer = csv.DictWriter(
-            log_fh, ["iteration", "seconds", "episodes", "train_pe", "loss", "val_pe", "kappa"]
-        )
-        writer.writeheader()
-
-    pairs_a = SampleReplay(cfg.replay // 4, cfg.net.n_features)
-    pairs_b = SampleReplay(cfg.replay // 4, cfg.net.n_features)
-
-    def value(xt):
-        pred = model(xt)[:, 0]
-        if cfg.net.prior:
-            pred = pred - cfg.net.prior * xt[:, -1]
-        return pred
-
-    def fit(steps: int, lr: float) -> float:
-        for g in opt.param_groups:
-            g["lr"] = lr
-        losses = []
-        for _ in range(steps):
-            xb, yb = replay.sample(rng, cfg.batch_size)
-            loss = torch.nn.functional.mse_loss(value(torch.from_numpy(xb)), torch.from_numpy(yb))
-            if pairs_a.n:
-                idx = rng.integers(pairs_a.n, size=cfg.batch_size)
-                va = value(torch.from_numpy(pairs_a.x[idx]))
-                vb = value(torch.from_numpy(pairs_b.x[idx]))
-                d = torch.from_numpy(pairs_a.y[idx] - pairs_b.y[idx])
-                loss = loss + cfg.crn_weight * torch.nn.functional.mse_loss(va - vb, d)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            losses.append(loss.item())
-        return float(np.mean(losses)) if losses else float("nan")
-
-    def record(it: int, episodes: int, train_pe: float, loss: float, kappa: float = 1.0) -> None:
-        nonlocal best
-        net = export_net(model, cfg.net, kappa)
-        val = validate(net, val_seqs)
-        row = {
-            "iteration": it,
-            "seconds": round(time.time() - t0, 1),
-            "episodes": episodes,
-            "train_pe": round(train_pe, 5),
-            "loss": round(loss, 6),
-            "val_pe": round(val, 5),
-            "kappa": round(kappa, 4),
-        }
-        curve.append(row)
-        if writer is not None:
-            writer.writerow(row)
-            log_fh.flush()
-        if verbose:
-            print(json.dumps(row), flush=True)
-        meta = {
-            "train": cfg.to_dict(),
-            "iteration": it,
-            "episodes": episodes,
-            "val_pe": val,
-            "val_episodes": cfg.val_episodes,
-            "seconds": row["seconds"],
-        }
-        if cfg.snapshot_dir and it > 0:
-            save_model(net, Path(cfg.snapshot_dir) / f"round{it}", meta)
-        untrained = it == 0 and (cfg.net.prior > 0 and not cfg.init)
-        if untrained:  # the bare prior is a heuristic, not a learned model: measured, not kept
-            prior_val["val_pe"] = val
-        elif val >= best["val_pe"]:
-            best = {"val_pe": val, "iteration": it}
-            save_model(net, out, meta)
-
-    episodes, steps = 0, 0
-    # 1. warm start on max-contact returns
-    if cfg.warm_episodes and not cfg.init and not cfg.net.prior:
-        pes = []
-        for _ in range(cfg.warm_episodes):
-            ep = play(None, draw(), W, H, hist, perimeter=per)
-            replay.add(ep.x, lambda_targets(ep, 1.0))
-            pes.append(ep.pe)
-            steps += len(ep.r)
-        episodes += cfg.warm_episodes
-        loss = fit(cfg.warm_updates, cfg.lr)
-        record(0, episodes, float(np.mean(pes)), loss)
-    else:
-        record(0, 0, float("nan"), float("nan"), cfg.kappa_start)
-    # 2. fitted value iteration
-    for it in range(1, cfg.iterations + 1):
-        frac = (it - 1) / max(1, cfg.iterations - 1)
-        eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
-        lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac)))
-        kappa = cfg.kappa_start + frac * (cfg.kappa_end - cfg.kappa_start)
-        net = export_net(model, cfg.net, kappa)
-        pes = []
-        for _ in range(cfg.episodes_per_iter):
-            ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
-            replay.add(ep.x, lambda_targets(ep, cfg.lam))
-            pes.append(ep.pe)
-            steps += len(ep.r)
-        for _ in range(cfg.crn_pairs):
-            pair = crn_pair(net, draw(), rng)
-            if pair is not None:
-                xa, xb, ga, gb = pair
-                pairs_a.add(xa[None], np.array([ga], np.float32))
-                pairs_b.add(xb[None], np.array([gb], np.float32))
-                replay.add(np.stack([xa, xb]), np.array([ga, gb], np.float32))
-        episodes += cfg.episodes_per_iter
-        loss = fit(cfg.updates_per_iter, lr)
-        if it % cfg.val_every == 0 or it == cfg.iterations:
-            record(it, episodes, float(np.mean(pes)), loss, kappa)
-        over_time = cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s
-        if over_time or (cfg.max_steps and steps >= cfg.max_steps):
-            if it % cfg.val_every:
-                record(it, episodes, float(np.mean(pes)), loss, kappa)
-            break
-    if log_fh is not None:
-        log_fh.close()
-    return {
-        "best": best,
-        "prior_val_pe": prior_val["val_pe"],
-        "seconds": time.time() - t0,
-        "curve": curve,
-        "steps": steps,
-    }
 
 
 def preset(width: int, height: int, generator: str | None = None) -> StrongTrainConfig:
@@ -462,93 +176,401 @@ def preset(width: int, height: int, generator: str | None = None) -> StrongTrain
     )
 
 
-def _independent(generator: str) -> bool:
-    """Whether the generator draws items independently from a known distribution."""
-    return make_generator(generator).item_distribution(5, 5) is not None
+# ---------------------------------------------------------------------- simulation
+@dataclass
+class Episode:
+    """One simulated episode: per decision, the chosen afterstate and the lookahead scores."""
+
+    x: np.ndarray
+    """``(T, F)`` float32 afterstate features."""
+    r: np.ndarray
+    """``(T,)`` reward of the chosen action (placed area / bin area)."""
+    q: np.ndarray
+    """``(T,)`` best lookahead score at each decision (nan under the prior policy)."""
+    explored: np.ndarray
+    """``(T,)`` bool, whether the action was exploratory."""
+    pe: float
+    """Packing efficiency at the end."""
+    actions: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """``(T,)`` int64 the flat actions taken (:class:`~deeppack.types.ActionCodec` of the bin)."""
 
 
-def _parse_sets(pairs, cfg) -> None:
-    for pair in pairs or []:
-        key, sep, value = pair.partition("=")
-        section, _, name = key.partition(".")
-        if not sep or section != "strong" or not hasattr(cfg, name) or name == "net":
-            raise ValueError(f"--preset strong takes --set strong.FIELD=VALUE, got {pair!r}")
-        try:
-            parsed = json.loads(value)
-        except json.JSONDecodeError:
-            parsed = value
-        setattr(cfg, name, type(getattr(cfg, name))(parsed))
+def play(
+    net: ValueNet | None,
+    items: list[tuple[int, int]],
+    width: int,
+    height: int,
+    history: bool,
+    eps: float = 0.0,
+    rng: np.random.Generator | None = None,
+    perimeter: bool = False,
+    start: PackState | None = None,
+) -> Episode:
+    """Play one episode; ``net=None`` plays max contact (the warm-start prior).
 
-
-def _run_dir(out: str | None, W: int, H: int, generator: str, seed: int) -> Path:
-    """``--out``, or ``runs/strong-WxH__GEN__SEED__STAMP``; refuses one that holds a model."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = Path(out or Path("runs") / f"strong-{W}x{H}__{generator}__{seed}__{stamp}")
-    if (path / "model.json").is_file():
-        raise ValueError(f"{path} already holds a strong model")
-    return path
-
-
-def _run_expected_from_cli(args, W: int, H: int) -> int:
-    """Independent items (``paper-random``) on at most 25 cells: the staged-DP trainer of
-    :mod:`deeppack.training.expected`, regressing on the exact online optimum when its tables are
-    quick to build (numba installed, or at most 16 cells), else on exact expected backups."""
-    import importlib.util
-
-    from .expected import ExpectedTrainConfig
-    from .expected import train as train_dp
-
-    exact = importlib.util.find_spec("numba") is not None or W * H <= 16
-    cfg = ExpectedTrainConfig(
-        net=StrongNetConfig(width=W, height=H, hidden=(128, 64) if W * H <= 9 else (256, 64)),
-        generator=args.generator,
-        teacher="exact" if exact else "",
+    ``start`` continues from a mid-episode state instead of an empty bin (``items`` are then the
+    items still to come). The episode ends after the last item or once the bin is full.
+    """
+    codec = ActionCodec(width, height)
+    state = PackState.empty(width, height) if start is None else start
+    xs, rs, qs, ex, acts = [], [], [], [], []
+    for w, h in items:
+        feas = G.feasible_map(state.free, w, h)
+        explored = False
+        q = np.nan
+        action = codec.skip
+        if not feas.any():
+            pass
+        elif net is None:
+            score = np.where(feas, G.contact_map(state.free, w, h), -1)
+            action = codec.encode(*divmod(int(np.argmax(score)), width))
+        else:
+            dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas)
+            best = int(np.argmax(dec.scores))
+            q = float(dec.scores[best])
+            if rng is not None and eps > 0 and rng.random() < eps:
+                best = int(rng.integers(dec.rows.size))  # random placement (not skip)
+                explored = True
+            if best < dec.rows.size:
+                action = codec.encode(dec.rows[best], dec.cols[best])
+        state, placement, _ = transition.step(state, (w, h), action, codec)
+        rs.append(0.0 if placement is None else placement.area / codec.cells)
+        xs.append(afterstate_features(state.free, state.t, state.discarded, history, perimeter))
+        qs.append(q)
+        ex.append(explored)
+        acts.append(action)
+        if state.full:
+            break
+    if not xs:  # nothing left to play
+        xs.append(afterstate_features(state.free, state.t, state.discarded, history, perimeter))
+        rs.append(0.0)
+        qs.append(np.nan)
+        ex.append(False)
+    return Episode(
+        np.stack(xs),
+        np.array(rs, np.float32),
+        np.array(qs, np.float32),
+        np.array(ex, bool),
+        G.packing_efficiency(state.free),
+        np.array(acts, np.int64),
     )
-    if args.seed is not None:
-        cfg.seed = args.seed
-    _parse_sets(getattr(args, "set", []), cfg)
-    n_items = make_generator(cfg.generator).item_distribution(W, H)[2]
-    if args.steps is not None:  # decisions budget -> rounds of `episodes` episodes
-        cfg.rounds = max(1, args.steps // (cfg.episodes * n_items))
-    how = "the exact online optimum" if cfg.teacher else "exact expected backups"
-    print(f"independent items: staged DP (deeppack.training.expected), targets from {how}")
-    out = _run_dir(args.out, W, H, cfg.generator, cfg.seed)
-    out.mkdir(parents=True, exist_ok=True)
-    res = train_dp(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
-    print(
-        f"done: {len(res['curve']) - 1} rounds in {res['seconds']:.0f} s; best validation PE "
-        f"{res['best']['val_pe']:.4f} at round {res['best']['round']}"
-    )
-    print(f"run directory: {out}")
-    return 0
 
 
-def run_from_cli(args) -> int:
-    """``deeppack train --preset strong``: the bin, generator, seed, ``--steps`` (decisions
-    budget) and ``--out`` (a directory: ``model.json``, ``model.safetensors``, ``curve.csv``)
-    from the train command; ``--set strong.FIELD=VALUE`` overrides any field here."""
+def crn_pair(
+    net: ValueNet, items: list[tuple[int, int]], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """Two placements of one item compared on the same future (common random numbers).
+
+    Plays greedily up to a random decision with at least two scored placements, then places the
+    item at the greedy placement A and at another scored placement B, and plays the rest of the
+    *same* sequence greedily from each. Returns ``(x_A, x_B, G_A, G_B)``: the two afterstates'
+    features and the area (over ``W*H``) placed after them; ``None`` if no such decision came.
+    """
+    cfg = net.config
+    W, H = cfg.width, cfg.height
+    codec = ActionCodec(W, H)
+    state = PackState.empty(W, H)
+    branch = int(rng.integers(len(items)))
+    for w, h in items:
+        feas = G.feasible_map(state.free, w, h)
+        if not feas.any():
+            state, _, _ = transition.step(state, (w, h), codec.skip, codec)
+            continue
+        dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas)
+        if state.t >= branch and dec.rows.size >= 2:
+            a = int(np.argmax(dec.scores[:-1]))
+            b = int(rng.integers(dec.rows.size - 1))
+            b += b >= a
+            out = []
+            for k in (a, b):
+                action = codec.encode(dec.rows[k], dec.cols[k])
+                after, _, _ = transition.step(state, (w, h), action, codec)
+                x = afterstate_features(
+                    after.free, after.t, after.discarded, cfg.history, cfg.perimeter
+                )
+                rest = play(
+                    net,
+                    items[after.t :],
+                    W,
+                    H,
+                    cfg.history,
+                    perimeter=cfg.perimeter,
+                    start=after,
+                )
+                out.append((x, float(rest.r.sum()) if after.t < len(items) else 0.0))
+            return out[0][0], out[1][0], out[0][1], out[1][1]
+        best = int(np.argmax(dec.scores))
+        action = (
+            codec.skip if best == dec.rows.size else codec.encode(dec.rows[best], dec.cols[best])
+        )
+        state, _, _ = transition.step(state, (w, h), action, codec)
+        if state.full:
+            return None
+    return None
+
+
+def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
+    """Targets for ``V(x_t)``: Watkins lambda-returns (Monte Carlo returns when ``q`` is nan).
+
+    ``y_{T-1} = 0``; ``y_t = (1 - lam) q_{t+1} + lam (r_{t+1} + y_{t+1})``, or ``q_{t+1}`` when
+    the action at ``t+1`` was exploratory.
+    """
+    T = len(ep.r)
+    y = np.zeros(T, np.float32)
+    for t in range(T - 2, -1, -1):
+        mc = ep.r[t + 1] + y[t + 1]
+        q = ep.q[t + 1]
+        if np.isnan(q):
+            y[t] = mc
+        elif ep.explored[t + 1]:
+            y[t] = q
+        else:
+            y[t] = (1 - lam) * q + lam * mc
+    return y
+
+
+def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
+    """Mean PE of the greedy policy on ``sequences``."""
+    cfg = net.config
+    return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
+
+
+# ---------------------------------------------------------------------- the loop
+def train(
+    cfg: StrongTrainConfig,
+    out: str | Path,
+    log: str | Path | None = None,
+    verbose: bool = True,
+    run_dir: str | Path | None = None,
+    progress: bool = False,
+) -> dict:
+    """Train ``V`` and write the best validated model to ``out`` (``.json`` + ``.safetensors``).
+
+    Args:
+        cfg: the run's configuration.
+        out: the model's path stem.
+        log: also write the validation rows to this CSV (``iteration, seconds, episodes, ...``).
+        verbose: print each validation row as JSON.
+        run_dir: write ``metrics.csv``, ``eval.csv``, ``curves.png`` and TensorBoard scalars
+            (``tb/``) here, as the DQN trainer does.
+        progress: show a progress bar with ETA (decisions against ``max_steps``, else rounds).
+
+    Ctrl-C (SIGINT) ends the round at the current episode; it is fitted and validated and the
+    run returns with ``interrupted=True``.
+
+    Returns a summary: ``best`` validation PE and its round, ``prior_val_pe``, ``seconds``,
+    ``curve`` (the validation rows), ``steps`` (decisions), ``episodes``, ``interrupted``.
+    """
     import torch
 
-    torch.set_num_threads(max(1, getattr(args, "threads", 1)))
-    if getattr(args, "resume", False):
-        raise ValueError("--preset strong does not resume; start a new run with --init via --set")
-    W, H = args.bin
-    if args.generator and _independent(args.generator) and W * H <= 25:
-        return _run_expected_from_cli(args, W, H)
-    cfg = preset(W, H, args.generator)
-    if args.seed is not None:
-        cfg.seed = args.seed
-    if args.steps is not None:
-        cfg.max_steps = args.steps
-    _parse_sets(getattr(args, "set", []), cfg)
-    out = _run_dir(args.out, W, H, cfg.generator, cfg.seed)
-    res = train(cfg, out / "model", log=out / "curve.csv", verbose=not args.no_progress)
-    print(
-        f"done: {res['steps']} decisions in {res['seconds']:.0f} s; best validation PE "
-        f"{res['best']['val_pe']:.4f} at round {res['best']['iteration']}"
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    W, H, hist, per = cfg.net.width, cfg.net.height, cfg.net.history, cfg.net.perimeter
+    gen = make_generator(cfg.generator)
+    val_gen = make_generator(cfg.generator)
+    val_rng = np.random.default_rng(cfg.val_seed)
+    val_seqs = [val_gen(val_rng, W, H).items for _ in range(cfg.val_episodes)]
+
+    def draw() -> list[tuple[int, int]]:
+        return gen(rng, W, H).items
+
+    model = torch_mlp(cfg.net)
+    if cfg.init:
+        import_net(model, load_model(cfg.init).net, cfg.net)
+    elif cfg.net.prior:  # start exactly at the prior (max contact's choices)
+        with torch.no_grad():
+            model[-1].weight.zero_()
+            model[-1].bias.zero_()
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    replay = SampleReplay(cfg.replay, cfg.net.n_features)
+    pairs_a = SampleReplay(cfg.replay // 4, cfg.net.n_features)
+    pairs_b = SampleReplay(cfg.replay // 4, cfg.net.n_features)
+    t0 = time.time()
+    curve: list[dict] = []
+    best = {"val_pe": -1.0, "iteration": -1}
+    prior_val = {"val_pe": float("nan")}
+    log_fh = None
+    writer = None
+    if log is not None:
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        log_fh = open(log, "w", newline="")  # noqa: SIM115 (closed at the end of train)
+        writer = csv.DictWriter(log_fh, EVAL_FIELDS[1:])
+        writer.writeheader()
+    title = f"afterstate {W}x{H} {cfg.generator}"
+    run_log = (
+        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
     )
-    print(f"run directory: {out}")
-    return 0
+    stop = SigintFlag()
+    bar = progress_bar(
+        progress, cfg.max_steps or cfg.iterations, unit="step" if cfg.max_steps else "round"
+    )
+    episodes, steps = 0, 0
+
+    def spent() -> bool:
+        """The decision budget is used up, or Ctrl-C was pressed."""
+        return stop.raised or bool(cfg.max_steps and steps >= cfg.max_steps)
+
+    def played(ep: Episode, pes: list[float]) -> None:
+        nonlocal episodes, steps
+        pes.append(ep.pe)
+        episodes += 1
+        steps += len(ep.r)
+        if cfg.max_steps:
+            bar.update(len(ep.r))
+
+    def value(xt):
+        pred = model(xt)[:, 0]
+        if cfg.net.prior:
+            pred = pred - cfg.net.prior * xt[:, -1]
+        return pred
+
+    def fit(n_updates: int, lr: float) -> float:
+        for g in opt.param_groups:
+            g["lr"] = lr
+        losses = []
+        for _ in range(n_updates):
+            xb, yb = replay.sample(rng, cfg.batch_size)
+            loss = torch.nn.functional.mse_loss(value(torch.from_numpy(xb)), torch.from_numpy(yb))
+            if pairs_a.n:
+                idx = rng.integers(pairs_a.n, size=cfg.batch_size)
+                va = value(torch.from_numpy(pairs_a.x[idx]))
+                vb = value(torch.from_numpy(pairs_b.x[idx]))
+                d = torch.from_numpy(pairs_a.y[idx] - pairs_b.y[idx])
+                loss = loss + cfg.crn_weight * torch.nn.functional.mse_loss(va - vb, d)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+        return float(np.mean(losses)) if losses else float("nan")
+
+    def record(it: int, train_pe: float, loss: float, kappa: float = 1.0) -> None:
+        """Validate the current weights; keep them when they are the best so far."""
+        nonlocal best
+        net = export_net(model, cfg.net, kappa)
+        val = validate(net, val_seqs)
+        row = {
+            "iteration": it,
+            "seconds": round(time.time() - t0, 1),
+            "episodes": episodes,
+            "train_pe": round(train_pe, 5),
+            "loss": round(loss, 6),
+            "val_pe": round(val, 5),
+            "kappa": round(kappa, 4),
+        }
+        curve.append(row)
+        if writer is not None:
+            writer.writerow(row)
+            log_fh.flush()
+        if run_log is not None:
+            run_log.evaluation({"step": steps, **row})
+        if verbose:
+            (bar.write if progress else print)(json.dumps(row))
+        meta = {
+            "train": cfg.to_dict(),
+            "iteration": it,
+            "episodes": episodes,
+            "val_pe": val,
+            "val_episodes": cfg.val_episodes,
+            "seconds": row["seconds"],
+        }
+        if cfg.snapshot_dir and it > 0:
+            save_model(net, Path(cfg.snapshot_dir) / f"round{it}", meta)
+        untrained = it == 0 and (cfg.net.prior > 0 and not cfg.init)
+        if untrained:  # the bare prior is a heuristic, not a learned model: measured, not kept
+            prior_val["val_pe"] = val
+        elif val >= best["val_pe"]:
+            best = {"val_pe": val, "iteration": it}
+            save_model(net, out, meta)
+
+    t_log, steps_log = time.time(), 0
+
+    def log_round(it: int, eps: float, lr: float, kappa: float, loss: float, train_pe: float):
+        nonlocal t_log, steps_log
+        now = time.time()
+        row = {
+            "step": steps,
+            "round": it,
+            "episodes": episodes,
+            "seconds": round(now - t0, 3),
+            "steps_per_s": round((steps - steps_log) / max(now - t_log, 1e-9), 1),
+            "epsilon": eps,
+            "lr": lr,
+            "kappa": kappa,
+            "loss": loss,
+            "recent_pe": train_pe,
+            "eval_pe": curve[-1]["val_pe"] if curve else math.nan,
+        }
+        t_log, steps_log = now, steps
+        if run_log is not None:
+            run_log.metric(row, ("epsilon", "lr", "kappa", "loss", "recent_pe"))
+        bar.set_postfix(loss=f"{loss:.4f}", pe=f"{train_pe:.3f}", val=f"{row['eval_pe']:.3f}")
+        if not cfg.max_steps:
+            bar.update(1)
+
+    with stop:
+        # 1. warm start on max-contact returns
+        if cfg.warm_episodes and not cfg.init and not cfg.net.prior:
+            pes: list[float] = []
+            for _ in range(cfg.warm_episodes):
+                if spent():
+                    break
+                ep = play(None, draw(), W, H, hist, perimeter=per)
+                replay.add(ep.x, lambda_targets(ep, 1.0))
+                played(ep, pes)
+            loss = fit(cfg.warm_updates, cfg.lr) if replay.n else math.nan
+            train_pe = float(np.mean(pes)) if pes else math.nan
+            record(0, train_pe, loss)
+            log_round(0, math.nan, cfg.lr, 1.0, loss, train_pe)
+        else:
+            record(0, float("nan"), float("nan"), cfg.kappa_start)
+            log_round(0, math.nan, math.nan, cfg.kappa_start, math.nan, math.nan)
+        # 2. fitted value iteration
+        it = 0
+        while not spent() and (cfg.max_steps or it < cfg.iterations):
+            it += 1
+            frac = min(1.0, (it - 1) / max(1, cfg.iterations - 1))
+            eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+            lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac)))
+            kappa = cfg.kappa_start + frac * (cfg.kappa_end - cfg.kappa_start)
+            net = export_net(model, cfg.net, kappa)
+            pes = []
+            for _ in range(cfg.episodes_per_iter):
+                if spent():
+                    break
+                ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
+                replay.add(ep.x, lambda_targets(ep, cfg.lam))
+                played(ep, pes)
+            for _ in range(cfg.crn_pairs if not spent() else 0):
+                pair = crn_pair(net, draw(), rng)
+                if pair is not None:
+                    xa, xb, ga, gb = pair
+                    pairs_a.add(xa[None], np.array([ga], np.float32))
+                    pairs_b.add(xb[None], np.array([gb], np.float32))
+                    replay.add(np.stack([xa, xb]), np.array([ga, gb], np.float32))
+            loss = fit(cfg.updates_per_iter, lr)
+            validated = it % cfg.val_every == 0 or it == cfg.iterations
+            if validated:
+                record(it, float(np.mean(pes)), loss, kappa)
+            over_time = bool(cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s)
+            if (over_time or spent()) and not validated:  # the last round is always validated
+                record(it, float(np.mean(pes)), loss, kappa)
+            log_round(it, eps, lr, kappa, loss, float(np.mean(pes)))
+            if over_time:
+                break
+    bar.close()
+    if log_fh is not None:
+        log_fh.close()
+    if run_log is not None:
+        run_log.close()
+    return {
+        "best": best,
+        "prior_val_pe": prior_val["val_pe"],
+        "seconds": time.time() - t0,
+        "curve": curve,
+        "steps": steps,
+        "episodes": episodes,
+        "interrupted": stop.raised,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -611,7 +633,7 @@ def main(argv: list[str] | None = None) -> int:
         meta = {"ensemble_of": [str(Path(m).name) for m in members]}
         print(combine_models(members, a.out, meta, np.float16 if a.half else np.float32))
         return 0
-    W, H = (int(v) for v in a.bin.lower().split("x"))
+    W, H = parse_size(a.bin, "--bin")
     net = StrongNetConfig(
         width=W,
         height=H,

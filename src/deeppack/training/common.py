@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import math
 import re
 import signal
 import threading
@@ -39,14 +38,20 @@ def run_name(env: str, exp: str, seed: int, stamp: str | None = None) -> str:
 
 
 def new_run_dir(
-    out: str | Path | None, env: str, exp: str, seed: int, holds: Sequence[str]
+    out: str | Path | None,
+    env: str,
+    exp: str,
+    seed: int,
+    holds: Sequence[str],
+    hint: str = "pass another --out",
 ) -> Path:
     """``out``, or ``runs/`` + :func:`run_name`; a directory that already holds one of the files
-    ``holds`` (a finished or resumable run) is refused with a ``ValueError``."""
+    ``holds`` (a finished or resumable run) is refused with a ``ValueError`` ending in
+    ``hint``."""
     path = Path(out) if out is not None else Path("runs") / run_name(env, exp, seed)
     for name in holds:
         if (path / name).is_file():
-            raise ValueError(f"{path} already holds a run ({name}); pass another --out")
+            raise ValueError(f"{path} already holds a run ({name}); {hint}")
     return path
 
 
@@ -174,11 +179,6 @@ class RunLog:
         self.write()
         if self.tb is not None:
             self.tb.close()
-
-
-def mean_or_nan(values: Sequence[float]) -> float:
-    """The mean of ``values``, ``nan`` when there are none."""
-    return float(sum(values) / len(values)) if len(values) else math.nan
 
 
 # ---------------------------------------------------------------------- Ctrl-C, progress

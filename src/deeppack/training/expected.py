@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,7 +50,24 @@ from ..agents.afterstate import (
 )
 from ..generators import make_generator
 from ..solvers.online import cached_online_values, placement_masks
+from ..types import ActionCodec, parse_size
 from .afterstate import validate
+from .common import RunLog, SigintFlag, progress_bar
+
+METRIC_FIELDS = (
+    "step",
+    "round",
+    "episodes",
+    "seconds",
+    "steps_per_s",
+    "states",
+    "loss",
+    "recent_pe",
+    "eval_pe",
+)
+"""The columns of ``metrics.csv``: one row per round (round 0: the initial weights)."""
+EVAL_FIELDS = ("step", "round", "seconds", "episodes", "rollout_pe", "states", "loss", "val_pe")
+"""The columns of ``eval.csv``: one row per validation (the ``log`` CSV's, with ``step``)."""
 
 
 @dataclass
@@ -60,7 +79,7 @@ class ExpectedTrainConfig:
     generator: str = "paper-random"
     """An independent item generator (one with ``item_distribution``)."""
     rounds: int = 6
-    """Rollout + backward-pass rounds."""
+    """Rollout + backward-pass rounds (without a ``max_steps`` budget)."""
     episodes: int = 50_000
     """Episodes rolled out per round to collect afterstates."""
     steps_per_stage: int = 800
@@ -87,6 +106,10 @@ class ExpectedTrainConfig:
     tabulated; at most 25 cells), so ``V`` is regressed on the optimum itself."""
     teacher_cache: str = ""
     """Directory for the exact tables (``V_s{s}.npy``): loaded when present, written when not."""
+    max_steps: int = 0
+    """Decision budget (``deeppack train --steps``), one decision per item of every rolled-out
+    episode: rounds of ``episodes`` episodes until it is spent, the last round cut to the
+    episodes that reach it (0 = no budget: ``rounds`` rounds)."""
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
@@ -118,6 +141,14 @@ class Placements:
         self.mask = np.zeros((len(types), int(counts.max())), np.int64)  # padded per type
         self.valid = np.arange(self.mask.shape[1])[None, :] < counts[:, None]
         self.mask[self.valid] = flat
+        codec = ActionCodec(width, height)
+        self.skip = codec.skip
+        # (types, candidates) the flat env action of each placement, padded with skip; the
+        # candidates are in placement_masks' order: row-major top-left cells
+        self.actions = np.full(self.mask.shape, codec.skip, np.int64)
+        for k, (w, _) in enumerate(types):
+            rows, cols = np.divmod(np.arange(counts[k]), width - w + 1)
+            self.actions[k, : counts[k]] = codec.encode_many(rows, cols)
         self.full = (1 << self.cells) - 1
         self._bits = np.arange(self.cells, dtype=np.int64)
 
@@ -157,14 +188,33 @@ def expected_backup(model, pl: Placements, probs, free, seen: int, discarded) ->
     return best @ probs
 
 
-def rollout(model, pl: Placements, probs, n_items: int, episodes: int, eps: float, rng):
-    """Greedy (epsilon) episodes, all in step; returns per item count the afterstates
-    ``(free, discarded)`` and the episodes' PE."""
+class Rollout(NamedTuple):
+    """What :func:`rollout` did, episode by episode (``E`` episodes of ``N`` items)."""
+
+    states: list[tuple[np.ndarray, np.ndarray]]
+    """Per item count ``s = 1 .. N``, the afterstates after the ``s``-th item: ``(free,
+    discarded)``, ``(E,)`` int64 bitmasks (bit ``r * W + c`` set = free) and ``(E,)`` float32
+    areas."""
+    pe: np.ndarray
+    """``(E,)`` float32 packing efficiency at the end."""
+    items: np.ndarray
+    """``(E, N)`` int64 the items drawn, as indices into the item types."""
+    actions: np.ndarray
+    """``(E, N)`` int64 the flat env actions taken (:class:`~deeppack.types.ActionCodec`; after
+    a full bin every action is skip, where the env would have ended the episode)."""
+
+
+def rollout(model, pl: Placements, probs, n_items: int, episodes: int, eps: float, rng) -> Rollout:
+    """Greedy (epsilon) episodes, all in step, on bitmask bins (the fast path that
+    ``tests/test_simulators.py`` replays through :func:`deeppack.transition.step`): per item
+    count the afterstates, the episodes' PE, and the items and actions of each episode."""
     free = np.full(episodes, pl.full, np.int64)
     disc = np.zeros(episodes, np.float32)
     placed = np.zeros(episodes, np.float32)
     n_cand = pl.mask.shape[1]
     states = []
+    items = np.zeros((episodes, n_items), np.int64)
+    actions = np.zeros((episodes, n_items), np.int64)
     for s in range(n_items):
         k = rng.choice(len(pl.types), size=episodes, p=probs)
         m = pl.mask[k]
@@ -184,7 +234,9 @@ def rollout(model, pl: Placements, probs, n_items: int, episodes: int, eps: floa
         placed[idx] += pl.area[k[idx]]
         disc[~put] += pl.area[k[~put]]
         states.append((free.copy(), disc.copy()))
-    return states, placed / pl.cells
+        items[:, s] = k
+        actions[:, s] = np.where(put, pl.actions[k, np.minimum(action, n_cand - 1)], pl.skip)
+    return Rollout(states, placed / pl.cells, items, actions)
 
 
 def _distinct(free: np.ndarray, disc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -214,10 +266,24 @@ def train(
     out: str | Path,
     log: str | Path | None = None,
     verbose: bool = True,
+    run_dir: str | Path | None = None,
+    progress: bool = False,
 ) -> dict:
     """Fit ``V`` by staged expected backups; write the best validated model to ``out``.
 
-    Returns the best validation PE and round, the seconds taken and the curve.
+    Args:
+        cfg: the run's configuration.
+        out: the model's path stem.
+        log: also write the validation rows to this CSV (``round, seconds, episodes, ...``).
+        verbose: print each validation row as JSON (and the exact tables' progress).
+        run_dir: write ``metrics.csv``, ``eval.csv``, ``curves.png`` and TensorBoard scalars
+            (``tb/``) here, as the DQN trainer does.
+        progress: show a progress bar with ETA (decisions against ``max_steps``, else rounds).
+
+    Ctrl-C (SIGINT) ends the run after the current round (``interrupted=True``).
+
+    Returns the best validation PE and round, the seconds taken, the curve (the validation
+    rows), ``steps`` (decisions), ``episodes`` and ``interrupted``.
     """
     import torch
 
@@ -252,14 +318,25 @@ def train(
     t0 = time.time()
     curve: list[dict] = []
     best = {"val_pe": -1.0, "round": -1}
-    fields = ["round", "seconds", "episodes", "rollout_pe", "states", "loss", "val_pe"]
+    fields = EVAL_FIELDS[1:]
     log_fh = open(log, "w", newline="") if log else None  # noqa: SIM115 (closed below)
     writer = csv.DictWriter(log_fh, fields) if log_fh else None
     if writer:
         writer.writeheader()
+    title = f"staged DP {W}x{H} {cfg.generator}"
+    run_log = (
+        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
+    )
+    stop = SigintFlag()
+    bar = progress_bar(
+        progress, cfg.max_steps or cfg.rounds, unit="step" if cfg.max_steps else "round"
+    )
+    episodes, steps = 0, 0
+    t_log, steps_log = t0, 0
 
-    def record(rnd: int, episodes: int, rollout_pe: float, states: int, loss: float) -> None:
-        nonlocal best
+    def record(rnd: int, rollout_pe: float, states: int, loss: float) -> None:
+        """Validate the current weights, log the round; keep the weights if the best so far."""
+        nonlocal best, t_log, steps_log
         net = export_net(model, net_cfg)
         val = validate(net, val_seqs)
         row = dict(
@@ -282,19 +359,38 @@ def train(
             writer.writerow(row)
             log_fh.flush()
         if verbose:
-            print(json.dumps(row), flush=True)
+            (bar.write if progress else print)(json.dumps(row))
         if val >= best["val_pe"]:
             best = {"val_pe": val, "round": rnd}
             meta = {"train": cfg.to_dict(), "trainer": "deeppack.training.expected", "round": rnd,
                     "episodes": episodes, "val_pe": val, "val_episodes": cfg.val_episodes,
                     "seconds": row["seconds"]}  # fmt: skip
             save_model(net, out, meta)
+        now = time.time()
+        if run_log is not None:
+            run_log.evaluation({"step": steps, **row})
+            run_log.metric(
+                {
+                    "step": steps,
+                    "round": rnd,
+                    "episodes": episodes,
+                    "seconds": round(now - t0, 3),
+                    "steps_per_s": round((steps - steps_log) / max(now - t_log, 1e-9), 1),
+                    "states": states,
+                    "loss": loss,
+                    "recent_pe": rollout_pe,
+                    "eval_pe": val,
+                },
+                ("loss", "recent_pe"),
+            )
+        t_log, steps_log = now, steps
+        bar.set_postfix(loss=f"{loss:.2e}", pe=f"{rollout_pe:.3f}", val=f"{val:.3f}")
 
     tables = _teacher_tables(cfg, types, probs, n_items, verbose) if cfg.teacher else None
 
-    def fit(x_all, y_all, x_new, y_new, steps: int) -> float:
+    def fit(x_all, y_all, x_new, y_new, n_updates: int) -> float:
         loss = torch.zeros(())
-        for _ in range(steps):
+        for _ in range(n_updates):
             i = torch.randint(0, x_all.shape[0], (cfg.batch_size,))
             j = torch.randint(0, x_new.shape[0], (cfg.batch_size,))
             pred = model(torch.cat([x_all[i], x_new[j]]))[:, 0]
@@ -304,45 +400,86 @@ def train(
             opt.step()
         return float(loss.item())
 
-    record(0, 0, float("nan"), 0, float("nan"))
-    for rnd in range(1, cfg.rounds + 1):
-        # 1. roll out
-        states, pe = rollout(model, pl, probs, n_items, cfg.episodes, cfg.eps, rng)
-        if tables is not None:  # 2'. regress on the exact values, all stages at once
-            xs, ys = [], []
-            for s in range(1, n_items + 1):
-                free, disc = _distinct(*states[s - 1])
-                xs.append(pl.features(free, np.full(free.shape, s), disc))
-                ys.append(np.asarray(tables[s][free], np.float32))
-            x_all = torch.from_numpy(np.concatenate(xs))
-            y_all = torch.from_numpy(np.concatenate(ys))
-            loss = fit(x_all, y_all, x_all, y_all, cfg.steps_per_stage * n_items)
-            record(rnd, rnd * cfg.episodes, float(pe.mean()), x_all.shape[0], loss)
+    def round_episodes() -> int:
+        """Episodes of the next round: ``episodes``, or what is left of the budget."""
+        if not cfg.max_steps:
+            return cfg.episodes
+        return min(cfg.episodes, math.ceil((cfg.max_steps - steps) / n_items))
+
+    record(0, float("nan"), 0, float("nan"))
+    rnd = 0
+    with stop:
+        while not stop.raised and (steps < cfg.max_steps if cfg.max_steps else rnd < cfg.rounds):
+            rnd += 1
+            # 1. roll out
+            n_episodes = round_episodes()
+            ro = rollout(model, pl, probs, n_items, n_episodes, cfg.eps, rng)
+            states, pe = ro.states, ro.pe
+            episodes += n_episodes
+            steps += n_episodes * n_items
+            bar.update(n_episodes * n_items if cfg.max_steps else 1)
+            if tables is not None:  # 2'. regress on the exact values, all stages at once
+                xs, ys = [], []
+                for s in range(1, n_items + 1):
+                    free, disc = _distinct(*states[s - 1])
+                    xs.append(pl.features(free, np.full(free.shape, s), disc))
+                    ys.append(np.asarray(tables[s][free], np.float32))
+                x_all = torch.from_numpy(np.concatenate(xs))
+                y_all = torch.from_numpy(np.concatenate(ys))
+                loss = fit(x_all, y_all, x_all, y_all, cfg.steps_per_stage * n_items)
+                record(rnd, float(pe.mean()), x_all.shape[0], loss)
+                if cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s:
+                    break
+                continue
+            # 2. back up from the last item to the first
+            free, disc = _distinct(*states[n_items - 1])
+            xs = [pl.features(free, np.full(free.shape, n_items), disc)]
+            ys = [np.zeros(free.shape[0], np.float32)]
+            n_states, loss = free.shape[0], float("nan")
+            for s in range(n_items, 0, -1):
+                if s < n_items:
+                    free, disc = _distinct(*states[s - 1])
+                    xs.append(pl.features(free, np.full(free.shape, s), disc))
+                    ys.append(expected_backup(model, pl, probs, free, s, disc).astype(np.float32))
+                    n_states += free.shape[0]
+                x_all = torch.from_numpy(np.concatenate(xs))
+                y_all = torch.from_numpy(np.concatenate(ys))
+                x_new, y_new = torch.from_numpy(xs[-1]), torch.from_numpy(ys[-1])
+                loss = fit(x_all, y_all, x_new, y_new, cfg.steps_per_stage)
+            # 3. validate
+            record(rnd, float(pe.mean()), n_states, loss)
             if cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s:
                 break
-            continue
-        # 2. back up from the last item to the first
-        free, disc = _distinct(*states[n_items - 1])
-        xs = [pl.features(free, np.full(free.shape, n_items), disc)]
-        ys = [np.zeros(free.shape[0], np.float32)]
-        n_states, loss = free.shape[0], float("nan")
-        for s in range(n_items, 0, -1):
-            if s < n_items:
-                free, disc = _distinct(*states[s - 1])
-                xs.append(pl.features(free, np.full(free.shape, s), disc))
-                ys.append(expected_backup(model, pl, probs, free, s, disc).astype(np.float32))
-                n_states += free.shape[0]
-            x_all = torch.from_numpy(np.concatenate(xs))
-            y_all = torch.from_numpy(np.concatenate(ys))
-            x_new, y_new = torch.from_numpy(xs[-1]), torch.from_numpy(ys[-1])
-            loss = fit(x_all, y_all, x_new, y_new, cfg.steps_per_stage)
-        # 3. validate
-        record(rnd, rnd * cfg.episodes, float(pe.mean()), n_states, loss)
-        if cfg.time_budget_s and time.time() - t0 > cfg.time_budget_s:
-            break
+    bar.close()
     if log_fh:
         log_fh.close()
-    return {"best": best, "seconds": time.time() - t0, "curve": curve}
+    if run_log is not None:
+        run_log.close()
+    return {
+        "best": best,
+        "seconds": time.time() - t0,
+        "curve": curve,
+        "steps": steps,
+        "episodes": episodes,
+        "interrupted": stop.raised,
+    }
+
+
+def preset(width: int, height: int, generator: str | None = None) -> ExpectedTrainConfig:
+    """The ``expected`` preset (and ``strong`` on independent items): the shipped
+    ``random-5x5`` recipe's shape, regressing on the exact online optimum when its tables are
+    quick to build (numba installed, or at most 16 cells), else on the staged expected
+    backups."""
+    import importlib.util
+
+    exact = importlib.util.find_spec("numba") is not None or width * height <= 16
+    return ExpectedTrainConfig(
+        net=StrongNetConfig(
+            width=width, height=height, hidden=(128, 64) if width * height <= 9 else (256, 64)
+        ),
+        generator=generator or "paper-random",
+        teacher="exact" if exact else "",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -367,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--teacher", default=None, help="'exact': regress on the exact online optimum")
     p.add_argument("--teacher-cache", default=None, help="directory for the exact tables")
     a = p.parse_args(argv)
-    W, H = (int(v) for v in a.bin.lower().split("x"))
+    W, H = parse_size(a.bin, "--bin")
     net = StrongNetConfig(width=W, height=H, hidden=tuple(int(v) for v in a.hidden.split(",")))
     cfg = ExpectedTrainConfig(net=net, generator=a.generator)
     for k, v in vars(a).items():

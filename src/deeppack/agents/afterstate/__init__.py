@@ -9,7 +9,7 @@ each would leave (the *afterstate*), and picks
 where ``V`` is a small MLP that predicts the area, as a share of the bin, that the rest of the
 episode will still place. ``V`` is trained by fitted value iteration with Watkins-style
 lambda-returns on episodes simulated from the training generator (see
-:mod:`deeppack.train_strong`), warm-started from max-contact rollouts.
+:mod:`deeppack.training.afterstate`), warm-started from max-contact rollouts.
 
 Modules, one concern each:
 

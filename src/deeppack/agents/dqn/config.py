@@ -1,9 +1,9 @@
 """Training configuration: one typed dataclass per concern, and presets as named sets of values.
 
-Every field has a docstring and every field is read by the trainer (:mod:`deeppack.train`), the
-network builder (:mod:`deeppack.agents.dqn.network`) or the Double-DQN update
-(:mod:`deeppack.agents.dqn.update`). The full :class:`TrainConfig` is saved, as JSON, next to
-every checkpoint, so a checkpoint says exactly how it was made.
+Every field has a docstring and every field is read by the trainer
+(:mod:`deeppack.training.dqn`), the network builder (:mod:`deeppack.agents.dqn.network`) or the
+Double-DQN update (:mod:`deeppack.agents.dqn.update`). The full :class:`TrainConfig` is saved,
+as JSON, next to every checkpoint, so a checkpoint says exactly how it was made.
 
 Variants of the learner are values here, never code paths elsewhere: action masking when acting
 (:attr:`ExplorationConfig.mask_actions`) and in the target's argmax (:attr:`DQNConfig.mask_target`),
@@ -13,8 +13,8 @@ its input channels (:attr:`NetworkConfig.channels`, keys of
 vectorised acting (:attr:`EnvConfig.num_envs`).
 
 A preset is a function of the bin size returning a :class:`TrainConfig`; :data:`PRESETS` maps
-names to them (``deeppack train --preset NAME``). :data:`DEFAULT_PRESET` is what the CLI uses when
-no preset is named.
+names to them (``deeppack train --preset NAME``; the CLI's own default, ``strong``, is
+:data:`deeppack.commands.train.CLI_DEFAULT_PRESET`).
 """
 
 from __future__ import annotations
@@ -238,10 +238,9 @@ def paper(width: int, height: int) -> TrainConfig:
 
 
 PRESETS: dict[str, Callable[[int, int], TrainConfig]] = {"paper": paper}
-"""Preset name -> ``f(width, height) -> TrainConfig``. Issue 6 adds ``"strong"``."""
-
-DEFAULT_PRESET = "paper"
-"""The preset ``deeppack train`` uses without ``--preset`` (``"strong"`` once it exists)."""
+"""Preset name -> ``f(width, height) -> TrainConfig`` (the Double-DQN presets; the strong
+agent's are :func:`deeppack.training.afterstate.preset` and
+:func:`deeppack.training.expected.preset`)."""
 
 
 def make_config(preset: str, width: int, height: int) -> TrainConfig:
