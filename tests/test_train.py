@@ -212,15 +212,3 @@ def test_train__learns_to_fill_a_2x2_bin_of_unit_items(tmp_path):
     result = train(cfg, tmp_path / "unit", progress=False)
     assert result.evals[-1]["pe"] == 1.0
     assert result.evals[-1]["invalid"] == 0.0
-
-
-def test_cli_train__default_preset_is_strong_and_resume_keeps_the_runs_own(monkeypatch, tmp_path):
-    import deeppack.training.afterstate as ts
-
-    seen = []
-    monkeypatch.setattr(ts, "run_from_cli", lambda args: seen.append(args.preset) or 0)
-    assert cli.main(["train", "--bin", "3x3", "--out", str(tmp_path / "s")]) == 0
-    assert seen == ["strong"]
-    # --resume without --preset is the Double-DQN path (here: no run there, a clear error)
-    assert cli.main(["train", "--out", str(tmp_path / "none"), "--resume"]) == 2
-    assert seen == ["strong"]

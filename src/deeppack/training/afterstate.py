@@ -416,6 +416,7 @@ def train(
         episodes += 1
         steps += len(ep.r)
         if cfg.max_steps:
+            bar.total = max(bar.total, steps)  # the last episode may end past the budget
             bar.update(len(ep.r))
 
     def value(xt):

@@ -269,7 +269,7 @@ def _set_path(obj: Any, path: list[str], value: Any, key: str) -> Any:
 def _coerce(current: Any, value: Any, key: str) -> Any:
     def bad() -> ValueError:
         kind = type(current).__name__
-        return ValueError(f"--set: {key} takes a {kind} (now {current!r}), got {value!r}")
+        return ValueError(f"--set: {key} takes {kind} values (now {current!r}), got {value!r}")
 
     if isinstance(current, bool):
         if not isinstance(value, bool):

@@ -417,6 +417,8 @@ def train(
             states, pe = ro.states, ro.pe
             episodes += n_episodes
             steps += n_episodes * n_items
+            if cfg.max_steps:
+                bar.total = max(bar.total, steps)  # the last round may end past the budget
             bar.update(n_episodes * n_items if cfg.max_steps else 1)
             if tables is not None:  # 2'. regress on the exact values, all stages at once
                 xs, ys = [], []
