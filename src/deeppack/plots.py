@@ -93,3 +93,43 @@ def fig6(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def training_curves(
+    path: Path,
+    metrics: list[dict[str, Any]],
+    evals: list[dict[str, Any]],
+    title: str,
+    eval_key: str = "pe",
+) -> Path:
+    """A run's curves as PNG (the paper's Fig. 5): the loss (top) and the packing efficiency of
+    the training episodes and of the validations (bottom) against decisions (environment steps).
+
+    Args:
+        path: the PNG to write (atomically: a temporary file, then a rename).
+        metrics: rows keyed ``step``, ``loss``, ``recent_pe`` (``metrics.csv``).
+        evals: validation rows keyed ``step`` and ``eval_key`` (``eval.csv``).
+        title: the figure's title.
+        eval_key: the validation PE's key.
+    """
+    plt = _pyplot("curves.png", "train")
+    steps = [m["step"] for m in metrics]
+    fig, (ax_loss, ax_pe) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    ax_loss.plot(steps, [m["loss"] for m in metrics], lw=1)
+    ax_loss.set_ylabel("loss")
+    ax_loss.set_title(title)
+    ax_pe.plot(steps, [m["recent_pe"] for m in metrics], lw=1, label="training episodes")
+    if evals:
+        ax_pe.plot(
+            [e["step"] for e in evals], [e[eval_key] for e in evals], "o-", ms=3, label="validation"
+        )
+    ax_pe.set_ylabel("packing efficiency")
+    ax_pe.set_xlabel("decisions (environment steps)")
+    ax_pe.set_ylim(0, 1.02)
+    ax_pe.legend(loc="lower right")
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+    return path

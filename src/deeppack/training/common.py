@@ -4,7 +4,7 @@
   as CleanRL names them (``env`` is the generator and bin, ``exp`` the preset);
 - :class:`RunLog`: ``metrics.csv`` (one row per log point), ``eval.csv`` (one per validation),
   TensorBoard scalars under ``tb/`` (when tensorboard is installed) and ``curves.png`` (loss and
-  packing efficiency against decisions);
+  packing efficiency against decisions, drawn by :func:`deeppack.plots.training_curves`);
 - :class:`SigintFlag`: Ctrl-C sets a flag the loop reads, so a run ends cleanly;
 - :func:`progress_bar`: the tqdm progress bar (rate and ETA);
 - :func:`apply_overrides`: the one ``--set KEY=VALUE`` parser, over nested dataclasses, for every
@@ -66,49 +66,6 @@ def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str])
     tmp.replace(path)
 
 
-def plot_curves(
-    path: Path,
-    metrics: Sequence[dict[str, Any]],
-    evals: Sequence[dict[str, Any]],
-    title: str,
-    eval_key: str = "pe",
-) -> None:
-    """Fig. 5-style curves as PNG: the loss (top) and the packing efficiency of the training
-    episodes and of the validations (bottom) against decisions (environment steps).
-
-    Rows are keyed ``step``, ``loss``, ``recent_pe``; validations ``step`` and ``eval_key``.
-    Nothing is written without matplotlib or without a row.
-    """
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ModuleNotFoundError:
-        return
-    if not metrics:
-        return
-    steps = [m["step"] for m in metrics]
-    fig, (ax_loss, ax_pe) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    ax_loss.plot(steps, [m["loss"] for m in metrics], lw=1)
-    ax_loss.set_ylabel("loss")
-    ax_loss.set_title(title)
-    ax_pe.plot(steps, [m["recent_pe"] for m in metrics], lw=1, label="training episodes")
-    if evals:
-        ax_pe.plot(
-            [e["step"] for e in evals], [e[eval_key] for e in evals], "o-", ms=3, label="validation"
-        )
-    ax_pe.set_ylabel("packing efficiency")
-    ax_pe.set_xlabel("decisions (environment steps)")
-    ax_pe.set_ylim(0, 1.02)
-    ax_pe.legend(loc="lower right")
-    fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-
-
 def tensorboard(run_dir: Path) -> Any:
     """A TensorBoard ``SummaryWriter`` on ``run_dir/tb`` when tensorboard is installed, else
     ``None``."""
@@ -167,12 +124,21 @@ class RunLog:
             self.tb.add_scalar("eval/pe", row[self.eval_key], row["step"])
 
     def write(self) -> None:
-        """Rewrite both CSV files and ``curves.png``."""
+        """Rewrite both CSV files and ``curves.png`` (:func:`deeppack.plots.training_curves`;
+        skipped without matplotlib or before the first row)."""
         write_csv(self.run_dir / "metrics.csv", self.metrics, self.metric_fields)
         write_csv(self.run_dir / "eval.csv", self.evals, self.eval_fields)
-        plot_curves(
-            self.run_dir / "curves.png", self.metrics, self.evals, self.title, self.eval_key
-        )
+        if not self.metrics:
+            return
+        try:
+            from ..plots import training_curves
+
+            training_curves(
+                self.run_dir / "curves.png", self.metrics, self.evals, self.title, self.eval_key
+            )
+        except ModuleNotFoundError as exc:
+            if exc.name != "matplotlib":
+                raise
 
     def close(self) -> None:
         """:meth:`write`, then close TensorBoard."""
