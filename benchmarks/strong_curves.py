@@ -1,8 +1,9 @@
 """Training curves of the strong models: validation PE against episodes, one line per model.
 
 Run: ``.venv/bin/python benchmarks/strong_curves.py --out docs/strong/curves.png NAME=CSV ...``
-where each CSV is a ``deeppack.training.afterstate`` log (``--log``); a dashed line marks each
-run's round-0 value (the warm start or the max-contact prior).
+where each CSV is a ``python -m deeppack.training.afterstate`` log (``--log``) or the ``eval.csv``
+of a ``deeppack train`` run; a dashed line marks each run's round-0 value (the warm start or the
+max-contact prior).
 """
 
 from __future__ import annotations

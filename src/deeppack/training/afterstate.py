@@ -634,7 +634,10 @@ def main(argv: list[str] | None = None) -> int:
         meta = {"ensemble_of": [str(Path(m).name) for m in members]}
         print(combine_models(members, a.out, meta, np.float16 if a.half else np.float32))
         return 0
-    W, H = parse_size(a.bin, "--bin")
+    try:
+        W, H = parse_size(a.bin, "--bin")
+    except ValueError as exc:
+        p.error(str(exc))
     net = StrongNetConfig(
         width=W,
         height=H,

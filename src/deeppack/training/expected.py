@@ -506,7 +506,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--teacher", default=None, help="'exact': regress on the exact online optimum")
     p.add_argument("--teacher-cache", default=None, help="directory for the exact tables")
     a = p.parse_args(argv)
-    W, H = parse_size(a.bin, "--bin")
+    try:
+        W, H = parse_size(a.bin, "--bin")
+    except ValueError as exc:
+        p.error(str(exc))
     net = StrongNetConfig(width=W, height=H, hidden=tuple(int(v) for v in a.hidden.split(",")))
     cfg = ExpectedTrainConfig(net=net, generator=a.generator)
     for k, v in vars(a).items():
