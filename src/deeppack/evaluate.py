@@ -14,7 +14,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
@@ -44,23 +44,49 @@ class EpisodeRecord:
         return asdict(self)
 
 
-def run_episode(
-    env: DeepPackEnv, policy: PolicyProtocol, items: Sequence[Item], seed: int | None = None
-) -> tuple[EpisodeRecord, DeepPackEnv]:
-    """Play one episode of ``items`` with ``policy``; returns its record and the finished env.
+Observer = Callable[[np.ndarray, dict], "tuple[np.ndarray, np.ndarray] | None"]
+"""What a policy sees instead of the env's own view: ``(obs, info) -> (obs, mask)``, or
+``None`` when nothing can be seen (the item is then skipped)."""
 
-    The record's ``pe``, ``placed``, ``skipped`` and ``invalid`` are the env's own counts.
+
+def run_episode(
+    env: DeepPackEnv,
+    policy: PolicyProtocol,
+    items: Sequence[Item],
+    seed: int | None = None,
+    observe: Observer | None = None,
+    on_step: Callable[[int, dict], None] | None = None,
+    max_steps: int | None = None,
+) -> tuple[EpisodeRecord, DeepPackEnv]:
+    """Play one episode of ``items`` with ``policy``: the one episode runner.
+
+    Args:
+        env: the env that holds the true bin (it validates every placement).
+        policy: the policy; ``reset(seed)`` is called first.
+        items: the sequence.
+        seed: passed to ``env.reset`` and ``policy.reset``.
+        observe: what the policy sees (default: the env's observation and action mask); the
+            vision simulator renders and perceives depth frames here.
+        on_step: called after every step with the action and the env's ``info``.
+        max_steps: stop after this many decisions (default: at the episode's end).
+
+    Returns:
+        The record (``pe``, ``placed``, ``skipped``, ``invalid`` are the env's own counts) and
+        the env, at the end of the episode.
     """
     obs, info = env.reset(seed=seed, options={"items": list(items)})
     policy.reset(seed)
     decisions, spent = 0, 0.0
     done = False
-    while not done:
+    while not done and (max_steps is None or decisions < max_steps):
+        seen = (obs, info["action_mask"]) if observe is None else observe(obs, info)
         t0 = time.perf_counter()
-        action = policy.act(obs, info["action_mask"])
+        action = env.codec.skip if seen is None else policy.act(*seen)
         spent += time.perf_counter() - t0
         decisions += 1
         obs, _, done, _, info = env.step(action)
+        if on_step is not None:
+            on_step(action, info)
     rec = EpisodeRecord(
         getattr(policy, "name", type(policy).__name__),
         -1,

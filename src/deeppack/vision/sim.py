@@ -175,6 +175,7 @@ def run_episode(
     ``reference_frames`` frames of the empty bin.
     """
     from ..env import DeepPackEnv
+    from ..evaluate import run_episode as run
 
     W, H = parse_grid(grid)
     camera = camera or DepthCamera()
@@ -182,18 +183,15 @@ def run_episode(
     if items is None:
         items = make_generator(generator)(rng, W, H).items
     env = DeepPackEnv(W, H, generator=generator)
-    env.reset(seed=seed, options={"items": list(items)})
     cw, ch = bin_mm[0] / W, bin_mm[1] / H
     scene = Scene(bin_mm, [])
     refs = np.stack([camera.render(scene, rng) for _ in range(reference_frames)])
     cal = Calibration(refs, (W, H), bin_mm=bin_mm)
-    if hasattr(policy, "reset"):
-        policy.reset(seed=seed)
     steps: list[Step] = []
-    done = False
-    while not done and (max_steps is None or len(steps) < max_steps):
-        item = env.current_item
-        assert item is not None
+    frame: dict[str, Any] = {}  # what observe() saw, for on_step()
+
+    def observe(_obs: np.ndarray, info: dict) -> tuple[np.ndarray, np.ndarray] | None:
+        item = info["item"]
         height = float(rng.uniform(*HEIGHTS_MM))
         item_scene = Scene(
             bin_mm, [Box(bin_mm[0] / 2, bin_mm[1] / 2, item[0] * cw, item[1] * ch, height)]
@@ -201,27 +199,28 @@ def run_episode(
         bin_depth = camera.render(scene, rng)
         item_depth = camera.render(item_scene, rng)
         reading = cal.read(bin_depth)
+        frame.update(item=item, height=height, free=env.free, reading=reading, seen=None)
+        frame.update(bin_depth=bin_depth, item_depth=item_depth)
         try:
-            seen: tuple[int, int] | None = item_from_depth(item_depth, cal)
-            obs, mask = observation(reading.free, seen)
-            action = int(policy.act(obs, mask))
+            frame["seen"] = item_from_depth(item_depth, cal)
+            return observation(reading.free, frame["seen"])
         except VisionError:
-            seen, action = None, env.codec.skip
-        free_true = env.free
-        _obs, _r, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+            return None
+
+    def on_step(action: int, info: dict) -> None:
         placement = info["placement"]
         if placement is not None:
             r, c, w, h = (placement[k] for k in ("row", "col", "width", "height"))
             dx, dy = rng.uniform(-offset_mm, offset_mm, 2) if offset_mm else (0.0, 0.0)
             yaw = float(rng.uniform(-yaw_deg, yaw_deg)) if yaw_deg else 0.0
-            scene.boxes.append(
-                Box((c + w / 2) * cw + dx, (r + h / 2) * ch + dy, w * cw, h * ch, height, yaw)
-            )
+            x, y = (c + w / 2) * cw + dx, (r + h / 2) * ch + dy
+            scene.boxes.append(Box(x, y, w * cw, h * ch, frame["height"], yaw))
         invalid = placement is None and action != env.codec.skip
-        steps.append(
-            Step(item, seen, free_true, reading, action, placement, invalid, bin_depth, item_depth)
-        )
+        f = frame
+        seen_item = (f["item"], f["seen"], f["free"], f["reading"])
+        steps.append(Step(*seen_item, action, placement, invalid, f["bin_depth"], f["item_depth"]))
+
+    run(env, policy, items, seed, observe=observe, on_step=on_step, max_steps=max_steps)
     return CameraEpisode(cal, steps, env.pe, camera.render(scene, rng), env.free)
 
 
