@@ -29,8 +29,8 @@ section merging (``rotation=False``), step by step:
 his SAS cuts horizontally when ``sw <= sh`` (``rectpack``, and we, cut a square section
 vertically), he takes a perfect fit at once, and his optional merge runs one pass over pairs
 after each insert. The square-section rule alone matters: with ``sw <= sh`` the same packer
-scores 93.7 % instead of 92.9 % on ``paper-5x5`` (5000 episodes), the likely reason issue 3's
-"~94 %" for this rule (measured with his code and ``rectpack``) sits above ours.
+scores 93.7 % instead of 92.9 % on ``paper-5x5`` (5000 episodes), the likely reason an earlier
+independent measurement's "~94 %" for this rule (his code and ``rectpack``) sits above ours.
 
 State. The section list follows the policy's own placements (it cannot be read off the grid);
 when the observed grid is not the one predicted, the list is rebuilt as a disjoint cover of the
