@@ -116,6 +116,8 @@ class DeepPackEnv(gym.Env):
         self._items: list[Item] = []
         self._mask = self.codec.mask(np.ones((self.height, self.width), bool))
         self._last_placement: Placement | None = None
+        self._done = True  # transition.done(state, len(items)), kept once per step
+        self._sat = G.occupied_sat(self._state.free)  # redone only when the grid changes
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -130,21 +132,25 @@ class DeepPackEnv(gym.Env):
         self._items = [Item.parse(it, self.width, self.height) for it in items]
         self._state = PackState.empty(self.width, self.height)
         self._last_placement = None
+        self._done = transition.done(self._state, len(self._items))
+        self._sat = G.occupied_sat(self._state.free)
         self._update_mask()
         return self._obs(), self._info(after_step=False)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Place (or skip) the current item; see the class docstring for the rules."""
-        if transition.done(self._state, len(self._items)):
+        if self._done:
             raise RuntimeError("step() called after the episode ended; call reset()")
         self._state, placement, invalid = transition.step(
             self._state, self._items[self._state.t], action, self.codec
         )
         reward = self.reward_fn.step(self._state.free, placement, invalid)
-        terminated = transition.done(self._state, len(self._items))
+        terminated = self._done = transition.done(self._state, len(self._items))
         if terminated:
             reward += self.reward_fn.terminal(self._state.free)
         self._last_placement = placement
+        if placement is not None:
+            self._sat = G.occupied_sat(self._state.free)
         self._update_mask()
         return self._obs(), float(reward), terminated, False, self._info(after_step=True)
 
@@ -186,7 +192,7 @@ class DeepPackEnv(gym.Env):
     @property
     def current_item(self) -> Item | None:
         """The item waiting to be placed, or ``None`` after the end (or once the bin is full)."""
-        if transition.done(self._state, len(self._items)):
+        if self._done:
             return None
         return self._items[self._state.t]
 
@@ -198,7 +204,7 @@ class DeepPackEnv(gym.Env):
     @property
     def items_left(self) -> int:
         """Items not yet considered, current included (0 once the bin is full)."""
-        if transition.done(self._state, len(self._items)):
+        if self._done:
             return 0
         return len(self._items) - self._state.t
 
@@ -210,7 +216,7 @@ class DeepPackEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _update_mask(self) -> None:
         item = self.current_item
-        feasible = None if item is None else G.feasible_map(self._state.free, *item)
+        feasible = None if item is None else G.feasible_map(self._state.free, *item, self._sat)
         self._mask = self.codec.mask(feasible)
 
     def _obs(self) -> np.ndarray:

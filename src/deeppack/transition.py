@@ -16,8 +16,6 @@ evaluator all use it. Whether the episode is over is :func:`done`.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from . import grid as G
 from .types import ActionCodec, Item, PackState, Placement
 
@@ -43,22 +41,23 @@ def step(
     codec = codec or ActionCodec(state.width, state.height)
     w, h = item
     pos = codec.decode(action)
+    s = state
     if pos is None:
-        nxt = replace(
-            state, t=state.t + 1, skipped=state.skipped + 1, discarded=state.discarded + w * h
+        nxt = PackState(
+            s.free, s.ids, s.t + 1, s.placed, s.skipped + 1, s.invalid, s.discarded + w * h, s.extra
         )
         return nxt, None, False
     r, c = pos
-    if not G.fits(state.free, w, h, r, c):
-        nxt = replace(
-            state, t=state.t + 1, invalid=state.invalid + 1, discarded=state.discarded + w * h
+    if not G.fits(s.free, w, h, r, c):
+        nxt = PackState(
+            s.free, s.ids, s.t + 1, s.placed, s.skipped, s.invalid + 1, s.discarded + w * h, s.extra
         )
         return nxt, None, True
-    free = state.free.copy()
-    ids = state.ids.copy()
+    free = s.free.copy()
+    ids = s.ids.copy()
     free[r : r + h, c : c + w] = 0
-    ids[r : r + h, c : c + w] = state.placed + 1
-    nxt = replace(state, free=free, ids=ids, t=state.t + 1, placed=state.placed + 1)
+    ids[r : r + h, c : c + w] = s.placed + 1
+    nxt = PackState(free, ids, s.t + 1, s.placed + 1, s.skipped, s.invalid, s.discarded, s.extra)
     return nxt, Placement(r, c, w, h), False
 
 
