@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...policies.base import Policy
+from ...types import ActionCodec
 from .net import Ensemble, ValueNet, check_members
 from .scoring import score_placements
 
@@ -47,6 +48,7 @@ class StrongPolicy(Policy):
         self.name = name
         self.meta = meta or {}
         self.config = self.net.config
+        self.codec = ActionCodec(self.config.width, self.config.height)
         self._t = 0
         self._discarded = 0
 
@@ -65,20 +67,23 @@ class StrongPolicy(Policy):
                 f"this strong model is for a {cfg.width} x {cfg.height} bin, "
                 f"the observation is {W} x {H}"
             )
-        skip = W * H
+        skip = self.codec.skip
         if w == 0:
             return skip
         free_sum = int(free.sum())
         if free_sum == free.size:  # an empty bin starts a new episode
             self._t, self._discarded = 0, 0
         mask = self.mask_for(free, w, h, action_mask)
-        feasible = np.asarray(mask[:-1], bool).reshape(H, W)
+        feasible = self.codec.feasible(mask)
         if not feasible.any():
             action = skip
         else:
             dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
             best = int(np.argmax(dec.scores))
-            action = skip if best == dec.rows.size else int(dec.rows[best] * W + dec.cols[best])
+            if best == dec.rows.size:
+                action = skip
+            else:
+                action = self.codec.encode(dec.rows[best], dec.cols[best])
         if action == skip:
             self._discarded += w * h
         self._t += 1

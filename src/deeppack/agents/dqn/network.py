@@ -20,6 +20,7 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
+from ...types import ActionCodec
 from .config import NetworkConfig
 
 ChannelFn = Callable[[torch.Tensor], torch.Tensor]
@@ -99,8 +100,9 @@ class PaperQNetwork(nn.Module):
         with torch.no_grad():
             dummy = torch.ones(1, 2, height, width, dtype=torch.uint8)
             n_flat = self.features(self.encoder(dummy)).shape[1]
+        n_actions = ActionCodec(width, height).n  # W*H placements + skip
         self.head = nn.Sequential(
-            nn.Linear(n_flat, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, width * height + 1)
+            nn.Linear(n_flat, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, n_actions)
         )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ...types import ActionCodec
 from .checkpoint import check_compatible, model_files, read_tensors
 from .config import TrainConfig
 from .network import build_network
@@ -53,7 +54,8 @@ class AgentPolicy:
         self.compiled = bool(compiled)
         self._fast: Any = None
         self.width, self.height = int(width), int(height)
-        self.n_actions = self.width * self.height + 1
+        self.codec = ActionCodec(self.width, self.height)
+        self.n_actions = self.codec.n
         self.masked = bool(masked)
         self.name = name
         self.meta = meta or {}
