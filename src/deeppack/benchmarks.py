@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import paper
 from .generators import (
     TABLE1,
     TABLE1_PAPER_PE,
@@ -73,14 +74,14 @@ def _paper_cut(side: int) -> Benchmark:
         seed=100 + side,
         description=f"guillotine cuts of a {side} x {side} bin, sides <= ceil({side}/2): "
         "the paper's Table II test protocol, every sequence perfectly packable",
-        paper_pe={3: 0.90, 4: 0.95, 5: 0.91}[side],
+        paper_pe=paper.TABLE2_PE[side],
         tags=("paper", "table2"),
     )
 
 
 def _builtin() -> dict[str, Benchmark]:
     out: dict[str, Benchmark] = {}
-    for side in (3, 4, 5):
+    for side in paper.BIN_SIDES:
         out[f"paper-{side}x{side}"] = _paper_cut(side)
         out[f"paper-unit-{side}x{side}"] = Benchmark(
             f"paper-unit-{side}x{side}",
@@ -101,7 +102,7 @@ def _builtin() -> dict[str, Benchmark]:
             5000,
             seed=300 + side,
             description=f"random square tilings of a {side} x {side} bin (Fig. 6, square line)",
-            paper_pe={3: 1.0, 4: 0.94, 5: 0.95}[side],
+            paper_pe=paper.FIG6_SQUARES_PE[side],
             tags=("paper", "fig6", "squares"),
         )
     for key, (side, _) in TABLE1.items():

@@ -25,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from ...paper import TABLE2_PE
+
 
 @dataclass
 class EnvConfig:
@@ -216,9 +218,7 @@ def paper(width: int, height: int) -> TrainConfig:
     steps. ``total_steps`` is sized so one run takes about 15 minutes on one
     shared CPU core of the development machine, far below the paper's 300k-350k iterations.
     """
-    from ...benchmarks import BENCHMARKS
-
-    bench = f"paper-{width}x{height}"
+    bench = f"paper-{width}x{height}"  # the Table II protocol, where the paper has one
     steps = {3: 20_000, 4: 25_000, 5: 30_000}.get(max(width, height), 30_000)
     return TrainConfig(
         preset="paper",
@@ -231,7 +231,7 @@ def paper(width: int, height: int) -> TrainConfig:
         schedule=ScheduleConfig(
             total_steps=steps,
             eval_interval=2500,
-            eval_benchmark=bench if bench in BENCHMARKS else "",
+            eval_benchmark=bench if width == height and width in TABLE2_PE else "",
             checkpoint_interval=5000,
         ),
     )
