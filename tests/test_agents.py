@@ -227,7 +227,7 @@ def test_load__saved_model_acts_like_the_network_it_saved(tmp_path):
         expect = net(torch.from_numpy(obs)).argmax(1).numpy()
     assert [policy.act(o, m) for o, m in zip(obs, masks, strict=True)] == expect.tolist()
     np.testing.assert_array_equal(policy.act_batch(obs, masks), expect)
-    assert policy.name == "agent:tiny"
+    assert policy.name == f"agent:{path}"  # by path, not by the name in its JSON
     # loading by the .safetensors path or the stem gives the same policy
     assert load(tmp_path / "tiny.safetensors").act(obs[0], masks[0]) == expect[0]
 

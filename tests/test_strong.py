@@ -252,6 +252,15 @@ def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
         policy.act(other)
 
 
+def test_load__a_model_loaded_by_path_is_named_by_its_path_not_a_shipped_name(tmp_path) -> None:
+    from deeppack import load
+
+    path = save_model(_random_net(5, 5), tmp_path / "5x5")  # the stem of a shipped model
+    policy = load(str(path))
+    assert policy.name == f"agent:{path}" and policy.name != "agent:5x5"
+    assert load("5x5").name == "agent:5x5"
+
+
 def test_ensemble__scores_are_the_members_mean_and_survive_save_load(tmp_path) -> None:
     a, b = _random_net(5, 4, perimeter=True, seed=1), _random_net(5, 4, perimeter=True, seed=2)
     free = np.ones((4, 5), np.uint8)

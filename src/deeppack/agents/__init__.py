@@ -25,15 +25,19 @@ def shipped_models() -> list[str]:
     return sorted(p.name[: -len(".json")] for p in MODELS_DIR.iterdir() if p.name.endswith(".json"))
 
 
-def _resolve(name_or_path: str | Path) -> Path:
-    """The model path for a path (given as is) or a shipped model's name."""
+def _resolve(name_or_path: str | Path) -> tuple[Path, str]:
+    """``(model path, policy name)`` for a path or a shipped model's name.
+
+    A path (tried first) names its policy ``agent:PATH`` as given, so a user's model never takes
+    a shipped model's name; a shipped model is ``agent:NAME``.
+    """
     path = Path(name_or_path)
     if path.exists() or path.with_suffix(".json").exists():
-        return path
+        return path, f"agent:{name_or_path}"
     if isinstance(name_or_path, str) and "/" not in name_or_path:
         candidate = MODELS_DIR / f"{name_or_path}.json"
         if candidate.is_file():
-            return candidate
+            return candidate, f"agent:{name_or_path}"
         known = ", ".join(shipped_models()) or "none"
         raise ValueError(
             f"no model named {name_or_path!r} and no such path; shipped models: {known}"
@@ -42,21 +46,34 @@ def _resolve(name_or_path: str | Path) -> Path:
 
 
 def load(name_or_path: str | Path, **kwargs: Any) -> Any:
-    """A trained agent as a policy.
+    """A trained agent as a policy, named ``agent:NAME`` (shipped) or ``agent:PATH``.
 
     Args:
-        name_or_path: a shipped model's name (``"5x5"``, ``"paper-5x5"``), a model file
-            (``.json``, ``.safetensors`` or their stem) or a DQN training run directory.
-        kwargs: for a DQN model, :func:`deeppack.agents.dqn.policy.load_dqn`'s options
-            (``masked``, ``device``, ``compiled``, ``threads``).
+        name_or_path: a shipped model's name (``"5x5"``, ``"paper-5x5"``; see
+            :func:`shipped_models`), a model file (``.json``, ``.safetensors`` or their stem) or
+            a Double-DQN training run directory.
+        kwargs: for a strong model, :func:`~deeppack.agents.afterstate.io.load_model`'s
+            overrides (``top_k``); for a Double-DQN model,
+            :func:`~deeppack.agents.dqn.policy.load_dqn`'s options (``masked``, ``device``,
+            ``compiled``, ``threads``).
+
+    Returns:
+        A :class:`~deeppack.agents.afterstate.policy.StrongPolicy` (numpy only, never imports
+        torch) or a :class:`~deeppack.agents.dqn.policy.AgentPolicy` (needs torch).
 
     Raises:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
-        ImportError: a DQN model without torch installed.
+        ImportError: a Double-DQN model and no torch (``pip install deeppack[train]``).
     """
-    path = _resolve(name_or_path)
+    path, name = _resolve(name_or_path)
     if is_strong_checkpoint(path):
-        return load_model(path, name=f"agent:{Path(path).with_suffix('').name}")
-    from .dqn.policy import load_dqn
-
-    return load_dqn(path, **kwargs)
+        return load_model(path, name=name, **kwargs)
+    try:
+        from .dqn.policy import load_dqn
+    except ImportError as exc:
+        if (exc.name or "").partition(".")[0] != "torch":
+            raise
+        raise ImportError(
+            f"{name_or_path} is a Double-DQN model and needs torch: pip install deeppack[train]"
+        ) from None
+    return load_dqn(path, name=name, **kwargs)
