@@ -10,17 +10,18 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from deeppack.agents import checkpoint as ckpt  # noqa: E402
-from deeppack.agents.config import PRESETS, TrainConfig, make_config  # noqa: E402
-from deeppack.agents.dqn import (  # noqa: E402
+from deeppack.agents import load  # noqa: E402
+from deeppack.agents.dqn import checkpoint as ckpt  # noqa: E402
+from deeppack.agents.dqn.config import PRESETS, TrainConfig, make_config  # noqa: E402
+from deeppack.agents.dqn.network import ObservationEncoder, build_network  # noqa: E402
+from deeppack.agents.dqn.policy import AgentPolicy  # noqa: E402
+from deeppack.agents.dqn.replay import NStepAccumulator, ReplayBuffer  # noqa: E402
+from deeppack.agents.dqn.update import (  # noqa: E402
     LinearSchedule,
     double_dqn_target,
     epsilon_greedy,
     masked_argmax,
 )
-from deeppack.agents.loading import AgentPolicy, load  # noqa: E402
-from deeppack.agents.networks import ObservationEncoder, build_network  # noqa: E402
-from deeppack.agents.replay import NStepAccumulator, ReplayBuffer  # noqa: E402
 from deeppack.env import DeepPackEnv  # noqa: E402
 
 # ------------------------------------------------------------------------- Double-DQN target
@@ -226,7 +227,7 @@ def test_load__saved_model_acts_like_the_network_it_saved(tmp_path):
         expect = net(torch.from_numpy(obs)).argmax(1).numpy()
     assert [policy.act(o, m) for o, m in zip(obs, masks, strict=True)] == expect.tolist()
     np.testing.assert_array_equal(policy.act_batch(obs, masks), expect)
-    assert policy.name == "agent:tiny"
+    assert policy.name == f"agent:{path}"  # by path, not by the name in its JSON
     # loading by the .safetensors path or the stem gives the same policy
     assert load(tmp_path / "tiny.safetensors").act(obs[0], masks[0]) == expect[0]
 

@@ -7,7 +7,7 @@ import pytest
 
 from deeppack import benchmarks as B
 from deeppack import grid as G
-from deeppack.agents.strong import (
+from deeppack.agents.afterstate import (
     StrongNetConfig,
     StrongPolicy,
     ValueNet,
@@ -70,7 +70,7 @@ def test_score_placements__prefix_sum_path_equals_plain_forward(
 
 
 def test_free_perimeter__hand_drawn() -> None:
-    from deeppack.agents.strong import free_perimeter
+    from deeppack.agents.afterstate import free_perimeter
 
     assert free_perimeter(np.ones((2, 3), np.uint8)) == 10
     free = np.array([[0, 1, 1], [1, 1, 1]], np.uint8)  # L-shape: still 10 edges
@@ -252,6 +252,15 @@ def test_shipped_models__load_by_name_and_refuse_another_bin(name: str) -> None:
         policy.act(other)
 
 
+def test_load__a_model_loaded_by_path_is_named_by_its_path_not_a_shipped_name(tmp_path) -> None:
+    from deeppack import load
+
+    path = save_model(_random_net(5, 5), tmp_path / "5x5")  # the stem of a shipped model
+    policy = load(str(path))
+    assert policy.name == f"agent:{path}" and policy.name != "agent:5x5"
+    assert load("5x5").name == "agent:5x5"
+
+
 def test_ensemble__scores_are_the_members_mean_and_survive_save_load(tmp_path) -> None:
     a, b = _random_net(5, 4, perimeter=True, seed=1), _random_net(5, 4, perimeter=True, seed=2)
     free = np.ones((4, 5), np.uint8)
@@ -277,7 +286,7 @@ def test_ensemble__members_with_different_configs_are_refused(tmp_path) -> None:
         StrongPolicy([_random_net(5, 4), _random_net(5, 4, perimeter=True)])
     save_model(_random_net(5, 4), tmp_path / "a")
     save_model(_random_net(4, 4), tmp_path / "b")
-    from deeppack.agents.strong import combine_models
+    from deeppack.agents.afterstate import combine_models
 
     with pytest.raises(ValueError, match="member 1 has config"):
         combine_models([tmp_path / "a.json", tmp_path / "b.json"], tmp_path / "c")

@@ -1,0 +1,94 @@
+"""The strong agent as a policy: :class:`StrongPolicy`, afterstate-value lookahead.
+
+For the current item the agent enumerates every feasible placement (and skip), builds the bin
+each would leave (the *afterstate*), and picks
+
+    argmax_a  placed_area(a) / (W*H)  +  V(afterstate(a))
+
+(:func:`~deeppack.agents.afterstate.scoring.score_placements`). Placements are masked by
+construction: only cells the env's action mask allows are ever scored, so the agent never takes
+an infeasible action.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ...policies.base import Policy
+from ...types import ActionCodec
+from .net import Ensemble, ValueNet, check_members
+from .scoring import score_placements
+
+
+class StrongPolicy(Policy):
+    """The strong agent as a policy: afterstate-value lookahead over every feasible placement.
+
+    Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
+    and so does an empty bin, so an item skipped on an empty bin is not counted. The trainer's
+    simulator (:func:`deeppack.train_strong.play`) clears them only at the episode start; the two
+    rules differ only after such a skip, and the shipped figures were measured with this one
+    (dropping the empty-bin reset changes 42 of 1000 random-5x5 episodes for ``agent:random-5x5``,
+    18 of 1000 strip-20x20 and 78 of 1000 strip-40x40 episodes).
+
+    Args:
+        net: one value net, or several with one config (an ensemble: ``V`` is their mean).
+        name: the policy's name in tables.
+        meta: the model file's metadata (figures, how it was made), kept for inspection.
+    """
+
+    description = "learned afterstate value + one-step lookahead over all feasible placements"
+
+    def __init__(
+        self,
+        net: ValueNet | Sequence[ValueNet],
+        name: str = "strong",
+        meta: dict | None = None,
+    ) -> None:
+        self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
+        self.net = self.nets[0]
+        self._scorer = Ensemble(self.nets) if len(self.nets) > 1 else self.net
+        self.name = name
+        self.meta = meta or {}
+        self.config = self.net.config
+        self.codec = ActionCodec(self.config.width, self.config.height)
+        self._t = 0
+        self._discarded = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the episode counters."""
+        self._t = 0
+        self._discarded = 0
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
+        free, w, h = self.decode(observation)
+        H, W = free.shape
+        cfg = self.config
+        if (cfg.width, cfg.height) != (W, H):
+            raise ValueError(
+                f"this strong model is for a {cfg.width} x {cfg.height} bin, "
+                f"the observation is {W} x {H}"
+            )
+        skip = self.codec.skip
+        if w == 0:
+            return skip
+        free_sum = int(free.sum())
+        if free_sum == free.size:  # an empty bin starts a new episode
+            self._t, self._discarded = 0, 0
+        mask = self.mask_for(free, w, h, action_mask)
+        feasible = self.codec.feasible(mask)
+        if not feasible.any():
+            action = skip
+        else:
+            dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
+            best = int(np.argmax(dec.scores))
+            if best == dec.rows.size:
+                action = skip
+            else:
+                action = self.codec.encode(dec.rows[best], dec.cols[best])
+        if action == skip:
+            self._discarded += w * h
+        self._t += 1
+        return action
