@@ -58,7 +58,7 @@ class ExpectedTrainConfig:
     net: StrongNetConfig = field(default_factory=StrongNetConfig)
     """Network shape and bin size (``history`` must be on, ``perimeter`` and ``prior`` off)."""
     generator: str = "paper-random"
-    """An independent item generator (one with ``item_distribution``)."""
+    """An independent item generator (its ``item_distribution`` is not ``None``)."""
     rounds: int = 6
     """Rollout + backward-pass rounds."""
     episodes: int = 50_000
@@ -229,13 +229,13 @@ def train(
         )
     W, H = net_cfg.width, net_cfg.height
     gen = make_generator(cfg.generator)
-    dist = getattr(gen, "item_distribution", None)
+    dist = gen.item_distribution(W, H)
     if dist is None:
         raise ValueError(
             f"generator {cfg.generator!r} does not draw items independently from a known "
             "distribution; train it with deeppack.train_strong instead"
         )
-    types, probs, n_items = dist(W, H)
+    types, probs, n_items = dist
     probs = np.asarray(probs, np.float64)
     pl = Placements(W, H, types)
     torch.manual_seed(cfg.seed)

@@ -462,9 +462,9 @@ def preset(width: int, height: int, generator: str | None = None) -> StrongTrain
     )
 
 
-def _independent(generator: str) -> bool:
+def _independent(generator: str, width: int, height: int) -> bool:
     """Whether the generator draws items independently from a known distribution."""
-    return hasattr(make_generator(generator), "item_distribution")
+    return make_generator(generator).independent(width, height)
 
 
 def _parse_sets(pairs, cfg) -> None:
@@ -533,7 +533,7 @@ def run_from_cli(args) -> int:
     if getattr(args, "resume", False):
         raise ValueError("--preset strong does not resume; start a new run with --init via --set")
     W, H = args.bin
-    if args.generator and _independent(args.generator) and W * H <= 25:
+    if args.generator and _independent(args.generator, W, H) and W * H <= 25:
         return _run_expected_from_cli(args, W, H)
     cfg = preset(W, H, args.generator)
     if args.seed is not None:
