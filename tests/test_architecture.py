@@ -139,27 +139,19 @@ def test_import_graph__core_imports_nothing_above_it(name):
     assert not above, f"{name} imports {sorted(above)} at module level"
 
 
-def test_import_graph__policies_never_import_agents_or_training_at_module_level():
-    graph = import_graph()
-    for name in graph:
-        if name.startswith("deeppack.policies"):
-            bad = {
-                d
-                for d in _closure(graph, name)
-                if d.startswith(("deeppack.agents", "deeppack.training"))
-            }
-            assert not bad, f"{name} imports {sorted(bad)}"
+FORBIDDEN = {
+    "deeppack.policies": ("deeppack.agents", "deeppack.training"),
+    "deeppack.solvers": ("deeppack.policies", "deeppack.agents", "deeppack.training"),
+}
 
 
-def test_import_graph__solvers_import_no_policy_agent_or_trainer():
+@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_import_graph__package_never_imports_what_sits_above_it(package):
+    # policies load agents by name, lazily; solvers are references, not policies
     graph = import_graph()
     for name in graph:
-        if name.startswith("deeppack.solvers"):
-            bad = {
-                d
-                for d in _closure(graph, name)
-                if d.startswith(("deeppack.policies", "deeppack.agents", "deeppack.training"))
-            }
+        if name == package or name.startswith(package + "."):
+            bad = {d for d in _closure(graph, name) if d.startswith(FORBIDDEN[package])}
             assert not bad, f"{name} imports {sorted(bad)}"
 
 
