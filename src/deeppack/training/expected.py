@@ -77,7 +77,7 @@ class ExpectedTrainConfig:
     net: StrongNetConfig = field(default_factory=StrongNetConfig)
     """Network shape and bin size (``history`` must be on, ``perimeter`` and ``prior`` off)."""
     generator: str = "paper-random"
-    """An independent item generator (one with ``item_distribution``)."""
+    """An independent item generator (its ``item_distribution`` is not ``None``)."""
     rounds: int = 6
     """Rollout + backward-pass rounds (without a ``max_steps`` budget)."""
     episodes: int = 50_000
