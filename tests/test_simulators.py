@@ -223,19 +223,17 @@ def test_strong_policy__chooses_plays_actions_from_the_same_weights(name: str) -
         assert env.pe == ep.pe
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="StrongPolicy.act clears its counters whenever the bin is empty, so after a skip on "
-    "an empty bin it counts t = 0 where play() counts t = 1 (agents/afterstate/policy.py)",
-)
-def test_strong_policy__skip_on_an_empty_bin_keeps_counting_as_play_does() -> None:
+def test_strong_policy__skip_on_an_empty_bin_restarts_its_counters_where_play_keeps_counting():
+    """The one documented difference (:class:`StrongPolicy`'s docstring): the policy clears its
+    counters on every empty bin, so after a skip on an empty bin it counts ``t = 0`` where
+    :func:`play` counts ``t = 1``; the shipped figures were measured with the policy's rule."""
     from deeppack.training.afterstate import play
 
     side = 4
     net = _random_net(side, seed=8)  # this net skips the first item of some cut sequences
     policy = StrongPolicy(net)
     env = DeepPackEnv(side, side)
+    skipped_first = diverged = 0
     for items in _sequences("cut", side, {}, n=20, seed=8):
         ep = play(net, items, side, side, True)
         obs, info = env.reset(options={"items": items})
@@ -244,4 +242,10 @@ def test_strong_policy__skip_on_an_empty_bin_keeps_counting_as_play_does() -> No
         while not terminated:
             chosen.append(policy.act(obs, info["action_mask"]))
             obs, _, terminated, _, info = env.step(chosen[-1])
-        assert chosen == ep.actions.tolist()
+        if ep.actions[0] != ActionCodec(side, side).skip:
+            assert chosen == ep.actions.tolist()
+            continue
+        skipped_first += 1
+        assert chosen[0] == ep.actions[0]  # the same first decision, then the counters differ
+        diverged += chosen != ep.actions.tolist()
+    assert skipped_first > 0 and diverged > 0

@@ -27,8 +27,9 @@ class StrongPolicy(Policy):
 
     Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
     and so does an empty bin, so an item skipped on an empty bin is not counted. The trainer's
-    simulator (:func:`deeppack.train_strong.play`) clears them only at the episode start; the two
-    rules differ only after such a skip, and the shipped figures were measured with this one
+    simulator (:func:`deeppack.training.afterstate.play`) clears them only at the episode start;
+    the two rules differ only after such a skip (``tests/test_simulators.py`` pins both), and the
+    shipped figures were measured with this one
     (dropping the empty-bin reset changes 42 of 1000 random-5x5 episodes for ``agent:random-5x5``,
     18 of 1000 strip-20x20 and 78 of 1000 strip-40x40 episodes).
 
