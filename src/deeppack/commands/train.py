@@ -121,7 +121,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown preset {args.preset!r}; the presets are {listing}")
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be at least 1, got {args.steps}")
-    import torch
+    try:
+        import torch
+    except ModuleNotFoundError:
+        raise ValueError("training needs torch: pip install 'deeppack[train]'") from None
 
     torch.set_num_threads(max(1, args.threads or 1))
     if args.preset == "paper":
