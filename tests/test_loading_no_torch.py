@@ -63,3 +63,29 @@ def test_load__dqn_model_without_torch_is_one_line_naming_the_extra() -> None:
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1 and "pip install deeppack[train]" in lines[0], proc.stdout
     assert "paper-5x5" in lines[0] and "torch" in lines[0]
+
+
+def test_cli__train_without_torch_is_one_line_naming_the_extra() -> None:
+    proc = _run_without_torch(
+        """
+        from deeppack.cli import main
+
+        sys.exit(main(["train", "--steps", "10"]))
+        """
+    )
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "deeppack[train]" in lines[0], proc.stderr
+
+
+def test_cli__evaluate_strong_agent_without_torch() -> None:
+    proc = _run_without_torch(
+        """
+        from deeppack.cli import main
+
+        sys.exit(main(["evaluate", "--policy", "agent:5x5", "--benchmark", "paper-5x5",
+                       "--episodes", "5", "--no-optimum"]))
+        """
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "agent:5x5" in proc.stdout
