@@ -2,7 +2,8 @@
 
 Importing the package registers the Gymnasium id ``deeppack/DeepPack-v0``. Conventions (rows
 first, 1 = free, ``(width, height)`` items, action ``r*W + c``) are documented in
-:mod:`deeppack.grid`.
+:mod:`deeppack.types` and :mod:`deeppack.grid`; the one transition rule is
+:func:`deeppack.transition.step`.
 """
 
 from __future__ import annotations
