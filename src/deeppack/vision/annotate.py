@@ -80,7 +80,7 @@ def depth_panel(
     x1 = int(min(np.ceil(c[:, 0].max() + pad), cols))
     y1 = int(min(np.ceil(c[:, 1].max() + pad), rows))
     crop = depth[y0:y1, x0:x1]
-    hi = float(np.median(calibration._ref)) + 5.0  # the floor, dark; span_mm above it, white
+    hi = float(np.median(calibration.reference)) + 5.0  # the floor, dark; span_mm above it, white
     lo = hi - span_mm
     s = size_px / max(crop.shape)
     im = Image.fromarray(depth_to_rgb(crop, lo, hi)).resize(

@@ -613,6 +613,17 @@ class Calibration:
 
     # ------------------------------------------------------------------ positions
     @property
+    def reference(self) -> np.ndarray:
+        """The empty bin's floor depth at each region pixel, ``(N,)``, in the order of
+        :attr:`region_pixels` (a fitted plane plus its smoothed residual)."""
+        return self._ref
+
+    @property
+    def region_pixels(self) -> np.ndarray:
+        """``(N,)`` intp flat image indices (``y * cols + x``) of the pixels inside the region."""
+        return self._index
+
+    @property
     def px_per_cell(self) -> tuple[float, float]:
         """A cell's mean ``(width, height)`` in image pixels (from the region's edge lengths)."""
         c = self.corners

@@ -159,7 +159,7 @@ def _largest_blob(calibration: Calibration, occ: np.ndarray) -> np.ndarray:
     from scipy import ndimage
 
     cols = calibration.image_shape[1]
-    idx = calibration._index[occ]
+    idx = calibration.region_pixels[occ]
     y, x = np.divmod(idx, cols)
     y0, x0 = int(y.min()), int(x.min())
     img = np.zeros((int(y.max()) - y0 + 1, int(x.max()) - x0 + 1), dtype=bool)
