@@ -18,7 +18,11 @@ __version__ = "0.1.0"
 __all__ = ["ENV_ID", "DeepPackEnv", "load", "__version__"]
 
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="deeppack.env:DeepPackEnv")
+    gym.register(
+        id=ENV_ID,
+        entry_point="deeppack.env:DeepPackEnv",
+        vector_entry_point="deeppack.vector:DeepPackVectorEnv",
+    )
 
 
 def load(name_or_path: str, **kwargs: Any) -> Any:

@@ -173,6 +173,11 @@ class DeepPackEnv(gym.Env):
             ids_to_rgb(self._state.ids, mark=mark), item_to_rgb(*item, self.width, self.height)
         )
 
+    def action_masks(self) -> np.ndarray:
+        """The current action mask as ``(W*H + 1,)`` bool (the method maskable algorithms such
+        as sb3-contrib's ``MaskablePPO`` call); the same as ``info["action_mask"]``."""
+        return self._mask.astype(bool)
+
     # ------------------------------------------------------------------ state views
     @property
     def state(self) -> PackState:

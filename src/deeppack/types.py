@@ -27,6 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .grid import validate_item
+
 
 class Item(NamedTuple):
     """A rectangular item: ``width`` columns by ``height`` rows.
@@ -47,8 +49,6 @@ class Item(NamedTuple):
     def parse(cls, obj: object, bin_width: int, bin_height: int) -> Item:
         """``obj`` as an :class:`Item` that fits a ``bin_width x bin_height`` bin, or a
         ``ValueError`` naming the item (see :func:`deeppack.grid.validate_item`)."""
-        from .grid import validate_item
-
         return cls(*validate_item(obj, bin_width, bin_height))
 
 

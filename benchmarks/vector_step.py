@@ -1,0 +1,68 @@
+"""Steps per second of the numpy-batched vector env against Gymnasium's sync vector env.
+
+Usage: python benchmarks/vector_step.py [--envs 256] [--steps 200]
+
+Both run ``gymnasium.make_vec("deeppack/DeepPack-v0", num_envs=N, ...)`` with the Deep-Pack
+reward and a random feasible action per bin (the same action sampler for both), one process;
+``vectorization_mode="vector_entry_point"`` is :class:`deeppack.vector.DeepPackVectorEnv`,
+``"sync"`` steps N separate envs. Prints total env steps per second and the ratio, in one run.
+Goal: the batched env at least 20x the sync env at N = 256 on 5x5 and 10x10.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import deeppack
+
+
+def random_feasible(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
+    """One uniformly random feasible action per row of ``(N, A)`` masks, vectorized."""
+    u = rng.random(masks.shape) * masks
+    return u.argmax(axis=1)
+
+
+def steps_per_second(mode: str, n: int, side: int, generator: str, steps: int) -> float:
+    vec = gym.make_vec(
+        deeppack.ENV_ID,
+        num_envs=n,
+        vectorization_mode=mode,
+        width=side,
+        height=side,
+        generator=generator,
+    )
+    rng = np.random.default_rng(0)
+    _, info = vec.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, _, _, info = vec.step(random_feasible(rng, info["action_mask"]))
+    seconds = time.perf_counter() - t0
+    vec.close()
+    return n * steps / seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", type=int, default=256)
+    parser.add_argument("--steps", type=int, default=200)
+    args = parser.parse_args()
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
+        f"{platform.python_version()}, numpy {np.__version__}, one process, N = {args.envs}"
+    )
+    print("| bin | generator | sync steps/s | batched steps/s | ratio |")
+    print("| --- | --- | ---: | ---: | ---: |")
+    for side, generator in ((5, "paper-random"), (5, "cut"), (10, "paper-random"), (10, "strip")):
+        sync = steps_per_second("sync", args.envs, side, generator, max(1, args.steps // 10))
+        fast = steps_per_second("vector_entry_point", args.envs, side, generator, args.steps)
+        print(f"| {side}x{side} | {generator} | {sync:,.0f} | {fast:,.0f} | {fast / sync:.1f}x |")
+
+
+if __name__ == "__main__":
+    main()

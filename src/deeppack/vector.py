@@ -1,0 +1,321 @@
+"""A numpy-batched vector env: ``N`` bins stepped at once by array operations.
+
+``gymnasium.make_vec("deeppack/DeepPack-v0", num_envs=N, vectorization_mode="vector_entry_point",
+width=W, height=H, ...)`` returns a :class:`DeepPackVectorEnv`. It plays exactly the episodes a
+``SyncVectorEnv`` of :class:`~deeppack.env.DeepPackEnv` plays for the same seed (sub-env ``i``
+is seeded with ``seed + i`` and draws its sequences from its own generator), with the same
+observations, rewards, terminations and masks; ``tests/test_vector.py`` steps both side by side.
+
+The rule is :func:`deeppack.transition.step`, written here for a batch: a skip discards the
+item; a feasible placement (inside the bin, on free cells) occupies its cells; an infeasible one
+leaves the grid unchanged and discards the item. The Deep-Pack reward labels the 4-connected
+clusters of every placing bin in one ``scipy.ndimage.label`` call over the stack (no connection
+across bins) and takes the placed item's (the cluster :func:`deeppack.grid.cluster_at` finds).
+
+Autoreset is Gymnasium's default, ``NEXT_STEP``: the step after an episode ends resets that bin
+(reward 0, the action ignored) and returns the new episode's first observation.
+
+``info`` holds arrays with one row per bin: ``pe`` (float64), ``placed``, ``skipped``,
+``invalid``, ``items_left`` (int64), ``action_mask`` (``(N, W*H + 1)`` int8), ``item``
+(``(N, 2)`` int64, ``(0, 0)`` when there is none), and after a step ``placement``: a dict of
+``row``, ``col``, ``width``, ``height`` arrays, -1 where nothing was placed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from scipy import ndimage
+
+from .generators import Generator, make_generator
+from .rewards import AreaReward, DeepPackReward, Reward, make_reward
+from .types import ActionCodec, Item
+
+# 4-connectivity inside each (H, W) plane of a (K, H, W) stack, none across planes.
+_IN_PLANE = np.zeros((3, 3, 3), bool)
+_IN_PLANE[1] = [[0, 1, 0], [1, 1, 1], [0, 1, 0]]
+
+
+class DeepPackVectorEnv(VectorEnv):
+    """``num_envs`` Deep-Pack bins in numpy arrays; see the module docstring.
+
+    Args:
+        num_envs: number of bins ``N``.
+        width, height: bin size (as :class:`~deeppack.env.DeepPackEnv`).
+        generator: a generator object or name (as the env).
+        reward: ``"deeppack"`` (default), ``"area"`` or a :class:`~deeppack.rewards.DeepPackReward`
+            / :class:`~deeppack.rewards.AreaReward` object (their parameters are honoured);
+            other reward objects are not supported here (use ``vectorization_mode="sync"``).
+        layout: only ``"stacked"`` (``(N, 2, H, W)`` observations).
+        render_mode: only ``None``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        width: int = 5,
+        height: int = 5,
+        generator: str | Generator = "paper-random",
+        reward: str | Reward | None = None,
+        layout: str = "stacked",
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not 1 <= num_envs <= 1 << 20:
+            raise ValueError(f"num_envs must be in 1..{1 << 20}, got {num_envs}")
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"bin {name} must be a positive integer, got {v!r}")
+        if layout != "stacked":
+            raise ValueError("the vector env gives the stacked (N, 2, H, W) layout only")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use vectorization_mode='sync'")
+        self.reward_fn = make_reward(reward)
+        if type(self.reward_fn) not in (DeepPackReward, AreaReward):
+            raise ValueError(
+                f"the vector env computes DeepPackReward and AreaReward only, not "
+                f"{type(self.reward_fn).__name__}; use vectorization_mode='sync'"
+            )
+        self.num_envs = int(num_envs)
+        self.width, self.height = int(width), int(height)
+        self.codec = ActionCodec(self.width, self.height)
+        self.generator = make_generator(generator)
+        self.render_mode = None
+        self.single_observation_space = spaces.Box(
+            0, 1, (2, self.height, self.width), dtype=np.uint8
+        )
+        self.single_action_space = spaces.Discrete(self.codec.n)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        N, H, W = self.num_envs, self.height, self.width
+        self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(N)]
+        self._seq = np.zeros((N, 1, 2), np.int64)  # (N, L, 2): each bin's items, w and h
+        self._n = np.zeros(N, np.int64)
+        self._free = np.ones((N, H, W), np.uint8)
+        self._ids = np.zeros((N, H, W), np.int32)
+        self._t = np.zeros(N, np.int64)
+        self._counts = np.zeros((N, 3), np.int64)  # placed, skipped, invalid
+        self._done = np.ones(N, bool)
+        self._autoreset = np.zeros(N, bool)
+        self._rr = np.arange(H)[None, :, None]  # (1, H, 1)
+        self._cc = np.arange(W)[None, None, :]  # (1, 1, W)
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start every bin; ``seed`` an int (bin ``i`` gets ``seed + i``) or one per bin.
+
+        ``options={"items": [[(w, h), ...], ...]}`` fixes each bin's first sequence.
+        """
+        N = self.num_envs
+        if seed is None or isinstance(seed, (int, np.integer)):
+            seeds = [None if seed is None else int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"{len(seeds)} seeds for {N} envs")
+        given = (options or {}).get("items")
+        if given is not None and len(given) != N:
+            raise ValueError(f"options['items'] has {len(given)} sequences for {N} envs")
+        for i in range(N):
+            self._rngs[i] = seeding.np_random(seeds[i])[0]
+            self._start(i, None if given is None else given[i])
+        self._autoreset[:] = self._done  # an episode over at once (no items) restarts next step
+        return self._obs(), self._info(all_envs=True, placement=None)
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One action per bin; bins whose episode ended last step are reset instead."""
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(
+                f"actions must be {self.num_envs} integers in 0..{self.codec.n - 1}, "
+                f"got shape {a.shape} dtype {a.dtype}"
+            )
+        if ((a < 0) | (a >= self.codec.n)).any():
+            bad = a[(a < 0) | (a >= self.codec.n)][0]
+            raise ValueError(f"action {bad} outside Discrete({self.codec.n})")
+        a = a.astype(np.int64)
+        rewards = np.zeros(self.num_envs, np.float64)
+        reset_now = np.flatnonzero(self._autoreset)
+        for i in reset_now:
+            self._start(int(i), None)
+        live = np.flatnonzero(~self._autoreset)
+        placement = {
+            k: np.full(self.num_envs, -1, np.int64) for k in ("row", "col", "width", "height")
+        }
+        if live.size:
+            rewards[live] = self._apply(live, a[live], placement)
+        terminated = np.zeros(self.num_envs, bool)
+        terminated[live] = self._done[live]
+        if self.reward_fn.__class__ is DeepPackReward:
+            ended = live[self._done[live]]
+            rewards[ended] += self.reward_fn.k * self._pe()[ended]
+        self._autoreset = terminated.copy()
+        truncated = np.zeros(self.num_envs, bool)
+        return self._obs(), rewards, terminated, truncated, self._info(True, placement)
+
+    # ------------------------------------------------------------------ the rule, batched
+    def _start(self, i: int, items: list | None) -> None:
+        if items is None:  # a generator's items: checked in bulk
+            arr = self._parse(self.generator(self._rngs[i], self.width, self.height).items)
+        else:  # a user's: every item checked as the env checks it
+            arr = np.array(
+                [Item.parse(it, self.width, self.height) for it in items], np.int64
+            ).reshape(-1, 2)
+        if len(arr) > self._seq.shape[1]:  # grow the padded sequence table
+            grown = np.zeros((self.num_envs, len(arr), 2), np.int64)
+            grown[:, : self._seq.shape[1]] = self._seq
+            self._seq = grown
+        self._seq[i, : len(arr)] = arr
+        self._n[i] = len(arr)
+        self._free[i] = 1
+        self._ids[i] = 0
+        self._t[i] = 0
+        self._counts[i] = 0
+        self._done[i] = len(arr) == 0
+
+    def _parse(self, items: list) -> np.ndarray:
+        """``(n, 2)`` int64 items from a generator; anything unexpected goes through the env's
+        own item check, which names the bad item."""
+        try:
+            arr = np.asarray(items)
+        except ValueError:  # ragged: let the env's check name the bad item
+            arr = np.zeros((1,), object)
+        if arr.size == 0 and len(items) == 0:
+            return np.zeros((0, 2), np.int64)
+        if arr.ndim == 2 and arr.shape[1] == 2 and np.issubdtype(arr.dtype, np.integer):
+            w, h = arr[:, 0], arr[:, 1]
+            if ((w >= 1) & (w <= self.width) & (h >= 1) & (h <= self.height)).all():
+                return arr.astype(np.int64)
+        return np.array([Item.parse(it, self.width, self.height) for it in items], np.int64)
+
+    def _current(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(w, h)`` ``(N,)`` of each bin's current item, 0 where there is none."""
+        t = np.minimum(self._t, self._seq.shape[1] - 1)
+        cur = self._seq[np.arange(self.num_envs), t]  # (N, 2)
+        live = ~self._done
+        return cur[:, 0] * live, cur[:, 1] * live
+
+    def _apply(self, idx: np.ndarray, a: np.ndarray, placement: dict) -> np.ndarray:
+        """Step bins ``idx`` with actions ``a``; returns their step rewards."""
+        H, W = self.height, self.width
+        w, h = self._current()
+        w, h = w[idx], h[idx]
+        skip = a == self.codec.skip
+        r, c = np.divmod(np.where(skip, 0, a), W)
+        inside = (r + h <= H) & (c + w <= W)
+        cover = (
+            (self._rr >= r[:, None, None])
+            & (self._rr < (r + h)[:, None, None])
+            & (self._cc >= c[:, None, None])
+            & (self._cc < (c + w)[:, None, None])
+        )  # (K, H, W)
+        free = self._free[idx]
+        overlap = (cover & (free == 0)).any(axis=(1, 2))
+        put = ~skip & inside & ~overlap
+        bad = ~skip & ~put
+        k = idx[put]
+        cov = cover[put]
+        self._free[k] = np.where(cov, 0, self._free[k])
+        self._ids[k] = np.where(cov, (self._counts[k, 0] + 1)[:, None, None], self._ids[k])
+        self._counts[idx, 0] += put
+        self._counts[idx, 1] += skip
+        self._counts[idx, 2] += bad
+        self._t[idx] += 1
+        self._done[idx] = (self._t[idx] >= self._n[idx]) | ~self._free[idx].any(axis=(1, 2))
+        for key, v in (("row", r), ("col", c), ("width", w), ("height", h)):
+            placement[key][k] = v[put]
+        out = np.zeros(idx.size, np.float64)
+        rf = self.reward_fn
+        out[bad] = rf.invalid_penalty
+        if isinstance(rf, AreaReward):
+            out[put] = (w * h)[put] / (W * H)
+        elif put.any():
+            size, bbox = _clusters(self._free[k] == 0, cov)
+            out[put] = rf.cluster_scale * size * (size / bbox)
+        return out
+
+    # ------------------------------------------------------------------ views
+    def _pe(self) -> np.ndarray:
+        cells = self.width * self.height
+        return (cells - self._free.reshape(self.num_envs, -1).sum(1)) / cells
+
+    def _masks(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """``(N, W*H + 1)`` int8 action masks for items ``(w, h)`` (skip always 1)."""
+        N, H, W = self.num_envs, self.height, self.width
+        occ = 1 - self._free.astype(np.int32)
+        sat = np.zeros((N, H + 1, W + 1), np.int32)
+        np.cumsum(np.cumsum(occ, axis=1), axis=2, out=sat[:, 1:, 1:])
+        r, c = self._rr, self._cc  # (1, H, 1), (1, 1, W)
+        hh, ww = h[:, None, None], w[:, None, None]
+        r2, c2 = np.minimum(r + hh, H), np.minimum(c + ww, W)  # (N, H, W) clipped corners
+        flat = sat.ravel()
+        base = (np.arange(N) * ((H + 1) * (W + 1)))[:, None, None]
+        top, bottom = base + r * (W + 1), base + r2 * (W + 1)  # row offsets into the tables
+        window = flat[bottom + c2] - flat[top + c2] - flat[bottom + c] + flat[top + c]
+        ok = (window == 0) & (r + hh <= H) & (c + ww <= W) & (ww > 0)
+        mask = np.ones((N, self.codec.n), np.int8)
+        mask[:, :-1] = ok.reshape(N, -1)
+        return mask
+
+    def _obs(self) -> np.ndarray:
+        w, h = self._current()
+        obs = np.empty((self.num_envs, 2, self.height, self.width), np.uint8)
+        obs[:, 0] = self._free
+        item = (self._rr < h[:, None, None]) & (self._cc < w[:, None, None])
+        obs[:, 1] = ~item
+        return obs
+
+    def _info(self, all_envs: bool, placement: dict | None) -> dict[str, Any]:
+        w, h = self._current()
+        left = np.where(self._done, 0, self._n - self._t)
+        info: dict[str, Any] = {
+            "pe": self._pe(),
+            "placed": self._counts[:, 0].copy(),
+            "skipped": self._counts[:, 1].copy(),
+            "invalid": self._counts[:, 2].copy(),
+            "action_mask": self._masks(w, h),
+            "item": np.stack([w, h], axis=1),
+            "items_left": left,
+        }
+        if placement is not None:
+            info["placement"] = placement
+        return info
+
+    def action_masks(self) -> np.ndarray:
+        """The current ``(N, W*H + 1)`` action masks (for maskable algorithms)."""
+        return self._masks(*self._current())
+
+
+def _clusters(occupied: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Size and bounding-box area of the 4-connected occupied cluster containing ``seed``.
+
+    Args:
+        occupied: ``(K, H, W)`` bool, occupied cells of each bin.
+        seed: ``(K, H, W)`` bool, cells known to be in the cluster (the placed item's).
+
+    Returns:
+        ``(size, bbox_area)``, each ``(K,)`` int64.
+    """
+    labels, _ = ndimage.label(occupied, structure=_IN_PLANE)  # bins never connect to each other
+    K = occupied.shape[0]
+    first = seed.reshape(K, -1).argmax(axis=1)  # a cell of each placed item
+    mine = labels.reshape(K, -1)[np.arange(K), first]
+    grown = labels == mine[:, None, None]
+    size = grown.sum(axis=(1, 2))
+    rows, cols = grown.any(axis=2), grown.any(axis=1)  # (K, H), (K, W)
+    H, W = rows.shape[1], cols.shape[1]
+    r0, r1 = rows.argmax(1), H - 1 - rows[:, ::-1].argmax(1)
+    c0, c1 = cols.argmax(1), W - 1 - cols[:, ::-1].argmax(1)
+    return size, (r1 - r0 + 1) * (c1 - c0 + 1)
