@@ -6,6 +6,7 @@ Every policy follows :class:`~deeppack.policies.base.PolicyProtocol`:
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 from typing import Any
 
@@ -39,16 +40,69 @@ def _resolve(target: str) -> type:
 
 
 def get(name: str, **kwargs: Any) -> PolicyProtocol:
-    """A fresh policy by name. ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``)."""
+    """A fresh policy by name.
+
+    - a registered name (``available()`` lists them), e.g. ``"max-contact"``;
+    - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``);
+    - ``module:Class`` or ``path/to/file.py:Class`` builds a user's policy class (any class with
+      ``act(observation, action_mask)`` and ``reset(seed=None)``), with ``kwargs``.
+    """
     if name.startswith("agent:"):
         from .. import load
 
         return load(name[len("agent:") :], **kwargs)
+    if ":" in name and name not in _REGISTRY:
+        return _outside(name, **kwargs)
     if name not in _REGISTRY:
         raise ValueError(
             f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
+
+
+def _outside(spec: str, **kwargs: Any) -> PolicyProtocol:
+    """A user's policy from ``module:Class`` or ``file.py:Class``; one-line errors."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    where, _, cls_name = spec.rpartition(":")
+    if not where or not cls_name.isidentifier():
+        raise ValueError(f"policy {spec!r}: expected module:Class or path/to/file.py:Class")
+    try:
+        if where.endswith(".py"):
+            path = Path(where).resolve()
+            if not path.is_file():
+                raise ValueError(f"policy {spec!r}: no file {where}")
+            mod_name = f"deeppack_user_policy_{abs(hash(str(path)))}"
+            module = sys.modules.get(mod_name)
+            if module is None:
+                loader = importlib.util.spec_from_file_location(mod_name, path)
+                assert loader is not None and loader.loader is not None
+                module = importlib.util.module_from_spec(loader)
+                sys.modules[mod_name] = module
+                loader.loader.exec_module(module)
+        else:
+            module = importlib.import_module(where)
+    except ValueError:
+        raise
+    except Exception as exc:  # the user's module failed to import: say so in one line
+        why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        raise ValueError(f"policy {spec!r}: cannot import {where}: {why}") from None
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        raise ValueError(f"policy {spec!r}: {where} has no {cls_name}")
+    try:
+        policy = cls(**kwargs)
+    except Exception as exc:
+        why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        raise ValueError(f"policy {spec!r}: {cls_name}() failed: {why}") from None
+    if not callable(getattr(policy, "act", None)):
+        raise ValueError(f"policy {spec!r}: {cls_name} has no act(observation, action_mask)")
+    if not isinstance(getattr(policy, "name", None), str):
+        with contextlib.suppress(AttributeError):  # a read-only name: the tables use the spec
+            policy.name = spec
+    return policy
 
 
 def available() -> dict[str, str]:
