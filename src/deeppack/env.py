@@ -264,3 +264,33 @@ class SideBySide(gym.ObservationWrapper):
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         return np.concatenate([observation[0], observation[1]], axis=1)[None]
+
+
+class ImageObservation(gym.ObservationWrapper):
+    """The stacked observation as an image for CNN policies that expect pixels, such as
+    Stable-Baselines3's ``CnnPolicy``: values 0/255 instead of 0/1, and each cell drawn as a
+    ``cell_px x cell_px`` block, so the image is ``(2, H * cell_px, W * cell_px)`` uint8.
+
+    The default ``cell_px`` is the smallest that makes both sides at least ``min_side`` pixels
+    (36, the smallest input SB3's NatureCNN accepts). Channel 0 is the bin (255 = free), channel 1
+    the item (0 on the item's cells), as in the env's own observation.
+    """
+
+    def __init__(self, env: gym.Env, cell_px: int | None = None, min_side: int = 36) -> None:
+        super().__init__(env)
+        channels, H, W = env.observation_space.shape
+        if cell_px is None:
+            cell_px = max(1, -(-int(min_side) // min(H, W)))
+        if isinstance(cell_px, bool) or not isinstance(cell_px, (int, np.integer)) or cell_px < 1:
+            raise ValueError(f"cell_px must be a positive integer, got {cell_px!r}")
+        self.cell_px = int(cell_px)
+        shape = (channels, H * self.cell_px, W * self.cell_px)
+        self.observation_space = spaces.Box(0, 255, shape, dtype=np.uint8)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        k = self.cell_px
+        return np.repeat(np.repeat(observation, k, axis=1), k, axis=2) * np.uint8(255)
+
+    def action_masks(self) -> np.ndarray:
+        """The wrapped env's mask (wrappers do not forward methods to MaskablePPO)."""
+        return self.env.unwrapped.action_masks()
