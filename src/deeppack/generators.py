@@ -50,6 +50,12 @@ class Generator:
         self._last = self.generate(rng, width, height)
         return self._last
 
+    def item_array(self, rng: np.random.Generator, width: int, height: int) -> np.ndarray:
+        """The next sequence as an ``(n, 2)`` int64 array of ``(w, h)``, drawing from ``rng``
+        exactly as :meth:`generate` does (the vector env's fast path; subclasses may skip the
+        Python lists)."""
+        return np.array(self(rng, width, height).items, np.int64).reshape(-1, 2)
+
     def item_distribution(
         self, width: int, height: int
     ) -> tuple[list[Item], list[float], int] | None:
@@ -93,10 +99,14 @@ class PaperRandom(Generator):
         return types, [1.0 / len(types)] * len(types), self.n_items or width * height
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        arr = self.item_array(rng, width, height)
+        return ItemSequence([(int(w), int(h)) for w, h in arr])
+
+    def item_array(self, rng: np.random.Generator, width: int, height: int) -> np.ndarray:
         n = self.n_items or width * height
         ws = rng.integers(1, width + 1, size=n)
         hs = rng.integers(1, height + 1, size=n)
-        return ItemSequence([(int(w), int(h)) for w, h in zip(ws, hs, strict=False)])
+        return np.stack([ws, hs], axis=1).astype(np.int64, copy=False)
 
 
 class Unit(Generator):

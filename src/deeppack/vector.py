@@ -168,7 +168,7 @@ class DeepPackVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ the rule, batched
     def _start(self, i: int, items: list | None) -> None:
         if items is None:  # a generator's items: checked in bulk
-            arr = self._parse(self.generator(self._rngs[i], self.width, self.height).items)
+            arr = self._parse(self.generator.item_array(self._rngs[i], self.width, self.height))
         else:  # a user's: every item checked as the env checks it
             arr = np.array(
                 [Item.parse(it, self.width, self.height) for it in items], np.int64
@@ -185,13 +185,10 @@ class DeepPackVectorEnv(VectorEnv):
         self._counts[i] = 0
         self._done[i] = len(arr) == 0
 
-    def _parse(self, items: list) -> np.ndarray:
+    def _parse(self, items: np.ndarray) -> np.ndarray:
         """``(n, 2)`` int64 items from a generator; anything unexpected goes through the env's
         own item check, which names the bad item."""
-        try:
-            arr = np.asarray(items)
-        except ValueError:  # ragged: let the env's check name the bad item
-            arr = np.zeros((1,), object)
+        arr = np.asarray(items)
         if arr.size == 0 and len(items) == 0:
             return np.zeros((0, 2), np.int64)
         if arr.ndim == 2 and arr.shape[1] == 2 and np.issubdtype(arr.dtype, np.integer):
