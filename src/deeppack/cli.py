@@ -58,7 +58,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"deeppack {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ModuleNotFoundError as exc:
-        extra = {"torch": "train", "safetensors": "train", "PIL": "vision", "matplotlib": "vision"}
+        extra = {
+            "torch": "train",
+            "safetensors": "train",
+            "PIL": "vision",
+            "matplotlib": "vision",
+            "ray": "ray",
+        }
         hint = extra.get((exc.name or "").split(".")[0])
         msg = f"missing optional dependency {exc.name!r}"
         if hint:

@@ -144,6 +144,31 @@ def _init_worker() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
+def _run_on_ray(tasks: list[tuple[int, tuple]], workers: int, address: str | None):
+    """Yield ``(job index, records)`` of every chunk, run as Ray tasks."""
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
+        if address is None:
+            kwargs["num_cpus"] = workers
+        ray.init(address=address, **kwargs)
+    try:
+        remote = ray.remote(num_cpus=1)(_ray_chunk)
+        refs = [(j, remote.remote(*a)) for j, a in tasks]
+        for j, ref in refs:
+            yield j, ray.get(ref)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _ray_chunk(*args: object) -> list[EpisodeRecord]:
+    _init_worker()
+    return _run_chunk(*args)  # type: ignore[arg-type]
+
+
 @dataclass
 class Job:
     """One policy on one list of sequences, for :func:`evaluate_many`."""
@@ -176,16 +201,35 @@ def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
     return unique, first
 
 
+BACKENDS = ("local", "ray")
+"""Where :func:`evaluate_many` runs episodes: this machine's processes, or a Ray cluster."""
+
+
 def evaluate_many(
-    jobs: Sequence[Job], workers: int = 1, progress: bool = False, desc: str = "episodes"
+    jobs: Sequence[Job],
+    workers: int = 1,
+    progress: bool = False,
+    desc: str = "episodes",
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[Hashable, list[EpisodeRecord]]:
     """Run several jobs, all over one pool of ``workers`` processes; ``{job.key: records}``.
 
-    Records come sorted by episode. With ``workers > 1`` every policy must be given by name.
+    Records come sorted by episode. With ``workers > 1`` or Ray every policy must be given by
+    name. ``backend="ray"`` runs the same chunks as Ray tasks (``pip install deeppack[ray]``):
+    on the cluster at ``address`` (e.g. ``"ray://head:10001"`` or ``"auto"``), else on a local
+    Ray with ``workers`` CPUs started here; the records are the same as the local pool's, since
+    episode ``i`` is always reset with seed ``i``.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError("an address needs backend='ray'")
     for job in jobs:
-        if workers > 1 and not isinstance(job.policy, str):
-            raise ValueError("workers > 1 needs each policy by name, so each process can build it")
+        if (workers > 1 or backend == "ray") and not isinstance(job.policy, str):
+            raise ValueError(
+                "workers > 1 and Ray need each policy by name, so each process can build it"
+            )
     plans = [_plan(job) for job in jobs]
     tasks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
     for j, (unique, _) in enumerate(plans):
@@ -201,7 +245,11 @@ def evaluate_many(
         job = jobs[j]
         return job.policy, job.width, job.height, chunk, job.name or _label(job.policy)
 
-    if workers <= 1:
+    if backend == "ray":
+        for j, recs in _run_on_ray([(j, args(j, chunk)) for j, chunk in tasks], workers, address):
+            done[j] += recs
+            bar.update(len(recs))
+    elif workers <= 1:
         for j, chunk in tasks:
             done[j] += _run_chunk(*args(j, chunk))
             bar.update(len(chunk))

@@ -41,6 +41,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local processes (default) or Ray tasks (deeppack[ray]; a local Ray with --workers "
+        "CPUs unless --address names a cluster)",
+    )
+    parser.add_argument(
+        "--address", default=None, help="Ray cluster address (ray://HOST:10001 or auto)"
+    )
+    parser.add_argument(
         "--no-optimum",
         action="store_true",
         help="skip the offline optimum (solved with OR-Tools where not 1.0 by construction)",
@@ -85,7 +95,11 @@ def run(args: argparse.Namespace) -> int:
         for b in benches
         for spec in specs_for[b.name]
     ]
-    results = evaluate_many(jobs, workers=args.workers, progress=progress)
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address needs --backend ray")
+    results = evaluate_many(
+        jobs, workers=args.workers, progress=progress, backend=args.backend, address=args.address
+    )
     cache = args.optimum_cache
     if cache is None and args.out is not None:
         cache = args.out / "optima.json"
