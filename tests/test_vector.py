@@ -65,6 +65,7 @@ def test_vector_env__matches_separate_envs_step_by_step(generator, W, H, reward,
             singles.append((o, inf))
             assert rew[i] == r and term[i] == t and not trunc[i]
             got = {k: int(info["placement"][k][i]) for k in ("row", "col", "width", "height")}
+            assert bool(info["placement"]["placed"][i]) == (placement is not None)
             assert got == (placement or dict.fromkeys(got, -1))
             auto[i] = t
             ended += t

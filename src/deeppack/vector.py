@@ -17,8 +17,9 @@ Autoreset is Gymnasium's default, ``NEXT_STEP``: the step after an episode ends 
 
 ``info`` holds arrays with one row per bin: ``pe`` (float64), ``placed``, ``skipped``,
 ``invalid``, ``items_left`` (int64), ``action_mask`` (``(N, W*H + 1)`` int8), ``item``
-(``(N, 2)`` int64, ``(0, 0)`` when there is none), and after a step ``placement``: a dict of
-``row``, ``col``, ``width``, ``height`` arrays, -1 where nothing was placed.
+(``(N, 2)`` int64, ``(0, 0)`` when there is none), ``episode_over`` (bool) and ``placement``: a
+dict of a ``placed`` bool array and ``row``, ``col``, ``width``, ``height`` int arrays, -1 where
+nothing was placed (the single env's keys, batched).
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ class DeepPackVectorEnv(VectorEnv):
             self._rngs[i] = seeding.np_random(seeds[i])[0]
             self._start(i, None if given is None else given[i])
         self._autoreset[:] = self._done  # an episode over at once (no items) restarts next step
-        return self._obs(), self._info(all_envs=True, placement=None)
+        return self._obs(), self._info(self._no_placement())
 
     def step(
         self, actions: np.ndarray
@@ -151,9 +152,7 @@ class DeepPackVectorEnv(VectorEnv):
         for i in reset_now:
             self._start(int(i), None)
         live = np.flatnonzero(~self._autoreset)
-        placement = {
-            k: np.full(self.num_envs, -1, np.int64) for k in ("row", "col", "width", "height")
-        }
+        placement = self._no_placement()
         if live.size:
             rewards[live] = self._apply(live, a[live], placement)
         terminated = np.zeros(self.num_envs, bool)
@@ -163,7 +162,7 @@ class DeepPackVectorEnv(VectorEnv):
             rewards[ended] += self.reward_fn.k * self._pe()[ended]
         self._autoreset = terminated.copy()
         truncated = np.zeros(self.num_envs, bool)
-        return self._obs(), rewards, terminated, truncated, self._info(True, placement)
+        return self._obs(), rewards, terminated, truncated, self._info(placement)
 
     # ------------------------------------------------------------------ the rule, batched
     def _start(self, i: int, items: list | None) -> None:
@@ -231,6 +230,7 @@ class DeepPackVectorEnv(VectorEnv):
         self._counts[idx, 2] += bad
         self._t[idx] += 1
         self._done[idx] = (self._t[idx] >= self._n[idx]) | ~self._free[idx].any(axis=(1, 2))
+        placement["placed"][k] = True
         for key, v in (("row", r), ("col", c), ("width", w), ("height", h)):
             placement[key][k] = v[put]
         out = np.zeros(idx.size, np.float64)
@@ -274,7 +274,13 @@ class DeepPackVectorEnv(VectorEnv):
         obs[:, 1] = ~item
         return obs
 
-    def _info(self, all_envs: bool, placement: dict | None) -> dict[str, Any]:
+    def _no_placement(self) -> dict[str, np.ndarray]:
+        N = self.num_envs
+        out: dict[str, np.ndarray] = {"placed": np.zeros(N, bool)}
+        out.update({k: np.full(N, -1, np.int64) for k in ("row", "col", "width", "height")})
+        return out
+
+    def _info(self, placement: dict[str, np.ndarray]) -> dict[str, Any]:
         w, h = self._current()
         left = np.where(self._done, 0, self._n - self._t)
         info: dict[str, Any] = {
@@ -285,9 +291,9 @@ class DeepPackVectorEnv(VectorEnv):
             "action_mask": self._masks(w, h),
             "item": np.stack([w, h], axis=1),
             "items_left": left,
+            "episode_over": self._done.copy(),
+            "placement": placement,
         }
-        if placement is not None:
-            info["placement"] = placement
         return info
 
     def action_masks(self) -> np.ndarray:
