@@ -194,3 +194,25 @@ def test_mixture__draws_each_part_by_weight_and_is_seeded():
 def test_mixture__bad_spec_is_a_clear_error(spec):
     with pytest.raises(ValueError):
         make_generator(spec)
+
+
+def test_turned__swaps_every_item_and_keeps_a_perfect_packing():
+    from deeppack import grid as G
+    from deeppack.generators import Turned
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        seq = Turned(StripCut())(rng, 10, 6)
+        free = np.ones((6, 10), np.uint8)
+        for (w, h), (r, c) in zip(seq.items, seq.solution, strict=True):
+            free = G.place(free, w, h, r, c)
+        assert not free.any()
+    assert isinstance(make_generator("turned:strip").base, StripCut)
+
+
+def test_paper_random__max_side_caps_both_sides_and_the_distribution():
+    gen = PaperRandom(40, max_side=3)
+    items = gen(np.random.default_rng(0), 10, 10).items
+    assert len(items) == 40 and max(max(it) for it in items) <= 3
+    types, probs, n = gen.item_distribution(10, 10)
+    assert len(types) == 9 and n == 40 and abs(sum(probs) - 1) < 1e-12

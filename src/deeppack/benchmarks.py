@@ -26,6 +26,7 @@ from .generators import (
     PaperTable1,
     Squares,
     StripCut,
+    Turned,
     Unit,
     read_jsonl,
 )
@@ -148,6 +149,60 @@ def _builtin() -> dict[str, Benchmark]:
         description="guillotine cuts of a rectangular 8 x 5 bin",
         tags=("rect",),
     )
+    out.update(_generalist())
+    return out
+
+
+def _generalist() -> dict[str, Benchmark]:
+    """Stream families beyond the paper's, for judging one agent on streams it was not trained
+    on: horizontal strips (strip cuts turned 90°), guillotine cuts of larger and upright bins,
+    the paper's random items and many small items on 10 x 10. Seeds 800..899, disjoint from the
+    other benchmarks and from training and validation seeds (>= 12345)."""
+    out: dict[str, Benchmark] = {}
+    for side in (10, 20, 40):
+        out[f"hstrip-{side}x{side}"] = Benchmark(
+            f"hstrip-{side}x{side}",
+            side,
+            side,
+            partial(Turned, StripCut()),
+            1000,
+            seed=800 + side,
+            description=f"strip cuts turned 90° (horizontal strips) of a {side} x {side} bin",
+            tags=("generalist", "strip"),
+        )
+    for k, (w, h) in enumerate(((10, 10), (20, 20), (5, 8))):
+        out[f"cut-{w}x{h}"] = Benchmark(
+            f"cut-{w}x{h}",
+            w,
+            h,
+            GuillotineCut,
+            1000,
+            seed=851 + k,
+            description=f"guillotine cuts of a {w} x {h} bin, sides <= half the bin's",
+            tags=("generalist", "cut"),
+        )
+    out["random-10x10"] = Benchmark(
+        "random-10x10",
+        10,
+        10,
+        PaperRandom,
+        1000,
+        seed=880,
+        description="100 random items on 10 x 10, sides uniform in 1..10 (the paper's rule)",
+        optimum="unknown",
+        tags=("generalist", "random"),
+    )
+    out["small-10x10"] = Benchmark(
+        "small-10x10",
+        10,
+        10,
+        partial(PaperRandom, 40, max_side=3),
+        1000,
+        seed=890,
+        description="40 small items on 10 x 10, sides uniform in 1..3",
+        optimum="unknown",
+        tags=("generalist", "random"),
+    )
     return out
 
 
@@ -159,6 +214,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "paper-unit": ("paper-unit-3x3", "paper-unit-4x4", "paper-unit-5x5"),
     "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),
     "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
+    "generalist": tuple(sorted(_generalist())),
 }
 """Group name -> member benchmark names."""
 

@@ -82,20 +82,30 @@ class PaperRandom(Generator):
 
     Args:
         n_items: number of items; ``None`` means ``W * H`` as in the paper.
+        max_side: cap on both sides (``None``: the bin's); ``PaperRandom(40, max_side=3)`` gives
+            many small items.
     """
 
     name = "paper-random"
 
-    def __init__(self, n_items: int | None = None) -> None:
+    def __init__(self, n_items: int | None = None, max_side: int | None = None) -> None:
         super().__init__()
+        if max_side is not None and (isinstance(max_side, bool) or int(max_side) < 1):
+            raise ValueError(f"max_side must be a positive integer, got {max_side!r}")
         self.n_items = n_items
+        self.max_side = max_side
+
+    def _sides(self, width: int, height: int) -> tuple[int, int]:
+        cap = self.max_side or max(width, height)
+        return min(width, cap), min(height, cap)
 
     def item_distribution(
         self, width: int, height: int
     ) -> tuple[list[Item], list[float], int] | None:
         """Items are independent: every ``(w, h)`` with probability ``1 / (W*H)``; returns the
         types, their probabilities and the number of items (for exact expected backups)."""
-        types = [(w, h) for w in range(1, width + 1) for h in range(1, height + 1)]
+        mw, mh = self._sides(width, height)
+        types = [(w, h) for w in range(1, mw + 1) for h in range(1, mh + 1)]
         return types, [1.0 / len(types)] * len(types), self.n_items or width * height
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
@@ -104,8 +114,9 @@ class PaperRandom(Generator):
 
     def item_array(self, rng: np.random.Generator, width: int, height: int) -> np.ndarray:
         n = self.n_items or width * height
-        ws = rng.integers(1, width + 1, size=n)
-        hs = rng.integers(1, height + 1, size=n)
+        mw, mh = self._sides(width, height)
+        ws = rng.integers(1, mw + 1, size=n)
+        hs = rng.integers(1, mh + 1, size=n)
         return np.stack([ws, hs], axis=1).astype(np.int64, copy=False)
 
 
@@ -427,6 +438,37 @@ class Mixture(Generator):
         return cls(parts)
 
 
+class Turned(Generator):
+    """Another generator's sequences turned 90°: it draws for the ``H x W`` bin and every item
+    ``(w, h)`` becomes ``(h, w)`` (a perfect packing turns with it). ``Turned(StripCut())`` gives
+    horizontal strips; ``make_generator("turned:strip")`` builds it by name.
+
+    Args:
+        base: the generator to turn (an object or a name).
+    """
+
+    name = "turned"
+
+    def __init__(self, base: Generator | str = "strip") -> None:
+        super().__init__()
+        self.base = make_generator(base)
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        seq = self.base(rng, height, width)
+        items = [(h, w) for w, h in seq.items]
+        solution = None if seq.solution is None else [(c, r) for r, c in seq.solution]
+        return ItemSequence(items, solution)
+
+    def item_distribution(
+        self, width: int, height: int
+    ) -> tuple[list[Item], list[float], int] | None:
+        dist = self.base.item_distribution(height, width)
+        if dist is None:
+            return None
+        types, probs, n = dist
+        return [(h, w) for w, h in types], probs, n
+
+
 GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,
@@ -449,8 +491,11 @@ def make_generator(spec: str | Generator, **kwargs: object) -> Generator:
         return FromFile(spec[len("file:") :], **kwargs)  # type: ignore[arg-type]
     if spec.startswith("mix:"):
         return Mixture.from_spec(spec[len("mix:") :])
+    if spec.startswith("turned:"):
+        return Turned(make_generator(spec[len("turned:") :], **kwargs))
     if spec not in GENERATORS:
         raise ValueError(
-            f"unknown generator {spec!r}; known: {sorted(GENERATORS)}, file:PATH or mix:A=w,B=w"
+            f"unknown generator {spec!r}; known: {sorted(GENERATORS)}, file:PATH, mix:A=w,B=w "
+            "or turned:NAME"
         )
     return GENERATORS[spec](**kwargs)  # type: ignore[arg-type]
