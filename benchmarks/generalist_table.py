@@ -1,0 +1,110 @@
+"""The default agent for each bin against the best heuristic, family by family, paired.
+
+Usage: python benchmarks/generalist_table.py [--episodes 300] [--workers 2] [--benchmark NAME ...]
+
+For every benchmark (default: the paper's cuts, random items, unit items and squares at 5x5,
+the strip cuts in both orientations, the larger and upright cut bins, random and small items on
+10 x 10) it plays ``deeppack.load("WxH")`` (``agent:WxH``, where a model for the bin loads) and
+every registered heuristic but ``random`` on the same first ``--episodes`` sequences, and prints
+the agent's mean PE, the best heuristic's, and the paired per-episode difference with its 95 %
+confidence interval (normal approximation). A row is a win when the whole interval is above zero.
+This is the table issue 12's goal is judged on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import time
+
+import numpy as np
+
+from deeppack import policies
+from deeppack.benchmarks import BENCHMARKS
+from deeppack.evaluate import Job, evaluate_many
+
+DEFAULT = (
+    "paper-5x5",
+    "random-5x5",
+    "paper-unit-5x5",
+    "paper-squares-5x5",
+    "strip-10x10",
+    "hstrip-10x10",
+    "cut-10x10",
+    "random-10x10",
+    "small-10x10",
+    "strip-20x20",
+    "hstrip-20x20",
+    "cut-20x20",
+    "strip-40x40",
+    "hstrip-40x40",
+    "cut-8x5",
+    "cut-5x8",
+)
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean of ``a - b`` and the half-width of its 95 % confidence interval."""
+    d = a - b
+    half = 1.96 * d.std(ddof=1) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return float(d.mean()), float(half)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--benchmark", action="append", default=None)
+    args = parser.parse_args()
+    names = args.benchmark or list(DEFAULT)
+    heuristics = [n for n in policies.available() if n != "random"]
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
+        f"{platform.python_version()}; {args.episodes} episodes per benchmark, "
+        f"{args.workers} workers"
+    )
+    jobs, agents = [], {}
+    for name in names:
+        b = BENCHMARKS[name]
+        seqs = b.sequences(args.episodes)
+        spec = f"agent:{b.width}x{b.height}"
+        try:
+            policies.get(spec)
+            agents[name] = spec
+        except Exception as exc:  # no model for this bin: the row says so
+            agents[name] = f"none ({type(exc).__name__})"
+        for p in heuristics + ([spec] if agents[name] == spec else []):
+            jobs.append(Job((name, p), p, b.width, b.height, seqs, dedupe=True))
+    t0 = time.perf_counter()
+    results = evaluate_many(jobs, workers=args.workers)
+    seconds = time.perf_counter() - t0
+    print()
+    print(
+        "| benchmark | bin | agent | agent PE | best heuristic | its PE | "
+        "paired diff (pp) | 95 % CI | win |"
+    )
+    print("| --- | --- | --- | ---: | --- | ---: | ---: | ---: | --- |")
+    for name in names:
+        b = BENCHMARKS[name]
+        pe = {p: np.array([r.pe for r in results[(name, p)]]) for (n, p) in results if n == name}
+        best = max(heuristics, key=lambda p: pe[p].mean())
+        spec = agents[name]
+        if spec not in pe:
+            print(
+                f"| {name} | {b.width}x{b.height} | {spec} | — | {best} | "
+                f"{100 * pe[best].mean():.2f} | — | — | — |"
+            )
+            continue
+        d, half = paired(pe[spec], pe[best])
+        win = "yes" if d - half > 0 else ("tie" if d + half >= 0 else "no")
+        print(
+            f"| {name} | {b.width}x{b.height} | {spec} | {100 * pe[spec].mean():.2f} | {best} | "
+            f"{100 * pe[best].mean():.2f} | {100 * d:+.2f} | ± {100 * half:.2f} | {win} |"
+        )
+    print(f"\n{len(jobs)} policy x benchmark runs in {seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
