@@ -52,8 +52,11 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         name_or_path: a shipped model's name (``"5x5"``, ``"paper-5x5"``; see
             :func:`shipped_models`), a model file (``.json``, ``.safetensors`` or their stem) or
             a Double-DQN training run directory.
-        kwargs: for a strong model, :func:`~deeppack.agents.afterstate.io.load_model`'s
-            overrides (``top_k``); for a Double-DQN model,
+        kwargs: for a strong model, ``symmetry`` (the frames ``V`` is averaged over, see
+            :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
+            ``meta["symmetry"]``, else ``"none"``) and
+            :func:`~deeppack.agents.afterstate.io.load_model`'s overrides (``top_k``); for a
+            Double-DQN model,
             :func:`~deeppack.agents.dqn.policy.load_dqn`'s options (``masked``, ``device``,
             ``compiled``, ``threads``).
 
@@ -67,7 +70,11 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     """
     path, name = _resolve(name_or_path)
     if is_strong_checkpoint(path):
-        return load_model(path, name=name, **kwargs)
+        symmetry = kwargs.pop("symmetry", None)
+        policy = load_model(path, name=name, **kwargs)
+        # the model's own default (its JSON's meta), unless the caller names one
+        policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
+        return policy
     try:
         from .dqn.policy import load_dqn
     except ImportError as exc:

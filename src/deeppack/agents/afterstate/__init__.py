@@ -15,7 +15,8 @@ Modules, one concern each:
 
 - :mod:`.config`: :class:`StrongNetConfig`, the shape of ``V``;
 - :mod:`.net`: the numpy :class:`ValueNet` (prefix-sum fast path) and :class:`Ensemble`;
-- :mod:`.scoring`: :func:`score_placements`, :func:`afterstate_features`, :func:`free_perimeter`;
+- :mod:`.scoring`: :func:`score_placements`, :func:`score_symmetric` (averaged over the bin's
+  symmetries), :func:`afterstate_features`, :func:`free_perimeter`;
 - :mod:`.policy`: :class:`StrongPolicy`;
 - :mod:`.io`: model files (:func:`save_model`, :func:`load_model`, :func:`combine_models`) and
   the shipped models (:func:`shipped`);
@@ -38,7 +39,14 @@ from .io import (
 from .net import Ensemble, ValueNet, check_members
 from .policy import StrongPolicy
 from .replay import SampleReplay
-from .scoring import Decision, afterstate_features, free_perimeter, score_placements
+from .scoring import (
+    SYMMETRIES,
+    Decision,
+    afterstate_features,
+    free_perimeter,
+    score_placements,
+    score_symmetric,
+)
 from .torch_net import export_net, import_net, torch_mlp
 
 __all__ = [
@@ -60,6 +68,8 @@ __all__ = [
     "load_model",
     "save_model",
     "score_placements",
+    "score_symmetric",
+    "SYMMETRIES",
     "shipped",
     "torch_mlp",
 ]

@@ -19,7 +19,7 @@ import numpy as np
 from ...policies.base import Policy
 from ...types import ActionCodec
 from .net import Ensemble, ValueNet, check_members
-from .scoring import score_placements
+from .scoring import SYMMETRIES, score_symmetric
 
 
 class StrongPolicy(Policy):
@@ -37,6 +37,7 @@ class StrongPolicy(Policy):
         net: one value net, or several with one config (an ensemble: ``V`` is their mean).
         name: the policy's name in tables.
         meta: the model file's metadata (figures, how it was made), kept for inspection.
+        symmetry: average ``V`` over these frames of the bin (:data:`~.scoring.SYMMETRIES`).
     """
 
     description = "learned afterstate value + one-step lookahead over all feasible placements"
@@ -46,6 +47,7 @@ class StrongPolicy(Policy):
         net: ValueNet | Sequence[ValueNet],
         name: str = "strong",
         meta: dict | None = None,
+        symmetry: str = "none",
     ) -> None:
         self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
         self.net = self.nets[0]
@@ -54,8 +56,26 @@ class StrongPolicy(Policy):
         self.meta = meta or {}
         self.config = self.net.config
         self.codec = ActionCodec(self.config.width, self.config.height)
+        self.symmetry = symmetry
         self._t = 0
         self._discarded = 0
+
+    @property
+    def symmetry(self) -> str:
+        """Frames ``V`` is averaged over (:data:`~.scoring.SYMMETRIES`): ``"none"`` (the default),
+        ``"transpose"``, ``"flips"`` or ``"d4"``."""
+        return self._symmetry
+
+    @symmetry.setter
+    def symmetry(self, value: str) -> None:
+        if value not in SYMMETRIES:
+            raise ValueError(f"unknown symmetry {value!r}; known: {', '.join(SYMMETRIES)}")
+        cfg = self.config
+        if cfg.width != cfg.height and any(f[0] for f in SYMMETRIES[value]):
+            raise ValueError(
+                f"symmetry {value!r} turns the bin: {cfg.width}x{cfg.height} is not square"
+            )
+        self._symmetry = value
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode counters."""
@@ -83,7 +103,9 @@ class StrongPolicy(Policy):
         if not feasible.any():
             action = skip
         else:
-            dec = score_placements(self._scorer, free, w, h, self._t, self._discarded, feasible)
+            dec = score_symmetric(
+                self._scorer, free, w, h, self._t, self._discarded, feasible, self._symmetry
+            )
             best = int(np.argmax(dec.scores))
             if best == dec.rows.size:
                 action = skip

@@ -88,6 +88,80 @@ def score_placements(
     return Decision(rows, cols, v)
 
 
+Frame = tuple[bool, bool, bool]
+"""A symmetry of the bin: ``(transpose, flip rows, flip columns)``, applied in that order."""
+
+SYMMETRIES: dict[str, tuple[Frame, ...]] = {
+    "none": ((False, False, False),),
+    "transpose": ((False, False, False), (True, False, False)),
+    "flips": tuple((False, r, c) for r in (False, True) for c in (False, True)),
+    "d4": tuple((t, r, c) for t in (False, True) for r in (False, True) for c in (False, True)),
+}
+"""Sets of frames :func:`score_symmetric` averages ``V`` over. A bin turned or mirrored (with its
+item) is the same packing problem, so the value of a placement should not depend on the frame;
+averaging over frames makes the agent equivariant and lets a model trained on one orientation
+of a stream (vertical strips) judge the other (horizontal strips). ``transpose`` and ``d4`` need a
+square bin."""
+
+
+def score_symmetric(
+    net: ValueNet | Ensemble | Sequence[ValueNet],
+    free: np.ndarray,
+    w: int,
+    h: int,
+    t: int,
+    discarded: int,
+    feasible: np.ndarray | None = None,
+    symmetry: str = "none",
+) -> Decision:
+    """:func:`score_placements` averaged over the frames of :data:`SYMMETRIES` ``[symmetry]``.
+
+    The candidates are chosen once, in the bin's own frame (all feasible placements, or the
+    ``top_k`` with the most contact, which is the same in every frame); each frame scores exactly
+    those, turned and mirrored with the bin, and the scores (and skip's) are averaged. With
+    ``"none"`` this is :func:`score_placements`.
+
+    Returns:
+        The :class:`Decision` in the bin's own coordinates.
+    """
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"unknown symmetry {symmetry!r}; known: {', '.join(SYMMETRIES)}")
+    if isinstance(net, (list, tuple)):
+        net = Ensemble(list(net)) if len(net) > 1 else net[0]
+    if symmetry == "none":
+        return score_placements(net, free, w, h, t, discarded, feasible)
+    H, W = free.shape
+    frames = SYMMETRIES[symmetry]
+    if H != W and any(f[0] for f in frames):
+        raise ValueError(f"symmetry {symmetry!r} turns the bin: it needs a square bin, not {W}x{H}")
+    if feasible is None:
+        feasible = G.feasible_map(free, w, h)
+    rows, cols = np.nonzero(feasible)
+    k = net.config.top_k
+    if k and rows.size > k:
+        contact = G.contact_map(free, w, h)[rows, cols]
+        keep = np.sort(np.argsort(-contact, kind="stable")[:k])
+        rows, cols = rows[keep], cols[keep]
+    total = np.zeros(rows.size + 1, np.float32)
+    for turn, flip_rows, flip_cols in frames:
+        f, (wf, hf), (r, c) = (
+            (free.T, (h, w), (cols, rows)) if turn else (free, (w, h), (rows, cols))
+        )
+        if flip_rows:
+            f, r = f[::-1], f.shape[0] - r - hf
+        if flip_cols:
+            f, c = f[:, ::-1], f.shape[1] - c - wf
+        f = np.ascontiguousarray(f)
+        only = np.zeros(f.shape, bool)
+        only[r, c] = True
+        dec = score_placements(net, f, wf, hf, t, discarded, only)
+        grid = np.zeros(f.shape, np.float32)
+        grid[dec.rows, dec.cols] = dec.scores[:-1]
+        total[:-1] += grid[r, c]
+        total[-1] += dec.scores[-1]
+    return Decision(rows, cols, total / len(frames))
+
+
 def free_perimeter(free: np.ndarray) -> int:
     """Unit edges between a free cell and an occupied cell or a wall, in an ``(H, W)`` free map."""
     f = np.pad(free.astype(np.int32), 1)  # walls = 0
