@@ -70,7 +70,7 @@ def play(policy, width, height, items):
         a = policy.act(obs, mask)
         assert a == width * height or mask[a] == 1, f"infeasible action {a} for item {t}"
         obs, _, done, _, info = env.step(a)
-        if info["placement"] is not None:
+        if info["placement"]["placed"]:
             out[t] = (info["placement"]["row"], info["placement"]["col"])
         t += 1
     assert info["invalid"] == 0
@@ -288,7 +288,7 @@ def test_stateful__new_episode_without_reset_plays_as_after_reset(name):
     out, done, t = [None] * len(second), False, 0
     while not done:
         obs, _, done, _, info = env.step(policy.act(obs, info["action_mask"]))
-        if info["placement"] is not None:
+        if info["placement"]["placed"]:
             out[t] = (info["placement"]["row"], info["placement"]["col"])
         t += 1
     assert out == fresh

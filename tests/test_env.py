@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import deeppack
 from deeppack import grid as G
-from deeppack.env import DeepPackEnv, SideBySide
+from deeppack.env import NO_PLACEMENT, DeepPackEnv, SideBySide
 from deeppack.generators import GuillotineCut
 from deeppack.types import ActionCodec
 
@@ -49,7 +49,7 @@ def test_env__observation_follows_fig1_and_action_is_row_major():
     assert obs[1].tolist() == [[0, 0, 1, 1], [1, 1, 1, 1], [1, 1, 1, 1]]
     obs, _, _, _, info = env.step(1 * 4 + 2)  # top-left at row 1, column 2
     assert obs[0].tolist() == [[1, 1, 1, 1], [1, 1, 0, 0], [1, 1, 1, 1]]
-    assert info["placement"] == {"row": 1, "col": 2, "width": 2, "height": 1}
+    assert info["placement"] == {"placed": True, "row": 1, "col": 2, "width": 2, "height": 1}
 
 
 def test_env__infeasible_action_keeps_grid_discards_item_and_continues():
@@ -178,15 +178,15 @@ def test_env__properties_under_random_actions(W, H, seed, actions):
         _, _, term, trunc, info = env.step(a)
         assert not trunc
         if a == W * H:
-            assert info["placement"] is None
+            assert info["placement"] == NO_PLACEMENT
         elif mask[a]:
             p = info["placement"]
-            assert p is not None and (p["row"], p["col"]) == divmod(a, W)
+            assert p["placed"] and (p["row"], p["col"]) == divmod(a, W)
             placed_area += p["width"] * p["height"]
             assert before[p["row"] : p["row"] + p["height"], p["col"] : p["col"] + p["width"]].all()
             ids_seen[p["row"] : p["row"] + p["height"], p["col"] : p["col"] + p["width"]] += 1
         else:
-            assert info["placement"] is None and (env.free == before).all()
+            assert info["placement"] == NO_PLACEMENT and (env.free == before).all()
         assert ids_seen.max() <= 1  # no cell covered twice
         assert (ids_seen == 1).sum() == W * H - env.free.sum() == placed_area
         assert 0.0 <= info["pe"] <= 1.0
@@ -196,3 +196,116 @@ def test_env__properties_under_random_actions(W, H, seed, actions):
         item = info["item"]
         expected = ActionCodec(env.width, env.height).mask(G.feasible_map(env.free, *item))
         assert (info["action_mask"] == expected).all()
+
+
+# ---------------------------------------------------------------- vector envs and bad input
+def _first_fit(info: dict, i: int) -> int:
+    """The first feasible placement of env ``i`` (skip when none)."""
+    return int(np.flatnonzero(info["action_mask"][i])[0])
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+@pytest.mark.parametrize("order", ["skip-then-place", "place-then-skip"])
+def test_env__make_vec_stacks_info_with_mixed_skip_and_place(mode, order):
+    W = H = 5
+    envs = gym.make_vec(
+        "deeppack/DeepPack-v0", num_envs=2, vectorization_mode=mode, generator="cut"
+    )
+    try:
+        obs, info = envs.reset(seed=0)
+        assert info["placement"]["placed"].dtype == bool
+        assert not info["placement"]["placed"].any()
+        resetting = np.zeros(2, bool)  # next-step autoreset: this step only resets
+        for t in range(12):
+            place = [_first_fit(info, 0), _first_fit(info, 1)]
+            skip_first = (order == "skip-then-place") == (t % 2 == 0)
+            actions = np.array([W * H, place[1]] if skip_first else [place[0], W * H])
+            obs, _, term, _, info = envs.step(actions)
+            p = info["placement"]
+            for key in ("row", "col", "width", "height"):
+                assert p[key].shape == (2,) and p[key].dtype.kind == "i", key
+            assert p["placed"].shape == (2,) and p["placed"].dtype == bool
+            assert info["action_mask"].shape == (2, W * H + 1)
+            assert info["action_mask"].dtype == np.int8
+            assert info["item"].shape == (2,)
+            for i in range(2):
+                if actions[i] == W * H or resetting[i]:
+                    assert not p["placed"][i] and p["row"][i] == -1
+                else:
+                    assert p["placed"][i] and p["row"][i] * W + p["col"][i] == actions[i]
+            resetting = term.copy()
+    finally:
+        envs.close()
+
+
+def test_env__info_keys_and_types_same_on_reset_and_step():
+    env = DeepPackEnv(3, 3, generator="cut")
+    _, info0 = env.reset(seed=1)
+    _, _, _, _, info1 = env.step(env.skip_action)
+    assert info0.keys() == info1.keys()
+    for key in info0:
+        assert type(info0[key]) is type(info1[key]), key
+    assert info0["placement"] == NO_PLACEMENT and info1["placement"] == NO_PLACEMENT
+    while not info1["episode_over"]:
+        _, _, _, _, info1 = env.step(env.skip_action)
+    assert info1["item"] == (0, 0) and type(info1["item"]) is tuple
+
+
+@pytest.mark.parametrize(
+    "action",
+    [2.7, -0.5, 2.0, "3", True, False, np.bool_(True), None, [1], np.float64(1.0)],
+    ids=["2.7", "-0.5", "2.0", "str-3", "True", "False", "np-bool", "None", "list", "np-float"],
+)
+def test_env__non_integer_action_refused_state_unchanged(action):
+    env = DeepPackEnv(3, 3, generator="unit")
+    env.reset(seed=0)
+    before = env.state
+    with pytest.raises(ValueError, match="not an integer"):
+        env.step(action)
+    assert env.state is before
+
+
+@pytest.mark.parametrize(
+    "action", [np.int64(2), np.int8(2), np.array(2), 2], ids=["int64", "int8", "0d-array", "int"]
+)
+def test_env__integer_actions_accepted(action):
+    env = DeepPackEnv(3, 3, generator="unit")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(action)
+    assert info["placement"]["placed"] and info["placement"]["col"] == 2
+
+
+def test_env__empty_items_episode_is_over_at_once():
+    env = DeepPackEnv(3, 3)
+    obs, info = env.reset(options={"items": []})
+    assert info["episode_over"] and info["items_left"] == 0 and info["item"] == (0, 0)
+    assert info["action_mask"].tolist() == [0] * 9 + [1]
+    assert (obs[1] == 1).all() and env.current_item is None
+    with pytest.raises(RuntimeError, match="episode ended"):
+        env.step(9)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"width": 10_000, "height": 10_000},
+        {"width": 2000, "height": 1},
+        {"width": 300, "height": 300},
+        {"width": 0, "height": 5},
+        {"width": 5.0, "height": 5},
+        {"width": True, "height": 5},
+    ],
+    ids=["10000x10000", "side-2000", "cells-90000", "zero", "float", "bool"],
+)
+def test_env__bad_bin_size_refused_before_allocating(kwargs):
+    with pytest.raises(ValueError, match="bin"):
+        gym.make("deeppack/DeepPack-v0", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "items", ["22", 5, [(1, 1)] * 200_001], ids=["string", "int", "too-many"]
+)
+def test_env__bad_items_option_refused(items):
+    env = DeepPackEnv(3, 3)
+    with pytest.raises(ValueError, match="items"):
+        env.reset(options={"items": items})

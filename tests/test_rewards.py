@@ -31,7 +31,7 @@ def test_deeppack_reward__fig3_action_b_cluster_7_compactness_0875():
     cluster = G.cluster_at(free, 0, 0)
     assert (cluster.size, cluster.compactness) == (7, 0.875)
     assert reward == pytest.approx(0.6125)  # the paper's printed R(s, b), scale 0.1
-    assert info["placement"] == {"row": 0, "col": 0, "width": 2, "height": 1}
+    assert info["placement"] == {"placed": True, "row": 0, "col": 0, "width": 2, "height": 1}
 
 
 def test_deeppack_reward__fig3_action_c_value_for_cluster_5_compactness_05():
@@ -69,7 +69,7 @@ def test_deeppack_reward__infeasible_penalty_and_skip():
     _, r, _, _, info = env.step(1)  # overlaps the first item
     assert r == -5.0
     assert (env.unwrapped.free == before).all()
-    assert info["invalid"] == 1 and info["placement"] is None
+    assert info["invalid"] == 1 and not info["placement"]["placed"]
     _, r, terminated, _, _ = env.step(9)  # skip the 1 x 1, last item: terminal bonus only
     assert terminated
     assert r == pytest.approx(2.0 * 4 / 9)

@@ -20,7 +20,7 @@ from deeppack.agents.afterstate import (
     ValueNet,
     afterstate_features,
 )
-from deeppack.env import DeepPackEnv
+from deeppack.env import NO_PLACEMENT, DeepPackEnv
 from deeppack.generators import make_generator
 from deeppack.types import ActionCodec, PackState
 
@@ -105,7 +105,9 @@ def test_simulators__env_steps_as_transition_step(name: str, side: int, kwargs: 
             actions.append(a)
             n_invalid += invalid
             _assert_same_state(env.state, ref)
-            assert info["placement"] == (None if placement is None else placement.as_dict())
+            assert info["placement"] == (
+                NO_PLACEMENT if placement is None else {"placed": True, **placement.as_dict()}
+            )
             assert terminated == transition.done(ref, len(items)) and not truncated
         replayed = transition.rollout(items, actions, side, side)
         assert len(replayed) == len(actions)
@@ -131,7 +133,7 @@ def test_simulators__afterstate_play_steps_as_the_env(name: str, side: int, kwar
                 ep.x[t], afterstate_features(s.free, s.t, s.discarded, True, False)
             )
             placed = info["placement"]
-            area = 0 if placed is None else placed["width"] * placed["height"]
+            area = 0 if not placed["placed"] else placed["width"] * placed["height"]
             assert ep.r[t] == np.float32(area / (side * side))
             assert terminated == (t == len(ep.actions) - 1)
         assert ep.pe == env.pe and env.state.invalid == 0

@@ -91,7 +91,7 @@ def test_observation__equals_the_env_observation_for_the_same_bin() -> None:
         a = int(np.flatnonzero(info["action_mask"])[0])
         item = env.current_item
         obs, _, done, _, info = env.step(a)
-        if info["placement"]:
+        if info["placement"]["placed"]:
             p = info["placement"]
             placements.append((p["row"], p["col"], p["width"], p["height"]))
         if done:

@@ -13,7 +13,11 @@ from . import transition
 from .generators import Generator, make_generator
 from .render import ids_to_rgb, ids_to_text, item_to_rgb, side_by_side
 from .rewards import Reward, make_reward
+from .limits import check_bin, check_items
 from .types import ActionCodec, Item, PackState, Placement
+
+NO_PLACEMENT: dict[str, Any] = {"placed": False, "row": -1, "col": -1, "width": -1, "height": -1}
+"""``info["placement"]`` when the last step placed nothing (and after a reset)."""
 
 ENV_ID = "deeppack/DeepPack-v0"
 
@@ -61,14 +65,32 @@ class DeepPackEnv(gym.Env):
     cell). Never truncated by the env itself (wrap it in ``TimeLimit`` if you need that).
 
     ## Information
-    On every reset and step, ``info`` holds: ``pe`` (float), ``placed``, ``skipped``, ``invalid``
-    (counts), ``action_mask`` (``(W*H + 1,)`` int8, 1 where the current item fits; skip always 1;
-    only skip after the end), ``item`` (the current item ``(w, h)`` or ``None`` after the end),
-    ``items_left`` (items not yet considered, current included). After a step, ``placement`` is
-    ``{"row", "col", "width", "height"}`` of what was placed, or ``None``.
+    On every reset and step, ``info`` holds the same keys with the same types and shapes (so
+    ``gymnasium.make_vec`` can stack them): ``pe`` (float), ``placed``, ``skipped``, ``invalid``
+    (int counts), ``action_mask`` (``(W*H + 1,)`` int8, 1 where the current item fits; skip
+    always 1; only skip after the end), ``item`` (the current item as a ``(w, h)`` tuple of ints,
+    ``(0, 0)`` when there is none: after the end), ``items_left`` (int, items not yet considered,
+    current included) and ``placement``: a dict with the fixed keys ``placed`` (bool) and
+    ``row``, ``col``, ``width``, ``height`` (ints) of what the last step placed; after a reset, a
+    skip or an infeasible action ``placed`` is ``False`` and the four ints are ``-1``.
+
+    ## Actions the env refuses
+    ``step`` takes an integer (a Python ``int`` or a numpy integer, also a 0-d integer array) in
+    ``0 .. W*H``. Anything else, including ``bool``, floats such as ``2.7`` or ``-0.5`` and
+    strings such as ``"3"``, raises ``ValueError`` naming the action; the state is unchanged.
+    ``step`` after the episode ended raises ``RuntimeError``.
+
+    ## Empty sequences
+    ``reset(options={"items": []})`` (or a file line with no items) gives an episode that is
+    over at once, as if its last step had been taken: ``info["episode_over"]`` is ``True``,
+    ``items_left`` is 0, ``item`` is ``(0, 0)``, the mask allows only skip, PE is 0, and ``step``
+    raises ``RuntimeError`` as after any episode's end. (``info["episode_over"]`` is ``False``
+    while an item waits and ``True`` on the step that ends an episode.)
 
     ## Arguments
-    - ``width``, ``height``: bin size in cells (default 5 x 5).
+    - ``width``, ``height``: bin size in cells (default 5 x 5); at most
+      :data:`~deeppack.limits.MAX_BIN_SIDE` a side and :data:`~deeppack.limits.MAX_BIN_CELLS`
+      cells, checked before anything is allocated.
     - ``generator``: a :class:`~deeppack.generators.Generator` or its name (``"paper-random"``,
       ``"unit"``, ``"squares"``, ``"table1"``, ``"cut"``, ``"strip"``, ``"file:PATH"``);
       default ``"paper-random"``.
@@ -91,9 +113,7 @@ class DeepPackEnv(gym.Env):
         layout: str = "stacked",
         render_mode: str | None = None,
     ) -> None:
-        for name, v in (("width", width), ("height", height)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"bin {name} must be a positive integer, got {v!r}")
+        check_bin(width, height)
         if layout not in ("stacked", "side_by_side"):
             raise ValueError(f"layout must be 'stacked' or 'side_by_side', got {layout!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -126,7 +146,11 @@ class DeepPackEnv(gym.Env):
         """Start an episode; ``options={"items": [(w, h), ...]}`` fixes the sequence."""
         super().reset(seed=seed)
         if options and options.get("items") is not None:
-            items = list(options["items"])
+            items = options["items"]
+            if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
+                raise ValueError(f'options["items"] must be a list of (w, h), got {items!r}')
+            items = list(items)
+            check_items(len(items), 'options["items"]')
         else:
             items = self.generator(self.np_random, self.width, self.height).items
         self._items = [Item.parse(it, self.width, self.height) for it in items]
@@ -140,7 +164,10 @@ class DeepPackEnv(gym.Env):
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Place (or skip) the current item; see the class docstring for the rules."""
         if self._done:
-            raise RuntimeError("step() called after the episode ended; call reset()")
+            raise RuntimeError(
+                "step() called after the episode ended (or on an episode with no items); "
+                "call reset()"
+            )
         self._state, placement, invalid = transition.step(
             self._state, self._items[self._state.t], action, self.codec
         )
@@ -234,18 +261,17 @@ class DeepPackEnv(gym.Env):
         return obs
 
     def _info(self, after_step: bool) -> dict[str, Any]:
-        info: dict[str, Any] = {
+        item = self.current_item
+        last = self._last_placement if after_step else None
+        return {
             "pe": self.pe,
             **self._state.counts(),
             "action_mask": self._mask.copy(),
-            "item": self.current_item,
+            "item": (0, 0) if item is None else (int(item[0]), int(item[1])),
             "items_left": self.items_left,
+            "episode_over": self._done,
+            "placement": dict(NO_PLACEMENT) if last is None else {"placed": True, **last.as_dict()},
         }
-        if after_step:
-            info["placement"] = (
-                None if self._last_placement is None else self._last_placement.as_dict()
-            )
-        return info
 
 
 class SideBySide(gym.ObservationWrapper):

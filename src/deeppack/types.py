@@ -67,7 +67,8 @@ class Placement:
         return self.width * self.height
 
     def as_dict(self) -> dict[str, int]:
-        """``{"row", "col", "width", "height"}`` (the env's ``info["placement"]``)."""
+        """``{"row", "col", "width", "height"}`` (the env's ``info["placement"]`` adds
+        ``"placed": True``)."""
         return {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
 
 
@@ -118,7 +119,17 @@ class ActionCodec:
         return divmod(a, self.width)
 
     def check(self, action: object) -> int:
-        """``action`` as an int in ``0 .. n - 1``, or a ``ValueError`` naming it."""
+        """``action`` as an int in ``0 .. n - 1``, or a ``ValueError`` naming it.
+
+        Integers only (Python ``int``, numpy integers, 0-d integer arrays); ``bool``, floats and
+        strings are refused even when they would convert (``True``, ``2.0``, ``"3"``)."""
+        if isinstance(action, np.ndarray) and action.ndim == 0:
+            action = action[()]
+        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+            raise ValueError(
+                f"action {action!r} is not an integer (got {type(action).__name__}); "
+                f"actions are ints in 0 .. {self.n - 1}"
+            )
         try:
             a = int(action)  # type: ignore[call-overload]
         except (TypeError, ValueError):

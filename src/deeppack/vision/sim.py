@@ -208,7 +208,8 @@ def run_episode(
             return None
 
     def on_step(action: int, info: dict) -> None:
-        placement = info["placement"]
+        p = info["placement"]  # fixed keys; Step keeps {row, col, width, height} or None
+        placement = {k: p[k] for k in ("row", "col", "width", "height")} if p["placed"] else None
         if placement is not None:
             r, c, w, h = (placement[k] for k in ("row", "col", "width", "height"))
             dx, dy = rng.uniform(-offset_mm, offset_mm, 2) if offset_mm else (0.0, 0.0)

@@ -77,8 +77,8 @@ class CameraObservation(gym.Wrapper):
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the true env, put the placed box in the scene, return what the camera sees."""
         obs, reward, terminated, truncated, info = self.env.step(action)
-        p = info.get("placement")
-        if p is not None:
+        p = info["placement"]
+        if p["placed"]:
             cw, ch = self.bin_mm[0] / self.W, self.bin_mm[1] / self.H
             dx, dy = self._rng.uniform(-self.offset_mm, self.offset_mm, 2)
             yaw = float(self._rng.uniform(-self.yaw_deg, self.yaw_deg))
