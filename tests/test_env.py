@@ -302,9 +302,7 @@ def test_env__bad_bin_size_refused_before_allocating(kwargs):
         gym.make("deeppack/DeepPack-v0", **kwargs)
 
 
-@pytest.mark.parametrize(
-    "items", ["22", 5, [(1, 1)] * 200_001], ids=["string", "int", "too-many"]
-)
+@pytest.mark.parametrize("items", ["22", 5, [(1, 1)] * 200_001], ids=["string", "int", "too-many"])
 def test_env__bad_items_option_refused(items):
     env = DeepPackEnv(3, 3)
     with pytest.raises(ValueError, match="items"):

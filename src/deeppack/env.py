@@ -11,9 +11,9 @@ from gymnasium import spaces
 from . import grid as G
 from . import transition
 from .generators import Generator, make_generator
+from .limits import check_bin, check_items
 from .render import ids_to_rgb, ids_to_text, item_to_rgb, side_by_side
 from .rewards import Reward, make_reward
-from .limits import check_bin, check_items
 from .types import ActionCodec, Item, PackState, Placement
 
 NO_PLACEMENT: dict[str, Any] = {"placed": False, "row": -1, "col": -1, "width": -1, "height": -1}
