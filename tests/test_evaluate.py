@@ -235,3 +235,57 @@ def test_reproduce__agent_column_filled_where_a_model_loads_and_dash_elsewhere(
     # bin, paper, paper agent, strong agent, first-fit, max-contact
     assert cells[2] == f"{100 * s['max-contact']['mean_pe']:.1f}" and cells[3] == "—"
     assert rows["| 4x4"].strip(" |").split(" | ")[2] == "—"
+
+
+class ReadmeNoSeed:
+    """A policy written from the README's first protocol text: ``reset()`` with no seed."""
+
+    def __init__(self) -> None:
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def act(self, observation, action_mask):
+        return int(np.flatnonzero(action_mask)[0])
+
+
+class KeywordSeed(ReadmeNoSeed):
+    def reset(self, *, seed=None):
+        self.resets += 1
+        self.seed = seed
+
+
+class NoReset:
+    def act(self, observation, action_mask):
+        return int(np.flatnonzero(action_mask)[0])
+
+
+@pytest.mark.parametrize(
+    "make", [ReadmeNoSeed, KeywordSeed, NoReset], ids=["reset()", "reset(*, seed)", "no-reset"]
+)
+def test_evaluate__policy_protocol_variants_are_accepted(make):
+    seqs = benchmarks.get("paper-3x3").sequences(3)
+    policy = make()
+    recs = evaluate(policy, 3, 3, seqs)
+    ref = evaluate(FirstFit(), 3, 3, seqs)
+    assert [r.pe for r in recs] == [r.pe for r in ref]
+    assert recs[0].policy == make.__name__
+    if hasattr(policy, "resets"):
+        assert policy.resets == 3
+    if make is KeywordSeed:
+        assert policy.seed == 2
+
+
+def test_policy_protocol__readme_example_runs():
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    block = re.search(r"```python\n(class MyPolicy:.*?)```", readme, re.S).group(1)
+    ns: dict = {}
+    exec(block, ns)
+    policy = ns["MyPolicy"]()
+    assert isinstance(policy, policies.PolicyProtocol)
+    recs = evaluate(policy, 3, 3, benchmarks.get("paper-3x3").sequences(2))
+    assert recs[0].policy == "my-policy" and recs[0].invalid == 0

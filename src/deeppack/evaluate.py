@@ -22,7 +22,7 @@ import numpy as np
 
 from .env import DeepPackEnv
 from .generators import Item
-from .policies import PolicyProtocol
+from .policies import PolicyProtocol, reset_policy
 from .policies import get as get_policy
 
 
@@ -62,7 +62,7 @@ def run_episode(
 
     Args:
         env: the env that holds the true bin (it validates every placement).
-        policy: the policy; ``reset(seed)`` is called first.
+        policy: the policy; ``reset(seed)`` is called first (``reset()`` when it takes no seed).
         items: the sequence.
         seed: passed to ``env.reset`` and ``policy.reset``.
         observe: what the policy sees (default: the env's observation and action mask); the
@@ -75,7 +75,7 @@ def run_episode(
         the env, at the end of the episode.
     """
     obs, info = env.reset(seed=seed, options={"items": list(items)})
-    policy.reset(seed)
+    reset_policy(policy, seed)
     decisions, spent = 0, 0.0
     done = False
     while not done and (max_steps is None or decisions < max_steps):

@@ -1,7 +1,8 @@
 """Policies by name: ``deeppack.policies.get("max-contact")``, ``get("agent:paper-5x5")``.
 
 Every policy follows :class:`~deeppack.policies.base.PolicyProtocol`:
-``act(observation, action_mask) -> action`` and ``reset()``.
+``act(observation, action_mask) -> int`` and ``reset(seed=None)`` (the evaluator also accepts a
+``reset()`` without the seed, see :func:`reset_policy`).
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .base import Policy, PolicyProtocol
+from .base import Policy, PolicyProtocol, reset_policy
 
-__all__ = ["Policy", "PolicyProtocol", "get", "available", "register"]
+__all__ = ["Policy", "PolicyProtocol", "get", "available", "register", "reset_policy"]
 
 # name -> "module:Class"; modules are imported only when a policy is asked for.
 _REGISTRY: dict[str, str] = {

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+import inspect
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -12,11 +13,19 @@ from ..types import ActionCodec
 
 @runtime_checkable
 class PolicyProtocol(Protocol):
-    """``act(observation, action_mask) -> action`` in the env's actions; ``reset()`` per episode.
+    """The policy protocol, exactly:
 
-    A policy sees nothing but what the env shows: the ``(2, H, W)`` uint8 observation (channel 0
-    the bin, 1 = free; channel 1 the item image, 0 on the item's cells) and the ``(W*H + 1,)``
-    int8 action mask. So the same policy runs on a grid that came from a camera.
+    - ``act(observation, action_mask) -> int``: ``observation`` is the env's ``(2, H, W)`` uint8
+      array (channel 0 the bin, 1 = free; channel 1 the item image, 0 on the item's cells),
+      ``action_mask`` the ``(W*H + 1,)`` int8 mask (1 = feasible, skip last) or ``None``; the
+      answer is an int in ``0 .. W*H`` (``W*H`` = skip).
+    - ``reset(seed=None) -> None``: called before every episode with the episode's seed (an int)
+      so a randomized policy can be reproducible. A ``reset()`` that takes no argument is also
+      accepted by the evaluator (see :func:`reset_policy`), and so is a policy with no ``reset``.
+    - ``name`` (optional): the label in tables (default: the class name).
+
+    A policy sees nothing but what the env shows, so the same policy runs on a grid that came
+    from a camera.
     """
 
     name: str
@@ -24,6 +33,28 @@ class PolicyProtocol(Protocol):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int: ...
 
     def reset(self, seed: int | None = None) -> None: ...
+
+
+def reset_policy(policy: Any, seed: int | None) -> None:
+    """Call ``policy.reset(seed)``, or ``policy.reset()`` when its ``reset`` takes no argument,
+    or nothing when it has no ``reset``: the evaluator's one way to start a policy's episode."""
+    reset = getattr(policy, "reset", None)
+    if reset is None:
+        return
+    try:
+        params = inspect.signature(reset).parameters.values()
+    except (TypeError, ValueError):  # builtins without a signature: try the documented call
+        reset(seed)
+        return
+    takes_arg = any(
+        p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL) for p in params
+    )
+    if takes_arg:
+        reset(seed)
+    elif any(p.name == "seed" or p.kind == p.VAR_KEYWORD for p in params):
+        reset(seed=seed)
+    else:
+        reset()
 
 
 class Policy:
