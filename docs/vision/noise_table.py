@@ -1,6 +1,10 @@
 """Measure the perception's cell accuracy as sensor noise, dropouts, misalignment and tilt grow.
 
-Usage: python docs/vision/noise_table.py [--scenes N] [--out docs/vision/noise_table.md]
+Usage: python docs/vision/noise_table.py [--scenes N] [--out FILE [--force]]
+
+Without ``--out`` the table goes to a fresh ``runs/noise_table-YYYYmmdd-HHMMSS.md``, so a quick
+run never replaces the shipped ``docs/vision/noise_table.md``; an existing ``--out`` file is
+replaced only with ``--force`` (the README's table: ``--out docs/vision/noise_table.md --force``).
 
 Each row renders ``N`` random scenes (boxes on a random guillotine cut of a 6 x 6 grid over a
 600 x 600 mm bin, each piece kept with probability 1/2, heights 60-150 mm) with the synthetic
@@ -18,6 +22,7 @@ import argparse
 import time
 from pathlib import Path
 
+from deeppack.fileio import check_out_file, fresh_dir
 from deeppack.vision import Calibration, DepthCamera, Scene
 from deeppack.vision.sim import measure
 
@@ -80,8 +85,23 @@ ROWS: list[tuple[str, dict, dict, dict]] = [
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=25)
-    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("noise_table.md"))
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output file (default: a fresh runs/noise_table-YYYYmmdd-HHMMSS.md)",
+    )
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     args = parser.parse_args()
+    if args.scenes < 1:
+        parser.error("--scenes must be at least 1")
+    try:
+        if args.out is None:
+            args.out = fresh_dir("noise_table").with_suffix(".md")
+        else:
+            check_out_file(args.out, args.force)
+    except ValueError as exc:
+        parser.error(str(exc))
     lines = [
         f"| condition ({args.scenes} scenes each, 6 x 6 grid) | cell accuracy | grids exact "
         "| occupied read free (of them > 3 mm deep) | free read occupied |",
@@ -103,6 +123,7 @@ def main() -> None:
         )
         print(lines[-1], flush=True)
     text = "\n".join(lines) + "\n"
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(f"wrote {args.out} in {time.perf_counter() - t0:.0f} s")
 

@@ -5,7 +5,9 @@ driven by ``np.random.default_rng(seed)``, one episode after another.
 
 Groups name several benchmarks at once (``paper-table1`` is every Table I sequence,
 ``paper-unit`` and ``paper-squares`` are Fig. 6's lines for W = 3, 4, 5, ``paper-table2`` is
-``paper-3x3``, ``paper-4x4``, ``paper-5x5``); :func:`expand` turns any name into its members.
+``paper-3x3``, ``paper-4x4``, ``paper-5x5``, ``pat`` is the published strip-cut files
+``pat-10x10``, ``pat-20x20``, ``pat-40x40`` shipped in ``deeppack/data/pat/``); :func:`expand`
+turns any name into its members.
 """
 
 from __future__ import annotations
@@ -50,12 +52,18 @@ class Benchmark:
     ``"compute"`` (needs the offline solver)."""
     path: str | None = None
     tags: tuple[str, ...] = field(default_factory=tuple)
+    preloaded: tuple[tuple[Item, ...], ...] | None = field(default=None, repr=False, compare=False)
+    """A file benchmark's sequences when :func:`from_file` has read them (the file is read once)."""
 
     def sequences(self, episodes: int | None = None) -> list[list[Item]]:
-        """The first ``episodes`` (default: all) item sequences, identical on every call."""
+        """The first ``episodes`` (default: all) item sequences, identical on every call.
+
+        A file benchmark reads only the lines it needs."""
         n = self.episodes if episodes is None else min(episodes, self.episodes)
+        if self.preloaded is not None:
+            return [list(items) for items in self.preloaded[:n]]
         if self.path is not None:
-            return [list(ep.items) for ep in read_jsonl(self.path)[:n]]
+            return [list(ep.items) for ep in read_jsonl(self.path, limit=n)]
         assert self.make_generator is not None
         gen = self.make_generator()
         rng = np.random.default_rng(self.seed)
@@ -138,6 +146,18 @@ def _builtin() -> dict[str, Benchmark]:
             description=f"strip cuts of a {side} x {side} bin (published benchmark protocol)",
             tags=("strip",),
         )
+    for side in (10, 20, 40):
+        out[f"pat-{side}x{side}"] = Benchmark(
+            f"pat-{side}x{side}",
+            side,
+            side,
+            None,
+            1000,
+            description=f"the published strip-cut test files, {side} x {side} "
+            "(JeepWay/PaT, MIT; shipped in deeppack/data/pat/)",
+            path=str(PAT_DIR / f"strip-{side}x{side}.jsonl"),
+            tags=("strip", "pat"),
+        )
     out["cut-8x5"] = Benchmark(
         "cut-8x5",
         8,
@@ -151,6 +171,9 @@ def _builtin() -> dict[str, Benchmark]:
     return out
 
 
+PAT_DIR = Path(__file__).resolve().parent / "data" / "pat"
+"""The published strip-cut files (``strip-{10,20,40}x*.jsonl``), their LICENSE and SOURCE."""
+
 BENCHMARKS: dict[str, Benchmark] = _builtin()
 
 GROUPS: dict[str, tuple[str, ...]] = {
@@ -159,13 +182,15 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "paper-unit": ("paper-unit-3x3", "paper-unit-4x4", "paper-unit-5x5"),
     "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),
     "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
+    "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),
 }
 """Group name -> member benchmark names."""
 
 
-def from_file(path: str | Path) -> Benchmark:
-    """A benchmark of every episode in a JSON Lines file; all lines must share one bin size."""
-    episodes = read_jsonl(path)
+def from_file(path: str | Path, limit: int | None = None) -> Benchmark:
+    """A benchmark of the episodes in a JSON Lines file (the first ``limit`` only, when given:
+    the rest of the file is not read); all lines must share one bin size."""
+    episodes = read_jsonl(path, limit=limit)
     bins = {ep.bin for ep in episodes}
     if len(bins) != 1:
         raise ValueError(f"{path}: episodes have different bin sizes {sorted(bins)}")
@@ -179,14 +204,15 @@ def from_file(path: str | Path) -> Benchmark:
         description=f"{len(episodes)} episodes from {path}",
         optimum="unknown",
         path=str(path),
+        preloaded=tuple(tuple(ep.items) for ep in episodes),
     )
 
 
-def get(name: str) -> Benchmark:
+def get(name: str, limit: int | None = None) -> Benchmark:
     """A benchmark by name, or ``file:PATH`` for a JSON Lines file (not a group: see
-    :func:`expand`)."""
+    :func:`expand`); ``limit`` caps how many lines of a file are read."""
     if name.startswith("file:"):
-        return from_file(name[len("file:") :])
+        return from_file(name[len("file:") :], limit=limit)
     if name in GROUPS:
         raise ValueError(
             f"{name!r} is a group of {len(GROUPS[name])} benchmarks ({', '.join(GROUPS[name])}); "
@@ -200,8 +226,9 @@ def get(name: str) -> Benchmark:
     return BENCHMARKS[name]
 
 
-def expand(name: str) -> list[Benchmark]:
-    """The benchmarks a name stands for: a group's members, or the one benchmark."""
+def expand(name: str, limit: int | None = None) -> list[Benchmark]:
+    """The benchmarks a name stands for: a group's members, or the one benchmark (``limit``:
+    see :func:`get`)."""
     if name in GROUPS:
         return [BENCHMARKS[member] for member in GROUPS[name]]
-    return [get(name)]
+    return [get(name, limit=limit)]

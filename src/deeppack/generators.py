@@ -294,22 +294,59 @@ class FileEpisode:
     items: list[Item] = field(default_factory=list)
 
 
-def read_jsonl(path: str | Path) -> list[FileEpisode]:
+def read_jsonl(path: str | Path, limit: int | None = None) -> list[FileEpisode]:
     """Read a JSON Lines file of episodes ``{"bin": [W, H], "items": [[w, h], ...]}``.
 
-    Blank lines are ignored. Raises ``ValueError`` naming the file and line of the first
-    malformed line, ``FileNotFoundError`` when the file does not exist.
+    UTF-8; blank lines are ignored; ``limit``: stop after that many episodes (the rest of the
+    file is not read). Each line is bounded (:data:`deeppack.limits.MAX_LINE_BYTES`, at least one
+    and at most :data:`~deeppack.limits.MAX_ITEMS` items, a bin within
+    :func:`~deeppack.limits.check_bin`), and only the keys ``bin`` and ``items`` are allowed.
+
+    Raises:
+        ValueError: naming the file and line of the first malformed line (bad JSON, bad UTF-8,
+            too long, nested too deep, unknown keys, no items, an item that does not fit), or
+            when the path is not a regular file (a FIFO or a device is never opened) or holds
+            no episode.
+        FileNotFoundError: when the file does not exist.
     """
+    from .limits import MAX_LINE_BYTES
+
     path = Path(path)
-    episodes = []
-    with path.open(encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, start=1):
+    if not path.exists():
+        raise FileNotFoundError(f"sequence file {path} not found")
+    if not path.is_file():
+        raise ValueError(f"{path} is not a regular file (a folder, FIFO or device is not read)")
+    episodes: list[FileEpisode] = []
+    with path.open("rb") as fh:
+        lineno = 0
+        while limit is None or len(episodes) < limit:
+            raw = fh.readline(MAX_LINE_BYTES + 1)
+            if not raw:
+                break
+            lineno += 1
+            where = f"{path}, line {lineno}"
+            if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
+                raise ValueError(
+                    f"{where}: line longer than {MAX_LINE_BYTES} bytes (deeppack.limits)"
+                )
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise ValueError(
+                    f"{where}: not UTF-8 text ({exc.reason} at byte {exc.start})"
+                ) from None
             if not line.strip():
                 continue
             try:
-                episodes.append(_parse_episode(json.loads(line)))
-            except (json.JSONDecodeError, ValueError, TypeError, KeyError) as exc:
-                raise ValueError(f"{path}, line {lineno}: malformed episode: {exc}") from None
+                obj = json.loads(line)
+            except RecursionError:
+                raise ValueError(f"{where}: malformed episode: JSON nested too deep") from None
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{where}: malformed episode: {exc}") from None
+            try:
+                episodes.append(_parse_episode(obj))
+            except (ValueError, TypeError, KeyError) as exc:
+                raise ValueError(f"{where}: malformed episode: {exc}") from None
     if not episodes:
         raise ValueError(f"{path}: no episodes")
     return episodes
@@ -317,9 +354,13 @@ def read_jsonl(path: str | Path) -> list[FileEpisode]:
 
 def _parse_episode(obj: object) -> FileEpisode:
     from .grid import validate_item
+    from .limits import MAX_ITEMS, check_bin
 
     if not isinstance(obj, dict) or "bin" not in obj or "items" not in obj:
         raise ValueError('expected an object with keys "bin" and "items"')
+    unknown = sorted(set(obj) - {"bin", "items"})
+    if unknown:
+        raise ValueError(f'unknown keys {unknown}; an episode has only "bin" and "items"')
     b = obj["bin"]
     if (
         not isinstance(b, list)
@@ -327,11 +368,15 @@ def _parse_episode(obj: object) -> FileEpisode:
         or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in b)
     ):
         raise ValueError(f'"bin" must be [W, H] with positive integers, got {b!r}')
-    W, H = b
-    if not isinstance(obj["items"], list):
+    W, H = check_bin(*b)
+    items = obj["items"]
+    if not isinstance(items, list):
         raise ValueError('"items" must be a list of [w, h]')
-    items = [validate_item(it, W, H) for it in obj["items"]]
-    return FileEpisode((W, H), items)
+    if not items:
+        raise ValueError('"items" is empty: an episode needs at least one item')
+    if len(items) > MAX_ITEMS:
+        raise ValueError(f'"items" has {len(items)} items; at most {MAX_ITEMS} (deeppack.limits)')
+    return FileEpisode((W, H), [validate_item(it, W, H) for it in items])
 
 
 class FromFile(Generator):
@@ -394,8 +439,10 @@ class Mixture(Generator):
         if not parts:
             raise ValueError("a mixture needs at least one generator")
         weights = np.array([w for _, w in parts], dtype=float)
-        if (weights < 0).any() or weights.sum() <= 0:
-            raise ValueError(f"mixture weights must be non-negative, not all 0: {weights}")
+        if not np.isfinite(weights).all() or (weights < 0).any() or weights.sum() <= 0:
+            raise ValueError(
+                f"mixture weights must be finite and non-negative, not all 0: {weights.tolist()}"
+            )
         self.parts = [g for g, _ in parts]
         self.weights = (weights / weights.sum()).tolist()
 

@@ -17,6 +17,9 @@ MAX_BIN_SIDE = 1024
 MAX_BIN_CELLS = 65_536
 """Largest bin area ``W * H`` in cells (256 x 256): the env's mask, the SATs and a network's
 input all scale with it."""
+MAX_TRAIN_CELLS = 4096
+"""Largest bin area for ``deeppack train`` (64 x 64): replay buffers hold many observations of
+``2 * W * H`` bytes each."""
 MAX_ITEMS = 200_000
 """Most items in one episode (a file line, ``reset(options={"items": ...})``)."""
 MAX_LINE_BYTES = 4 * 1024 * 1024

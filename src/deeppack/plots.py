@@ -128,8 +128,12 @@ def training_curves(
     ax_pe.set_ylim(0, 1.02)
     ax_pe.legend(loc="lower right")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
+    import io
+
+    from .fileio import atomic_write_bytes
+
+    buf = io.BytesIO()  # a temporary file unique to this writer, then a rename
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    tmp.replace(path)
+    atomic_write_bytes(path, buf.getvalue())
     return path

@@ -24,13 +24,14 @@ import json
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from . import benchmarks as B
 from . import paper as P
 from .evaluate import Job, Summary, evaluate_many, markdown_table, summarize
+from .fileio import fresh_dir
 from .solvers.offline import OptimumCache, benchmark_optima
 
 SIDES = P.BIN_SIDES
@@ -52,8 +53,9 @@ AGENT_FAMILIES: dict[str, str] = {
 SPECIALISTS: dict[str, str] = {"random-5x5": "agent:random-5x5"}
 # Beyond the paper: benchmarks every learned packer is also judged on.
 BEYOND = ("strip-10x10", "strip-20x20", "strip-40x40", "cut-8x5")
-# The published strip-cut files (JeepWay/PaT test data) and that project's figures (masked PPO
-# with a transformer, thesis abstract), read when ReproduceConfig.pat names their folder.
+# The published strip-cut files (JeepWay/PaT test data, shipped as the benchmarks pat-WxH) and
+# that project's figures (masked PPO with a transformer, thesis abstract); ReproduceConfig.pat
+# may name another folder holding files of these names.
 PAT_FILES = {s: f"strip-{s}x{s}.jsonl" for s in (10, 20, 40)}
 # Column order: the paper's three baselines first, then the rest by name.
 _FIRST = ("shelf", "shelf-next-fit", "skyline")
@@ -63,8 +65,10 @@ _FIRST = ("shelf", "shelf-next-fit", "skyline")
 class ReproduceConfig:
     """What :func:`reproduce` runs; the CLI ``deeppack reproduce`` mirrors it."""
 
-    out: Path = Path("docs/results")
-    """Folder for reproduce.md, reproduce.json, fig6.png and optima.json."""
+    out: Path | None = None
+    """Folder for reproduce.md, reproduce.json, fig6.png and optima.json; ``None``: a fresh
+    ``runs/reproduce-YYYYmmdd-HHMMSS`` (the shipped ``docs/results`` is written only when named
+    here)."""
     episodes: int | None = None
     """Cap on episodes per benchmark (default: each benchmark's own count, 5000 for the
     paper's tables)."""
@@ -79,7 +83,9 @@ class ReproduceConfig:
     beyond: bool = True
     """Add the section beyond the paper (strip cuts, a rectangular bin)."""
     pat: Path | None = None
-    """Folder with the published strip-cut files (``strip-10x10.jsonl`` ...), or ``None``."""
+    """Folder with the published strip-cut files (``strip-10x10.jsonl`` ...); ``None``: the
+    copies shipped with deeppack (benchmarks ``pat-10x10``, ``pat-20x20``, ``pat-40x40``).
+    Part of the section beyond the paper (left out with ``beyond=False``)."""
     optimum_time_limit: float = 10.0
     """CP-SAT seconds per sequence for the offline optimum."""
     plot: bool = True
@@ -220,9 +226,11 @@ class Measurements:
 
 
 def benchmark_groups(cfg: ReproduceConfig) -> dict[str, Any]:
-    """The benchmarks of each table (``pat`` read from ``cfg.pat`` when given)."""
+    """The benchmarks of each table (``pat``: the shipped files, or read from ``cfg.pat``)."""
     pat: dict[int, B.Benchmark] = {}
-    if cfg.pat is not None:
+    if cfg.pat is None and cfg.beyond:
+        pat = {side: B.BENCHMARKS[f"pat-{side}x{side}"] for side in PAT_FILES}
+    elif cfg.pat is not None:
         for side, fname in PAT_FILES.items():
             path = Path(cfg.pat) / fname
             if not path.exists():
@@ -431,6 +439,8 @@ def report_json(cfg: ReproduceConfig, m: Measurements, seconds: float) -> dict[s
 def reproduce(cfg: ReproduceConfig) -> Report:
     """Run the paper's evaluation and write the report files into ``cfg.out``."""
     t_start = time.perf_counter()
+    if cfg.out is None:
+        cfg = replace(cfg, out=fresh_dir("reproduce"))
     m = measure(cfg)
     md = table1_md(m) + [""] + table2_md(m) + [""] + table2c_md(m) + [""] + fig6_md(m)
     md += limit_md(m) + beyond_md(m)

@@ -12,7 +12,14 @@ HELP = "pack a generated sequence seen through a synthetic depth camera; write a
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("deeppack-demo"), help="output folder")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: deeppack-demo, or deeppack-demo-2, ... when taken); a "
+        "non-empty folder needs --force",
+    )
+    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
     parser.add_argument("--grid", default="6x6", help="grid WxH in cells (default 6x6)")
     parser.add_argument("--bin-mm", default="600x600", help="the bin floor in mm (default 600x600)")
     parser.add_argument(
@@ -47,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..fileio import check_out_dir, free_name
     from ..types import parse_size
     from ..vision import DepthCamera, VisionError
     from ..vision.annotate import RED, caption, depth_panel, fig8, hstack, save_gif, save_png
@@ -54,6 +62,9 @@ def run(args: argparse.Namespace) -> int:
     from ..vision.sim import decode, run_episode
     from .pack import choose_policy
 
+    out: Path = (
+        free_name("deeppack-demo") if args.out is None else check_out_dir(args.out, args.force)
+    )
     grid = parse_grid(args.grid)
     try:
         bin_mm = parse_size(args.bin_mm, "--bin-mm", float)
@@ -82,7 +93,6 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
     )
     cal = ep.calibration
-    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     print(f"policy: {policy_name}" + (f"  [{note}]" if note else ""))
     print(f"{'step':>4}  {'item':>5}  {'seen':>5}  {'grid read':>9}  action")

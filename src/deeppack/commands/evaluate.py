@@ -37,9 +37,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes", type=int, default=None, help="first N episodes only")
     parser.add_argument(
-        "--out", type=Path, default=None, help="write episodes.csv, summary.json, summary.md"
+        "--out",
+        type=Path,
+        default=None,
+        help="folder to write episodes.csv, summary.json, summary.md (default: none, print "
+        "only); refused when it is a file or a non-empty folder, unless --force",
     )
-    parser.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a non-empty --out folder; allow --workers above the core count",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="processes to spread episodes over (<= cores)"
+    )
     parser.add_argument(
         "--no-optimum",
         action="store_true",
@@ -64,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     from .. import benchmarks
     from ..env import DeepPackEnv
     from ..evaluate import Job, evaluate_many, markdown_table, run_episode, summarize
+    from ..fileio import check_out_dir
+    from ..limits import check_workers
     from ..policies import get as get_policy
     from ..render import ids_to_text
     from ..solvers.offline import benchmark_optima
@@ -71,9 +84,20 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes is not None and args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
-    if args.workers < 1:
-        raise ValueError("--workers must be at least 1")
-    benches = benchmarks.expand(args.benchmark)
+    check_workers(args.workers, args.force)
+    if args.out is not None:
+        check_out_dir(args.out, args.force)  # before any work, so a refusal loses nothing
+    # a file benchmark reads one line more than asked, to know whether it holds fewer
+    limit = None if args.episodes is None else args.episodes + 1
+    benches = benchmarks.expand(args.benchmark, limit=limit)
+    if args.episodes is not None:
+        for b in benches:
+            if b.episodes < args.episodes:
+                print(
+                    f"deeppack evaluate: note: {b.name} has {b.episodes} episodes; "
+                    f"running all {b.episodes}, not {args.episodes}",
+                    file=sys.stderr,
+                )
     # without --policy each benchmark gets the strong model of its own bin (groups mix sizes)
     specs_for = {b.name: args.policy or default_policies(b.width, b.height) for b in benches}
     for spec in dict.fromkeys(s for specs in specs_for.values() for s in specs):

@@ -118,9 +118,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     o.add_argument(
         "--out",
         type=Path,
-        default=Path("annotated.png"),
-        help="annotated picture, like the paper's Fig. 8 (default annotated.png)",
+        default=None,
+        help="annotated picture, like the paper's Fig. 8 (default: annotated.png in the current "
+        "folder, or annotated-2.png, ... when taken); an existing file needs --force",
     )
+    o.add_argument("--force", action="store_true", help="replace an existing --out file")
     o.add_argument("--no-image", action="store_true", help="do not write the picture")
 
 
@@ -135,14 +137,18 @@ def choose_policy(name: str | None, grid: tuple[int, int]) -> tuple[object, str,
     try:
         return policies.get(agent), agent, ""
     except Exception as exc:  # no model, no torch, or not built yet: fall back, say why
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        note = f"{agent} not available ({reason[:120]}); using {FALLBACK_POLICY}"
+        if isinstance(exc, ValueError) and str(exc).startswith("no model named"):
+            reason = f"no trained model for a {grid[0]} x {grid[1]} grid"
+        else:
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+        note = f"{agent} not available ({reason}); using {FALLBACK_POLICY}"
         return policies.get(FALLBACK_POLICY), FALLBACK_POLICY, note
 
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..fileio import check_out_file, free_name
     from ..types import ActionCodec
     from ..vision import (
         Calibration,
@@ -156,6 +162,10 @@ def run(args: argparse.Namespace) -> int:
     from ..vision.depth import parse_grid
     from ..vision.io import read_depth, read_mask
 
+    if not args.no_image:  # before any work, so a refusal loses nothing
+        args.out = (
+            free_name("annotated.png") if args.out is None else check_out_file(args.out, args.force)
+        )
     use_example = args.example or (args.depth is None and args.reference is None)
     depth_path, ref_path, item_path = args.depth, args.reference, args.item
     bin_mm = args.bin_mm

@@ -14,7 +14,16 @@ HELP = "regenerate the paper's tables and Fig. 6 (ours beside the paper's number
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--out", type=Path, default=Path("docs/results"), help="output folder (docs/results)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: a fresh runs/reproduce-YYYYmmdd-HHMMSS; the shipped "
+        "docs/results only when named here, with --force as it is not empty)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a non-empty --out folder; allow --workers above the core count",
     )
     parser.add_argument(
         "--episodes", type=int, default=None, help="cap on episodes per benchmark (default: all)"
@@ -34,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--pat",
         type=Path,
         default=None,
-        help="folder with the published strip-cut files strip-{10,20,40}x*.jsonl to add",
+        help="folder with strip-cut files strip-{10,20,40}x*.jsonl to use instead of the "
+        "shipped published ones (benchmarks pat-10x10, pat-20x20, pat-40x40)",
     )
     parser.add_argument("--no-plot", action="store_true", help="do not draw fig6.png")
     parser.add_argument(
@@ -44,10 +54,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..fileio import check_out_dir, fresh_dir
+    from ..limits import check_workers
     from ..reproduce import ReproduceConfig, reproduce
 
+    if args.episodes is not None and args.episodes < 1:
+        raise ValueError("--episodes must be at least 1")
+    check_workers(args.workers, args.force)
+    out = check_out_dir(args.out, args.force) if args.out is not None else fresh_dir("reproduce")
     cfg = ReproduceConfig(
-        out=args.out,
+        out=out,
         episodes=args.episodes,
         workers=args.workers,
         policies=args.policy,

@@ -81,7 +81,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         default=None,
-        help="run directory (default runs/GENERATOR-WxH__PRESET__SEED__TIME)",
+        help="run directory (default runs/GENERATOR-WxH__PRESET__SEED__TIME, always inside "
+        "runs/); a non-empty folder needs --force (or --resume); locked while the run writes it",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="start a new run in a non-empty --out folder"
     )
     parser.add_argument(
         "--resume",
@@ -121,6 +125,17 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown preset {args.preset!r}; the presets are {listing}")
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be at least 1, got {args.steps}")
+    from ..fileio import check_out_dir
+    from ..limits import MAX_TRAIN_CELLS, check_bin
+
+    W, H = check_bin(*args.bin, what="--bin")
+    if W * H > MAX_TRAIN_CELLS:
+        raise ValueError(
+            f"--bin {W}x{H} is too large to train: at most {MAX_TRAIN_CELLS} cells "
+            "(deeppack.limits.MAX_TRAIN_CELLS)"
+        )
+    if args.out is not None and not args.resume:
+        check_out_dir(args.out, args.force)  # before any work, so a refusal loses nothing
     try:
         import torch
     except ModuleNotFoundError:
@@ -174,44 +189,46 @@ def _report(res: dict, out: Path, round_key: str) -> int:
 
 def _run_afterstate(args: argparse.Namespace, W: int, H: int) -> int:
     from ..training import afterstate
-    from ..training.common import new_run_dir
+    from ..training.common import new_run_dir, run_lock
 
     cfg = _budget_and_seed(afterstate.preset(W, H, args.generator), args)
     env = f"{cfg.generator}-{W}x{H}"
     out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
-    res = afterstate.train(
-        cfg,
-        out / "model",
-        verbose=not args.no_progress,
-        run_dir=out,
-        progress=not args.no_progress,
-    )
+    with run_lock(out):
+        res = afterstate.train(
+            cfg,
+            out / "model",
+            verbose=not args.no_progress,
+            run_dir=out,
+            progress=not args.no_progress,
+        )
     return _report(res, out, "iteration")
 
 
 def _run_expected(args: argparse.Namespace, W: int, H: int) -> int:
     from ..training import expected
-    from ..training.common import new_run_dir
+    from ..training.common import new_run_dir, run_lock
 
     cfg = _budget_and_seed(expected.preset(W, H, args.generator), args)
     how = "the exact online optimum" if cfg.teacher else "exact expected backups"
     print(f"independent items: staged DP (deeppack.training.expected), targets from {how}")
     env = f"{cfg.generator}-{W}x{H}"
     out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
-    res = expected.train(
-        cfg,
-        out / "model",
-        verbose=not args.no_progress,
-        run_dir=out,
-        progress=not args.no_progress,
-    )
+    with run_lock(out):
+        res = expected.train(
+            cfg,
+            out / "model",
+            verbose=not args.no_progress,
+            run_dir=out,
+            progress=not args.no_progress,
+        )
     return _report(res, out, "round")
 
 
 def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
     from ..agents.dqn.checkpoint import CHECKPOINT_FORMAT, read_json
     from ..agents.dqn.config import TrainConfig, make_config
-    from ..training.common import apply_overrides, new_run_dir
+    from ..training.common import apply_overrides, new_run_dir, run_lock
     from ..training.dqn import train
 
     W, H = args.bin
@@ -254,9 +271,10 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
             ("checkpoint.json",),
             "pass --resume to continue it",
         )
-    result = train(
-        cfg, out, resume=args.resume, device=args.device or "cpu", progress=not args.no_progress
-    )
+    with run_lock(out):
+        result = train(
+            cfg, out, resume=args.resume, device=args.device or "cpu", progress=not args.no_progress
+        )
     last = result.evals[-1] if result.evals else None
     status = "interrupted, checkpoint written" if result.interrupted else "done"
     line = f"{status}: {result.step} steps in {result.seconds:.0f} s"

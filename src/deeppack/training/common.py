@@ -15,9 +15,13 @@ Nothing here imports torch or a trainer.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import io
 import json
+import math
+import os
 import re
 import signal
 import threading
@@ -25,6 +29,8 @@ import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
+
+from ..fileio import atomic_write_bytes
 
 C = TypeVar("C")
 
@@ -55,15 +61,46 @@ def new_run_dir(
     return path
 
 
+LOCK_NAME = ".deeppack.lock"
+"""The lock file a run holds in its directory while it writes there."""
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: str | Path) -> Any:
+    """Hold ``run_dir``'s lock (``.deeppack.lock``, an exclusive ``flock``) for the block: a
+    second run on the same directory is refused at once with a ``ValueError``, never queued. The
+    lock goes with the process, so a killed run leaves no stale lock."""
+    path = Path(run_dir)
+    path.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            import fcntl
+
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except ImportError:  # not POSIX: no lock, as before
+            pass
+        except OSError:
+            other = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            raise ValueError(
+                f"{path} is in use by another run (pid {other}); wait for it or pass another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield path
+    finally:
+        os.close(fd)
+
+
 # ---------------------------------------------------------------------- logs
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> None:
-    """Write ``rows`` as CSV atomically (a temporary file, then a rename); extra keys dropped."""
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(fields), extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
+    """Write ``rows`` as CSV atomically (a temporary file unique to this writer, then a rename);
+    extra keys dropped."""
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=list(fields), extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())
 
 
 def tensorboard(run_dir: Path) -> Any:
@@ -248,6 +285,8 @@ def _coerce(current: Any, value: Any, key: str) -> Any:
     if isinstance(current, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad()
+        if not math.isfinite(value):
+            raise ValueError(f"--set: {key} must be a finite number, got {value!r}")
         return float(value)
     if isinstance(current, str):
         return value if isinstance(value, str) else json.dumps(value)
