@@ -61,6 +61,6 @@ def test_file_benchmark__reads_every_episode(tmp_path):
 
 def test_file_benchmark__mixed_bins_is_an_error(tmp_path):
     path = tmp_path / "eps.jsonl"
-    path.write_text('{"bin": [4, 3], "items": []}\n{"bin": [3, 3], "items": []}\n')
+    path.write_text('{"bin": [4, 3], "items": [[1, 1]]}\n{"bin": [3, 3], "items": [[1, 1]]}\n')
     with pytest.raises(ValueError, match="different bin sizes"):
         benchmarks.get(f"file:{path}")

@@ -77,7 +77,7 @@ def run_episode(
     obs, info = env.reset(seed=seed, options={"items": list(items)})
     reset_policy(policy, seed)
     decisions, spent = 0, 0.0
-    done = False
+    done = info["episode_over"]  # an empty sequence is over at once
     while not done and (max_steps is None or decisions < max_steps):
         seen = (obs, info["action_mask"]) if observe is None else observe(obs, info)
         t0 = time.perf_counter()

@@ -1,0 +1,182 @@
+"""Bad input becomes one clear line, bounded in time and memory (issue 13).
+
+Each case is a file, a flag or an argument a new (or hostile) user gives; each must raise a
+``ValueError`` (exit status 2 and one line on the command line) naming the problem, before
+anything large is allocated or any work is done.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+
+import pytest
+
+from deeppack import benchmarks, cli
+from deeppack.generators import make_generator, read_jsonl
+from deeppack.limits import MAX_ITEMS, MAX_LINE_BYTES
+
+
+def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture) -> str:
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"deeppack {argv[0]}: error:") and "\n" not in err, err
+    return err
+
+
+# ---------------------------------------------------------------------- JSON Lines files
+GOOD = '{"bin": [3, 3], "items": [[1, 1], [2, 2]]}\n'
+
+FILE_CASES = {
+    "empty-items": ('{"bin": [3, 3], "items": []}\n', "is empty"),
+    "nested-100000-deep": ("[" * 100_000 + "]" * 100_000 + "\n", "nested too deep"),
+    "giant-bin": ('{"bin": [100000, 100000], "items": [[1, 1]]}\n', "too large"),
+    "bool-bin": ('{"bin": [true, 3], "items": [[1, 1]]}\n', "positive integers"),
+    "unknown-key": ('{"bin": [3, 3], "items": [[1, 1]], "seed": 4}\n', "unknown keys"),
+    "top-level-list": ("[[3, 3], [[1, 1]]]\n", "expected an object"),
+    "item-too-big": ('{"bin": [3, 3], "items": [[4, 1]]}\n', "does not fit"),
+    "float-item": ('{"bin": [3, 3], "items": [[1.5, 1]]}\n', "integer"),
+    "items-not-list": ('{"bin": [3, 3], "items": "11"}\n', "list"),
+    "bad-json": ('{"bin": [3, 3], "items": [[1, 1]\n', "malformed"),
+}
+
+
+@pytest.mark.parametrize("text,match", FILE_CASES.values(), ids=FILE_CASES.keys())
+def test_read_jsonl__bad_line_is_one_clear_error_naming_file_and_line(tmp_path, text, match):
+    path = tmp_path / "eps.jsonl"
+    path.write_text(GOOD + text)
+    with pytest.raises(ValueError, match=match) as exc:
+        read_jsonl(path)
+    assert str(path) in str(exc.value) and "line 2" in str(exc.value)
+
+
+def test_read_jsonl__blank_file_has_no_episodes(tmp_path):
+    path = tmp_path / "blank.jsonl"
+    path.write_text("\n\n")
+    with pytest.raises(ValueError, match="no episodes"):
+        read_jsonl(path)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [GOOD.encode("utf-16"), GOOD.encode() + b'{"bin": [3, 3], "items": [[1, 1]]}\xff\n'],
+    ids=["utf-16", "bad-utf-8"],
+)
+def test_read_jsonl__not_utf8_names_file_and_line(tmp_path, data):
+    path = tmp_path / "eps.jsonl"
+    path.write_bytes(data)
+    with pytest.raises(ValueError, match=r"line \d+: not UTF-8") as exc:
+        read_jsonl(path)
+    assert str(path) in str(exc.value)
+
+
+def test_read_jsonl__line_too_long_is_refused_without_reading_it_whole(tmp_path):
+    path = tmp_path / "long.jsonl"
+    path.write_text(
+        '{"bin": [3, 3], "items": [' + "[1, 1], " * (MAX_LINE_BYTES // 8) + "[1, 1]]}\n"
+    )
+    with pytest.raises(ValueError, match="longer than"):
+        read_jsonl(path)
+
+
+def test_read_jsonl__too_many_items_per_episode(tmp_path):
+    path = tmp_path / "many.jsonl"
+    path.write_text(json.dumps({"bin": [3, 3], "items": [[1, 1]] * (MAX_ITEMS + 1)}) + "\n")
+    with pytest.raises(ValueError, match=f"at most {MAX_ITEMS}"):
+        read_jsonl(path)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_read_jsonl__not_a_regular_file_is_never_opened(tmp_path, kind):
+    path = tmp_path / "eps.jsonl"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.mkdir()
+    result: list = []
+    t = threading.Thread(target=lambda: result.append(_raises(read_jsonl, path)), daemon=True)
+    t.start()
+    t.join(5)
+    assert not t.is_alive(), "read_jsonl hung on a FIFO"
+    assert "not a regular file" in result[0]
+
+
+def _raises(fn, *args) -> str:
+    try:
+        fn(*args)
+    except ValueError as exc:
+        return str(exc)
+    return "no error"
+
+
+def test_read_jsonl__limit_reads_only_the_lines_needed(tmp_path):
+    path = tmp_path / "big.jsonl"
+    path.write_text(GOOD * 10 + "this line is never read\n")
+    assert len(read_jsonl(path, limit=10)) == 10
+    bench = benchmarks.get(f"file:{path}", limit=10)
+    assert bench.episodes == 10 and len(bench.sequences()) == 10
+
+
+def test_cli_evaluate__bad_file_is_one_line(tmp_path, capsys):
+    path = tmp_path / "eps.jsonl"
+    path.write_text('{"bin": [3, 3], "items": []}\n')
+    err = _one_line_error(["evaluate", "--benchmark", f"file:{path}", "--no-optimum"], capsys)
+    assert "line 1" in err and "is empty" in err
+
+
+def test_cli_evaluate__more_episodes_than_the_benchmark_says_so(capsys):
+    argv = ["evaluate", "--benchmark", "paper-unit-3x3", "--episodes", "100000"]
+    assert cli.main(argv + ["--policy", "first-fit", "--no-optimum", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "paper-unit-3x3 has 100 episodes; running all 100, not 100000" in err
+
+
+# ---------------------------------------------------------------------- generators, flags
+@pytest.mark.parametrize(
+    "spec",
+    ["mix:cut=nan", "mix:cut=inf", "mix:cut=-1", "mix:cut=0", "mix:cut=x"],
+    ids=["nan", "inf", "negative", "zero", "text"],
+)
+def test_make_generator__bad_mixture_weight_fails_at_make(spec):
+    with pytest.raises(ValueError, match="weight"):
+        make_generator(spec)
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["train", "--bin", "5000x5000"], "too large"),
+        (["train", "--bin", "100x100"], "too large to train"),
+        (["train", "--set", 'dqn.batch_size="abc"', "--preset", "paper"], "int"),
+        (["train", "--set", "dqn.gamma=NaN", "--preset", "paper"], "finite"),
+        (["evaluate", "--workers", "100000"], "cores"),
+        (["evaluate", "--workers", "0"], "positive"),
+        (["reproduce", "--workers", "100000"], "cores"),
+        (["evaluate", "--episodes", "0"], "at least 1"),
+    ],
+    ids=[
+        "train-bin-5000",
+        "train-bin-100",
+        "set-batch-abc",
+        "set-gamma-nan",
+        "evaluate-workers-huge",
+        "evaluate-workers-0",
+        "reproduce-workers-huge",
+        "episodes-0",
+    ],
+)
+def test_cli__bad_flags_are_one_line_before_any_work(argv, match, capsys):
+    pytest.importorskip("torch") if argv[0] == "train" else None
+    assert match in _one_line_error(argv, capsys)
+
+
+def test_new_run_dir__generator_string_never_leaves_runs():
+    from pathlib import Path
+
+    from deeppack.training.common import new_run_dir
+
+    for gen in ("file:../../../../g.jsonl", "../..", "/etc/passwd", "mix:cut=1,file:/x/../y"):
+        path = new_run_dir(None, f"{gen}-5x5", "paper", 0, ())
+        assert path.parent == Path("runs") and ".." not in path.parts, path
+        assert path.resolve().parent == Path("runs").resolve()
