@@ -11,6 +11,7 @@ import json
 import os
 import threading
 
+import numpy as np
 import pytest
 
 from deeppack import benchmarks, cli
@@ -180,3 +181,155 @@ def test_new_run_dir__generator_string_never_leaves_runs():
         path = new_run_dir(None, f"{gen}-5x5", "paper", 0, ())
         assert path.parent == Path("runs") and ".." not in path.parts, path
         assert path.resolve().parent == Path("runs").resolve()
+
+
+# ---------------------------------------------------------------------- model files
+def _strong_copy(tmp_path, edit=None, doc_text=None, name="m"):
+    """A copy of the shipped 3x3 strong model under ``tmp_path``, its JSON edited."""
+    import shutil
+
+    from deeppack.agents.afterstate import MODELS_DIR
+
+    shutil.copy(MODELS_DIR / "3x3.safetensors", tmp_path / f"{name}.safetensors")
+    doc = json.loads((MODELS_DIR / "3x3.json").read_text())
+    if edit is not None:
+        edit(doc)
+    js = tmp_path / f"{name}.json"
+    js.write_text(doc_text if doc_text is not None else json.dumps(doc))
+    return js
+
+
+def _set(path: str, value):
+    def edit(doc):
+        *head, last = path.split(".")
+        d = doc
+        for k in head:
+            d = d[k]
+        d[last] = value
+
+    return edit
+
+
+def _drop(key: str):
+    return lambda doc: doc.pop(key)
+
+
+STRONG_CASES = {
+    "string-width": (_set("net.width", "3"), "positive integer"),
+    "giant-bin": (_set("net.width", 20000), "too large"),
+    "hidden-negative": (_set("net.hidden", [-5]), "hidden"),
+    "hidden-not-list": (_set("net.hidden", 64), "hidden"),
+    "hidden-huge": (_set("net.hidden", [10**9, 64]), "hidden"),
+    "residual-nan": (_set("net.residual_scale", float("nan")), "residual_scale"),
+    "residual-string": (_set("net.residual_scale", "1"), "residual_scale"),
+    "top-k-negative": (_set("net.top_k", -3), "top_k"),
+    "top-k-float": (_set("net.top_k", 2.5), "top_k"),
+    "prior-inf": (_set("net.prior", float("inf")), "prior"),
+    "history-string": (_set("net.history", "yes"), "history"),
+    "unknown-field": (_set("net.depth", 3), "unknown net fields"),
+    "members-1e9": (_set("members", 1_000_000_000), "members"),
+    "members-2-for-one": (_set("members", 2), "missing tensors"),
+    "members-string": (_set("members", "2"), "members"),
+    "no-net": (_drop("net"), "no 'net'"),
+    "net-not-object": (_set("net", [3, 3]), "'net' must be an object"),
+    "meta-not-object": (_set("meta", 5), "'meta'"),
+    "wrong-bin-for-weights": (_set("net.width", 4), "shape"),
+}
+
+
+@pytest.mark.parametrize("edit,match", STRONG_CASES.values(), ids=STRONG_CASES.keys())
+def test_load__bad_strong_model_field_is_one_clear_error(tmp_path, edit, match):
+    import deeppack
+
+    js = _strong_copy(tmp_path, edit)
+    with pytest.raises(ValueError, match=match):
+        deeppack.load(str(js))
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["[1, 2, 3]", "[" * 100_000 + "]" * 100_000, "\xff\xfe{", '"a string"'],
+    ids=["top-level-list", "nested-100000", "not-utf8", "top-level-string"],
+)
+def test_load__model_json_not_an_object_is_one_clear_error(tmp_path, text):
+    import deeppack
+
+    js = _strong_copy(tmp_path)
+    js.write_bytes(text.encode("latin-1"))
+    with pytest.raises(ValueError, match="model file|not a"):
+        deeppack.load(str(js))
+
+
+def test_load__non_finite_weights_refused(tmp_path):
+    from safetensors.numpy import load_file, save_file
+
+    import deeppack
+
+    js = _strong_copy(tmp_path)
+    st = js.with_suffix(".safetensors")
+    tensors = load_file(str(st))
+    tensors["layers.0.bias"][0] = np.nan
+    save_file(tensors, str(st))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        deeppack.load(str(js))
+
+
+def test_load__user_model_is_named_by_its_path_not_the_shipped_name(tmp_path):
+    import deeppack
+
+    js = _strong_copy(tmp_path, name="paper-5x5")
+    assert deeppack.load(str(js)).name == f"agent:{js}"
+
+
+def _dqn_copy(tmp_path, edit=None):
+    import shutil
+
+    from deeppack.agents.afterstate import MODELS_DIR
+
+    shutil.copy(MODELS_DIR / "paper-3x3.safetensors", tmp_path / "d.safetensors")
+    doc = json.loads((MODELS_DIR / "paper-3x3.json").read_text())
+    doc["weights"] = "d.safetensors"
+    if edit is not None:
+        edit(doc)
+    js = tmp_path / "d.json"
+    js.write_text(json.dumps(doc))
+    return js
+
+
+DQN_CASES = {
+    "giant-bin": (lambda d: d.update(bin=[20000, 20000]), "too large"),
+    "bin-vs-config": (lambda d: d.update(bin=[4, 4]), "config.env"),
+    "weights-parent": (lambda d: d.update(weights="../../etc/x.safetensors"), "model's folder"),
+    "weights-absolute": (lambda d: d.update(weights="/etc/passwd"), "model's folder"),
+    "weights-not-str": (lambda d: d.update(weights=5), "file name"),
+    "no-config": (lambda d: d.pop("config"), "'config'"),
+    "upscale-huge": (_set("config.network.upscale", 10**6), "upscale"),
+    "hidden-negative": (_set("config.network.hidden", -5), "hidden"),
+}
+
+
+@pytest.mark.parametrize("edit,match", DQN_CASES.values(), ids=DQN_CASES.keys())
+def test_load__bad_dqn_model_checked_before_torch_builds_anything(tmp_path, edit, match):
+    from deeppack.agents import check_dqn_files
+
+    js = _dqn_copy(tmp_path, edit)
+    with pytest.raises(ValueError, match=match):
+        check_dqn_files(js)
+
+
+def test_load__good_dqn_copy_passes_the_check(tmp_path):
+    from deeppack.agents import check_dqn_files
+
+    check_dqn_files(_dqn_copy(tmp_path))
+
+
+def test_load__dqn_json_claiming_a_giant_bin_fails_before_any_allocation(tmp_path):
+    pytest.importorskip("torch")
+    import deeppack
+
+    def giant(d):
+        d["bin"] = [20000, 20000]
+        d["config"]["env"].update(width=20000, height=20000)
+
+    with pytest.raises(ValueError, match="too large"):
+        deeppack.load(str(_dqn_copy(tmp_path, giant)))

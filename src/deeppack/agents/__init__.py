@@ -13,9 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .afterstate.io import MODELS_DIR, is_strong_checkpoint, load_model
+from .afterstate.io import MODELS_DIR, is_strong_checkpoint, load_model, read_model_json
 
-__all__ = ["load", "shipped_models"]
+__all__ = ["check_dqn_files", "load", "shipped_models"]
 
 
 def shipped_models() -> list[str]:
@@ -43,6 +43,60 @@ def _resolve(name_or_path: str | Path) -> tuple[Path, str]:
             f"no model named {name_or_path!r} and no such path; shipped models: {known}"
         )
     raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
+
+
+def check_dqn_files(path: str | Path) -> None:
+    """Check a Double-DQN model or run directory's JSON before torch builds anything: a bounded
+    JSON object, a ``bin`` and ``config.env`` within :func:`deeppack.limits.check_bin` and equal,
+    network sizes within :mod:`deeppack.limits`, and a ``weights`` file name that stays inside
+    the model's folder (no ``..``, no absolute path).
+
+    Raises:
+        ValueError: naming the file and the field.
+    """
+    from ..limits import MAX_HIDDEN, MAX_IMAGE_PIXELS, check_bin
+
+    path = Path(path)
+    if path.is_dir():
+        js = path / "checkpoint.json"
+    else:
+        stem = path.with_suffix("") if path.suffix in (".json", ".safetensors") else path
+        js = stem.with_suffix(".json")
+    if not js.is_file():
+        return  # the loader says what is missing
+    doc = read_model_json(js)
+    weights = doc.get("weights", js.with_suffix(".safetensors").name)
+    if not isinstance(weights, str) or not weights:
+        raise ValueError(f"{js}: 'weights' must be a file name, got {weights!r}")
+    folder = js.parent.resolve()
+    target = (js.parent / weights).resolve()
+    if Path(weights).is_absolute() or target.parent != folder:
+        raise ValueError(
+            f"{js}: 'weights' {weights!r} is not a file in the model's folder {folder}"
+        )
+    b = doc.get("bin")
+    if not isinstance(b, list) or len(b) != 2:
+        raise ValueError(f"{js}: 'bin' must be [W, H], got {b!r:.60}")
+    W, H = check_bin(*b, what=f"{js}: bin")
+    cfg = doc.get("config")
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{js}: no 'config' object (the training config) in the model file")
+    env, net = cfg.get("env"), cfg.get("network")
+    if not isinstance(env, dict) or not isinstance(net, dict):
+        raise ValueError(f"{js}: 'config' needs 'env' and 'network' objects")
+    if (env.get("width"), env.get("height")) != (W, H):
+        raise ValueError(
+            f"{js}: config.env is {env.get('width')!r} x {env.get('height')!r}, the bin {W} x {H}"
+        )
+    up, hidden = net.get("upscale", 1), net.get("hidden", 64)
+    for name, v, hi in (("upscale", up, 64), ("hidden", hidden, MAX_HIDDEN)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
+            raise ValueError(f"{js}: config.network.{name} must be an integer in 1 .. {hi}")
+    if 2 * W * H * up * up > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"{js}: the network's input ({W * up} x {H * up} per channel) is too large "
+            f"(at most {MAX_IMAGE_PIXELS} pixels)"
+        )
 
 
 def load(name_or_path: str | Path, **kwargs: Any) -> Any:
@@ -76,4 +130,5 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         raise ImportError(
             f"{name_or_path} is a Double-DQN model and needs torch: pip install deeppack[train]"
         ) from None
+    check_dqn_files(path)
     return load_dqn(path, name=name, **kwargs)

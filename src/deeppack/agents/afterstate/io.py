@@ -74,15 +74,98 @@ def save_model(
     return stem.with_suffix(".json")
 
 
+def read_model_json(path: str | Path) -> dict[str, Any]:
+    """A model's JSON file as a dict, bounded: at most :data:`~deeppack.limits.MAX_JSON_BYTES`,
+    UTF-8, not nested too deep, a JSON object.
+
+    Raises:
+        ValueError: naming the file and what is wrong with it.
+    """
+    from ...limits import MAX_JSON_BYTES
+
+    path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_JSON_BYTES:
+        raise ValueError(f"{path}: {size} bytes, more than a model file's {MAX_JSON_BYTES}")
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except RecursionError:
+        raise ValueError(f"{path}: not a model file (JSON nested too deep)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a valid JSON model file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: a model file is a JSON object, got a {type(doc).__name__}")
+    return doc
+
+
 def is_strong_checkpoint(path: str | Path) -> bool:
     """Whether ``path`` (``.json``, ``.safetensors`` or the stem) is a strong-agent model."""
     js = _stem(path).with_suffix(".json")
     if not js.is_file():
         return False
     try:
-        return json.loads(js.read_text()).get("format") == FORMAT
-    except (OSError, json.JSONDecodeError):
+        return read_model_json(js).get("format") == FORMAT
+    except (OSError, ValueError):
         return False
+
+
+def check_net_config(d: object, where: str) -> StrongNetConfig:
+    """A :class:`StrongNetConfig` from a model file's ``net`` dict, every field checked (type,
+    range, finite) against :mod:`deeppack.limits` before anything is built.
+
+    Raises:
+        ValueError: naming ``where`` and the field.
+    """
+    from ...limits import MAX_HIDDEN, MAX_LAYERS, check_bin, check_finite
+
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: 'net' must be an object, got {d!r:.60}")
+    known = set(StrongNetConfig.__dataclass_fields__)
+    if set(d) - known:
+        raise ValueError(f"{where}: unknown net fields {sorted(set(d) - known)}")
+    cfg = StrongNetConfig()
+    out: dict[str, Any] = {}
+    try:
+        out["width"], out["height"] = check_bin(
+            d.get("width", cfg.width), d.get("height", cfg.height), "net bin"
+        )
+        hidden = d.get("hidden", list(cfg.hidden))
+        if not isinstance(hidden, (list, tuple)) or len(hidden) > MAX_LAYERS:
+            raise ValueError(f"net hidden must be a list of at most {MAX_LAYERS} widths")
+        for h in hidden:
+            if isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= MAX_HIDDEN:
+                raise ValueError(
+                    f"net hidden widths must be integers in 1 .. {MAX_HIDDEN}, got {hidden!r}"
+                )
+        out["hidden"] = tuple(hidden)
+        for name in ("history", "perimeter"):
+            v = d.get(name, getattr(cfg, name))
+            if not isinstance(v, bool):
+                raise ValueError(f"net {name} must be true or false, got {v!r}")
+            out[name] = v
+        top_k = d.get("top_k", cfg.top_k)
+        if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 0:
+            raise ValueError(f"net top_k must be an integer >= 0 (0 = all), got {top_k!r}")
+        out["top_k"] = top_k
+        out["prior"] = check_finite("net prior", d.get("prior", cfg.prior), lo=0.0)
+        out["residual_scale"] = check_finite(
+            "net residual_scale", d.get("residual_scale", cfg.residual_scale), lo=0.0
+        )
+        out["column_bias"] = check_finite("net column_bias", d.get("column_bias", cfg.column_bias))
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    if out["prior"] and not out["perimeter"]:
+        raise ValueError(f"{where}: a perimeter prior needs the perimeter input (perimeter=true)")
+    return StrongNetConfig(**out)
+
+
+def _expected_shapes(cfg: StrongNetConfig, prefix: str) -> dict[str, tuple[int, ...]]:
+    sizes = [cfg.n_features, *cfg.hidden, 1]
+    out = {}
+    for i in range(len(sizes) - 1):
+        out[f"{prefix}layers.{i}.weight"] = (sizes[i], sizes[i + 1])
+        out[f"{prefix}layers.{i}.bias"] = (sizes[i + 1],)
+    return out
 
 
 def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> StrongPolicy:
@@ -97,43 +180,85 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
         FileNotFoundError: a file of the pair is missing.
         ValueError: not a strong model, unknown config fields, corrupt or mismatched weights.
     """
+    from safetensors import safe_open
     from safetensors.numpy import load_file
+
+    from ...limits import MAX_MEMBERS, MAX_PARAMETERS
 
     stem = _stem(path)
     js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
     for p in (js, st):
         if not p.is_file():
             raise FileNotFoundError(f"strong model file {p} not found")
-    doc = json.loads(js.read_text())
+    doc = read_model_json(js)
     if doc.get("format") != FORMAT:
         raise ValueError(f"{js} is not a strong-agent model (format {doc.get('format')!r})")
-    cfg_d = dict(doc["net"])
-    cfg_d["hidden"] = tuple(cfg_d["hidden"])
-    known = set(StrongNetConfig.__dataclass_fields__)
-    if set(cfg_d) - known:
-        raise ValueError(f"{js}: unknown net fields {sorted(set(cfg_d) - known)}")
+    if "net" not in doc:
+        raise ValueError(f"{js}: no 'net' (the network's config) in the model file")
+    cfg_d = dict(doc["net"]) if isinstance(doc["net"], dict) else doc["net"]
     for k, v in overrides.items():
         if k not in ("top_k",):
             raise ValueError(f"cannot override {k!r} at load time")
-        cfg_d[k] = v
-    cfg = StrongNetConfig(**cfg_d)
-    try:
-        tensors = load_file(str(st))
+        if isinstance(cfg_d, dict):
+            cfg_d[k] = v
+    cfg = check_net_config(cfg_d, str(js))
+    n_members = doc.get("members", 1)
+    if (
+        not isinstance(n_members, int)
+        or isinstance(n_members, bool)
+        or not 1 <= n_members <= MAX_MEMBERS
+    ):
+        raise ValueError(
+            f"{js}: 'members' must be an integer in 1 .. {MAX_MEMBERS}, got {n_members!r}"
+        )
+    meta = doc.get("meta", {})
+    if not isinstance(meta, dict):
+        raise ValueError(f"{js}: 'meta' must be an object")
+    prefixes = [f"members.{j}." for j in range(n_members)] if n_members > 1 else [""]
+    expected: dict[str, tuple[int, ...]] = {}
+    for prefix in prefixes:
+        expected.update(_expected_shapes(cfg, prefix))
+    n_params = sum(int(np.prod(s)) for s in expected.values())
+    if n_params > MAX_PARAMETERS:
+        raise ValueError(
+            f"{js}: the config claims {n_params} parameters, more than {MAX_PARAMETERS}"
+        )
+    try:  # the header only: names and shapes, checked before any tensor is read
+        with safe_open(str(st), framework="np") as fh:
+            names = list(fh.keys())  # noqa: SIM118 (a safe_open handle is not a dict)
+            shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in names}
     except Exception as e:  # safetensors raises its own error types for corrupt files
         raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    missing = [k for k in expected if k not in shapes]
+    if missing:
+        raise ValueError(
+            f"{st}: missing tensors {missing[:3]} for the config in {js} "
+            f"({n_members} member{'s' if n_members > 1 else ''})"
+        )
+    extra = sorted(set(shapes) - set(expected))
+    if extra:
+        raise ValueError(f"{st}: tensors {extra[:3]} not in the config of {js} (members?)")
+    for k, shape in expected.items():
+        if shapes[k] != shape:
+            raise ValueError(
+                f"{st}: {k} has shape {shapes[k]}, the config in {js} needs {shape} "
+                f"(a {cfg.width} x {cfg.height} bin, hidden {list(cfg.hidden)})"
+            )
+    try:
+        tensors = load_file(str(st))
+    except Exception as e:
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    for k, t in tensors.items():
+        if t.dtype.kind != "f":
+            raise ValueError(f"{st}: {k} is {t.dtype}, not a float tensor")
+        if not np.isfinite(t).all():
+            raise ValueError(f"{st}: {k} holds NaN or infinite values")
     n = len(cfg.hidden) + 1
-    n_members = doc.get("members", 1)
-    if not isinstance(n_members, int) or isinstance(n_members, bool) or n_members < 1:
-        raise ValueError(f"{js}: 'members' must be a positive integer, got {n_members!r}")
-    prefixes = [f"members.{j}." for j in range(n_members)] if n_members > 1 else [""]
     nets = []
     for prefix in prefixes:
         keys = [(f"{prefix}layers.{i}.weight", f"{prefix}layers.{i}.bias") for i in range(n)]
-        missing = [k for pair in keys for k in pair if k not in tensors]
-        if missing:
-            raise ValueError(f"{st}: missing tensors {missing[:3]} for the config in {js}")
         nets.append(ValueNet(cfg, [(tensors[a], tensors[b]) for a, b in keys]))
-    return StrongPolicy(nets, name=name or stem.name, meta=doc.get("meta", {}))
+    return StrongPolicy(nets, name=name or stem.name, meta=meta)
 
 
 def combine_models(
