@@ -333,3 +333,71 @@ def test_load__dqn_json_claiming_a_giant_bin_fails_before_any_allocation(tmp_pat
 
     with pytest.raises(ValueError, match="too large"):
         deeppack.load(str(_dqn_copy(tmp_path, giant)))
+
+
+# ---------------------------------------------------------------------- vision inputs
+def _png_header_only(path, width: int, height: int, bit_depth: int = 16) -> None:
+    """A PNG whose IHDR claims ``width x height`` (greyscale) and holds no pixel data."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, bit_depth, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+
+
+def _npy_header_only(path, shape) -> None:
+    with open(path, "wb") as fh:
+        np.lib.format.write_array_header_1_0(
+            fh, {"descr": "<f4", "fortran_order": False, "shape": shape}
+        )
+
+
+@pytest.mark.parametrize(
+    "make,reader",
+    [
+        (lambda p: _png_header_only(p.with_suffix(".png"), 20000, 20000), "depth"),
+        (lambda p: _png_header_only(p.with_suffix(".png"), 100_000, 100_000), "depth"),
+        (lambda p: _npy_header_only(p.with_suffix(".npy"), (20000, 20000)), "depth"),
+        (lambda p: _png_header_only(p.with_suffix(".png"), 20000, 20000), "mask"),
+        (lambda p: _npy_header_only(p.with_suffix(".npy"), (20000, 20000)), "mask"),
+    ],
+    ids=["png-20000", "png-bomb-100000", "npy-20000", "mask-png-20000", "mask-npy-20000"],
+)
+def test_vision__huge_image_refused_from_its_header(tmp_path, make, reader):
+    pytest.importorskip("PIL")
+    from deeppack.vision import VisionError
+    from deeppack.vision.io import read_depth, read_mask
+
+    base = tmp_path / "frame"
+    make(base)
+    (path,) = list(tmp_path.iterdir())
+    with pytest.raises(VisionError, match="too large"):
+        (read_depth if reader == "depth" else read_mask)(path)
+
+
+def test_vision__8_bit_png_depth_refused_unless_units_given(tmp_path):
+    pytest.importorskip("PIL")
+    from PIL import Image
+
+    from deeppack.vision import VisionError
+    from deeppack.vision.io import read_depth
+
+    path = tmp_path / "depth8.png"
+    Image.fromarray(np.full((40, 50), 150, np.uint8)).save(path)
+    with pytest.raises(VisionError, match="8-bit PNG"):
+        read_depth(path)
+    assert read_depth(path, units="mm").max() == 150.0
+
+
+def test_cli_pack__huge_png_is_one_line(tmp_path, capsys):
+    pytest.importorskip("PIL")
+    path = tmp_path / "big.png"
+    _png_header_only(path, 20000, 20000)
+    argv = ["pack", "--depth", str(path), "--reference", str(path), "--item-cells", "2x2"]
+    err = _one_line_error([*argv, "--no-image"], capsys)
+    assert "too large" in err

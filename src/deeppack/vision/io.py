@@ -20,13 +20,18 @@ def read_depth(path: str | Path, units: str = "auto") -> np.ndarray:
     """Read a depth frame as ``(rows, cols)`` float32 millimetres, ``NaN`` = missing.
 
     Args:
-        path: a 16-bit (or 8-bit) single-channel PNG in millimetres, or a 2-D ``.npy`` array.
+        path: a 16-bit single-channel PNG in millimetres, or a 2-D ``.npy`` array; at most
+            :data:`deeppack.limits.MAX_IMAGE_PIXELS` pixels, checked from the file's header
+            before the pixels are read.
         units: ``"mm"``, ``"m"``, or ``"auto"``: PNG is millimetres; a float ``.npy`` whose
             largest finite value is below 20 is read as metres, anything else as millimetres.
+            An 8-bit PNG (at most 255 mm: most likely a picture scaled for viewing, not depth)
+            is refused unless ``units`` is given explicitly.
 
     Raises:
         FileNotFoundError: no such file.
-        VisionError: unreadable, not 2-D, not numeric, or negative depth.
+        VisionError: unreadable, too large, not 2-D, not numeric, negative depth, or an 8-bit
+            PNG without explicit ``units``.
     """
     from .depth import as_depth_mm
 
@@ -41,9 +46,15 @@ def read_depth(path: str | Path, units: str = "auto") -> np.ndarray:
         head = fh.read(8)
     if head == _PNG_SIGNATURE or p.suffix.lower() == ".png":
         arr = _read_png(p)
+        if arr.dtype == np.uint8 and units == "auto":
+            raise VisionError(
+                f"{p} is an 8-bit PNG (0-255): a depth image is a 16-bit PNG in millimetres; "
+                "if it really holds millimetres, give units='mm' (--units mm)"
+            )
         return as_depth_mm(arr, units="mm" if units == "auto" else units, name=str(p))
     if head[:6] != b"\x93NUMPY":
         raise VisionError(f"cannot read {p}: neither a PNG nor a .npy depth image")
+    _check_npy_size(p, "depth image")
     try:
         arr = np.load(p, allow_pickle=False)
     except Exception as exc:  # numpy raises many kinds for a corrupt file
@@ -60,11 +71,50 @@ def read_depth(path: str | Path, units: str = "auto") -> np.ndarray:
     return as_depth_mm(arr, units=units, name=str(p))
 
 
-def _read_png(p: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
+def _check_npy_size(p: Path, what: str) -> None:
+    """Refuse a ``.npy`` whose header claims more than ``MAX_IMAGE_PIXELS`` (before reading)."""
+    from ..limits import check_pixels
 
     try:
-        with Image.open(p) as im:
+        with open(p, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, _ = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, _, _ = np.lib.format.read_array_header_2_0(fh)
+    except Exception as exc:  # a corrupt header: say so in one line
+        msg = " ".join(str(exc).split())[:80]
+        raise VisionError(f"cannot read {p} as a .npy {what} ({msg})") from None
+    try:
+        check_pixels(tuple(shape), f"{what} {p}")
+    except ValueError as exc:
+        raise VisionError(str(exc)) from None
+
+
+def _open_image(p: Path) -> object:
+    """``PIL.Image.open(p)`` with its size checked against ``MAX_IMAGE_PIXELS`` from the header,
+    before any pixel is decoded (decompression bombs included)."""
+    from PIL import Image
+
+    from ..limits import check_pixels
+
+    try:
+        im = Image.open(p)
+    except Image.DecompressionBombError:
+        raise VisionError(f"image {p} is too large (a decompression bomb?)") from None
+    try:
+        check_pixels((im.size[1], im.size[0]), f"image {p}")
+    except ValueError as exc:
+        im.close()
+        raise VisionError(str(exc)) from None
+    return im
+
+
+def _read_png(p: Path) -> np.ndarray:
+    from PIL import UnidentifiedImageError
+
+    try:
+        with _open_image(p) as im:
             im.load()
             mode = im.mode
             if mode in ("I;16", "I;16B", "I;16L", "I", "L", "F"):
@@ -98,22 +148,28 @@ def write_depth_png(path: str | Path, depth_mm: np.ndarray) -> Path:
 
 
 def read_mask(path: str | Path) -> np.ndarray:
-    """Read a binary item mask: ``(rows, cols)`` bool, ``True`` on the item (non-zero pixels)."""
-    from PIL import Image, UnidentifiedImageError
+    """Read a binary item mask: ``(rows, cols)`` bool, ``True`` on the item (non-zero pixels);
+    at most :data:`deeppack.limits.MAX_IMAGE_PIXELS` pixels."""
+    from PIL import UnidentifiedImageError
 
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"mask file not found: {p}")
+    if p.is_dir():
+        raise VisionError(f"{p} is a directory, not a mask image")
     if p.suffix.lower() == ".npy":
+        _check_npy_size(p, "mask")
         try:
             arr = np.load(p, allow_pickle=False)
         except Exception as exc:
             raise VisionError(f"cannot read {p} as a .npy mask ({exc})") from None
     else:
         try:
-            with Image.open(p) as im:
+            with _open_image(p) as im:
                 arr = np.array(im.convert("L"))
-        except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+        except VisionError:
+            raise
+        except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
             raise VisionError(f"cannot read {p} as an image ({exc})") from None
     if not isinstance(arr, np.ndarray) or arr.ndim != 2:
         raise VisionError(f"mask {p} must be a 2-D image")
