@@ -17,6 +17,7 @@ import pytest
 from deeppack import benchmarks, cli
 from deeppack.generators import make_generator, read_jsonl
 from deeppack.limits import MAX_ITEMS, MAX_LINE_BYTES
+from deeppack.policies import available
 
 
 def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture) -> str:
@@ -401,3 +402,68 @@ def test_cli_pack__huge_png_is_one_line(tmp_path, capsys):
     argv = ["pack", "--depth", str(path), "--reference", str(path), "--item-cells", "2x2"]
     err = _one_line_error([*argv, "--no-image"], capsys)
     assert "too large" in err
+
+
+# ---------------------------------------------------------------------- policies
+def _obs(W=5, H=5, item=(2, 1)):
+    from deeppack.vision import observation
+
+    return observation(np.ones((H, W), np.uint8), item)
+
+
+def _bad_obs(kind):
+    obs, mask = _obs()
+    obs = obs.astype(float)
+    if kind == "nan":
+        obs[0, 2, 2] = np.nan
+    elif kind == "two":
+        obs[0, 0, 0] = 2
+    elif kind == "negative":
+        obs[0, 1, 1] = -1
+    elif kind == "2d":
+        return obs[0], mask
+    elif kind == "text":
+        return np.full((2, 5, 5), "1"), mask
+    elif kind == "item-not-rectangle":
+        obs[1, 2, 2] = 0
+    elif kind == "mask-wrong-size":
+        return obs, np.ones(17, np.int8)
+    elif kind == "mask-values":
+        mask = mask.astype(int) * 3
+    elif kind == "wrong-bin-for-mask":
+        small, _ = _obs(4, 4)
+        return small, mask
+    return obs, mask
+
+
+BAD_OBS = [
+    "nan",
+    "two",
+    "negative",
+    "2d",
+    "text",
+    "item-not-rectangle",
+    "mask-wrong-size",
+    "mask-values",
+    "wrong-bin-for-mask",
+]
+
+
+@pytest.mark.parametrize("name", sorted(available()))
+@pytest.mark.parametrize("kind", BAD_OBS)
+def test_heuristics__bad_observation_or_mask_is_a_clear_value_error(name, kind):
+    from deeppack import policies
+
+    obs, mask = _bad_obs(kind)
+    policy = policies.get(name)
+    policy.reset(0)
+    with pytest.raises(ValueError, match="observation|mask"):
+        policy.act(obs, mask)
+
+
+def test_strong_agent__observation_of_another_bin_is_refused():
+    import deeppack
+
+    obs, mask = _obs(4, 4)
+    with pytest.raises(ValueError, match="5 x 5"):
+        deeppack.load("5x5").act(obs, mask)

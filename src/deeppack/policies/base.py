@@ -71,14 +71,30 @@ class Policy:
 
     @staticmethod
     def decode(observation: np.ndarray) -> tuple[np.ndarray, int, int]:
-        """``(free, item_width, item_height)`` from a ``(2, H, W)`` observation."""
+        """``(free, item_width, item_height)`` from a ``(2, H, W)`` observation.
+
+        Raises:
+            ValueError: the observation is not a ``(2, H, W)`` array of 0 / 1 (NaN, 2, -1 and
+                text are refused), the bin exceeds :mod:`deeppack.limits`, or the item channel
+                is not a top-left rectangle of zeros.
+        """
+        from ..limits import check_bin
+
         obs = np.asarray(observation)
         if obs.ndim != 3 or obs.shape[0] != 2:
             raise ValueError(
                 f"observation must be the env's (2, H, W) array, got shape {obs.shape}"
             )
-        free = obs[0]
+        check_bin(obs.shape[2], obs.shape[1], "observation's bin")
+        if obs.dtype.kind not in "biuf":
+            raise ValueError(f"observation must be numeric 0 / 1, got dtype {obs.dtype}")
+        if obs.dtype.kind != "b" and not ((obs == 0) | (obs == 1)).all():
+            bad = obs[(obs != 0) & (obs != 1)].ravel()[0]
+            raise ValueError(f"observation cells must be 0 or 1, got {bad!r}")
+        free = obs[0].astype(np.uint8, copy=False)
         w, h = G.item_from_image(obs[1])
+        if w and not (obs[1][:h, :w] == 0).all():
+            raise ValueError("observation's item channel is not a top-left rectangle of zeros")
         return free, w, h
 
     @staticmethod
@@ -88,9 +104,22 @@ class Policy:
 
     @staticmethod
     def mask_for(free: np.ndarray, w: int, h: int, action_mask: np.ndarray | None) -> np.ndarray:
-        """The action mask, computed from the grid when not given."""
+        """The action mask, computed from the grid when not given.
+
+        Raises:
+            ValueError: a given mask that is not ``(W*H + 1,)`` of 0 / 1 for the bin ``free``.
+        """
+        n = free.shape[0] * free.shape[1] + 1
         if action_mask is not None:
-            return np.asarray(action_mask)
+            mask = np.asarray(action_mask)
+            if mask.shape != (n,):
+                raise ValueError(
+                    f"action mask must have shape ({n},) for a {free.shape[1]} x {free.shape[0]} "
+                    f"bin, got {mask.shape}"
+                )
+            if mask.dtype.kind not in "biuf" or not ((mask == 0) | (mask == 1)).all():
+                raise ValueError("action mask values must be 0 or 1")
+            return mask
         codec = ActionCodec(free.shape[1], free.shape[0])
         return codec.mask(None if w == 0 else G.feasible_map(free, w, h))
 

@@ -69,6 +69,8 @@ class SkylineBL(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         codec = self.codec(free)
+        if action_mask is not None:
+            action_mask = self.mask_for(free, w, h, action_mask)  # checks its shape and values
         if w == 0:
             return codec.skip
         pos = skyline_position(free, w, h)
