@@ -53,3 +53,15 @@ def test_run_name__is_env_exp_seed_time_and_safe_for_a_file_name() -> None:
     )
     name = run_name("mix:cut=0.8,unit=0.2-4x4", "afterstate", 1, "t")
     assert "/" not in name and ":" not in name and name.endswith("__afterstate__1__t")
+
+
+def test_progress_bar__unmeasured_values_show_as_a_dash():
+    import io
+
+    from deeppack.training.common import progress_bar
+
+    bar = progress_bar(True, 10)
+    bar.fp = io.StringIO()
+    bar.set_postfix(loss=f"{float('nan'):.3f}", pe=float("nan"), eps="0.50")
+    assert bar.postfix == "eps=0.50, loss=-, pe=-"
+    bar.close()

@@ -209,10 +209,27 @@ class SigintFlag:
 
 def progress_bar(enabled: bool, total: int | None, initial: int = 0, unit: str = "step") -> Any:
     """A tqdm bar (counts, rate and ETA once ``total`` is known); disabled when not
-    ``enabled``."""
+    ``enabled``. A postfix value not measured yet (``nan``: no loss before the first update, no
+    validation before the first one) shows as ``-``."""
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, disable=not enabled, unit=unit, dynamic_ncols=True)
+    class Bar(tqdm):  # type: ignore[misc, valid-type]
+        def set_postfix(
+            self, ordered_dict: Any = None, refresh: bool = True, **kwargs: Any
+        ) -> None:
+            kwargs = {k: _unmeasured(v) for k, v in kwargs.items()}
+            super().set_postfix(ordered_dict, refresh=refresh, **kwargs)
+
+    return Bar(total=total, initial=initial, disable=not enabled, unit=unit, dynamic_ncols=True)
+
+
+def _unmeasured(value: Any) -> Any:
+    """``"-"`` for a NaN (a float or its formatted text), else ``value``."""
+    if isinstance(value, float) and math.isnan(value):
+        return "-"
+    if isinstance(value, str) and value.strip().lower() == "nan":
+        return "-"
+    return value
 
 
 # ---------------------------------------------------------------------- --set KEY=VALUE
