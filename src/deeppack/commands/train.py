@@ -134,8 +134,14 @@ def run(args: argparse.Namespace) -> int:
             f"--bin {W}x{H} is too large to train: at most {MAX_TRAIN_CELLS} cells "
             "(deeppack.limits.MAX_TRAIN_CELLS)"
         )
-    if args.out is not None and not args.resume:
-        check_out_dir(args.out, args.force)  # before any work, so a refusal loses nothing
+    if args.out is not None and not args.resume:  # before any work, so a refusal loses nothing
+        for name in ("model.json", "checkpoint.json"):
+            if (args.out / name).is_file():
+                raise ValueError(
+                    f"{args.out} already holds a run ({name}); pass another --out "
+                    "(or --resume to continue a paper run)"
+                )
+        check_out_dir(args.out, args.force)
     try:
         import torch
     except ModuleNotFoundError:
