@@ -195,3 +195,29 @@ def test_reproduce_json__ships_pat_as_named_benchmarks():
     assert (folder / "LICENSE").read_text().startswith("MIT License")
     assert "JeepWay/PaT" in (folder / "SOURCE.md").read_text()
     assert json.loads((folder / "strip-10x10.jsonl").read_text().splitlines()[0])["bin"] == [10, 10]
+
+
+# ---------------------------------------------------------------------- CLI text
+@pytest.mark.parametrize(
+    "verb,default",
+    [
+        ("reproduce", "runs/reproduce-YYYYmmdd-HHMMSS"),
+        ("demo", "deeppack-demo"),
+        ("pack", "annotated.png"),
+        ("train", "runs/GENERATOR-WxH__PRESET__SEED__TIME"),
+        ("evaluate", "default: none"),
+    ],
+)
+def test_help__names_the_default_output(verb, default, capsys):
+    with pytest.raises(SystemExit):
+        cli.main([verb, "--help"])
+    text = "".join(capsys.readouterr().out.split())  # argparse wraps lines, also at hyphens
+    assert "".join(default.split()) in text and "--force" in text
+
+
+def test_pack__fallback_note_is_whole(capsys):
+    from deeppack.commands.pack import choose_policy
+
+    _, name, note = choose_policy(None, (7, 7))
+    assert name == "max-contact"
+    assert note == "agent:7x7 not available (no trained model for a 7 x 7 grid); using max-contact"
