@@ -92,7 +92,7 @@ def read_model_json(path: str | Path) -> dict[str, Any]:
     except RecursionError:
         raise ValueError(f"{path}: not a model file (JSON nested too deep)") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a valid JSON model file ({exc})") from None
+        raise ValueError(f"{path} is not a valid deeppack JSON file (corrupt?): {exc}") from None
     if not isinstance(doc, dict):
         raise ValueError(f"{path}: a model file is a JSON object, got a {type(doc).__name__}")
     return doc
