@@ -88,12 +88,21 @@ def check_workers(workers: object, force: bool = False) -> int:
     return n
 
 
-def check_finite(name: str, value: object, lo: float | None = None, hi: float | None = None):
+def check_finite(
+    name: str, value: object, lo: float | None = None, hi: float | None = None
+) -> float:
     """``value`` as a float that is finite and within ``[lo, hi]``, or a ``ValueError``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
         raise ValueError(f"{name} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
-        rng = f" in [{lo}, {hi}]" if lo is not None or hi is not None else ""
+        if lo is not None and hi is not None:
+            rng = f" in [{lo:g}, {hi:g}]"
+        elif lo is not None:
+            rng = f" >= {lo:g}"
+        elif hi is not None:
+            rng = f" <= {hi:g}"
+        else:
+            rng = ""
         raise ValueError(f"{name} must be a finite number{rng}, got {value!r}")
     return v
