@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from deeppack.benchmarks import PAT_DIR
 from deeppack.generators import (
     FromFile,
     GuillotineCut,
@@ -89,7 +90,7 @@ def _strip_counts(episodes, side):
 
 
 def test_strip__strip_count_and_length_match_the_published_10x10_file():
-    published = [ep.items for ep in read_jsonl("/work/shared/benchmarks/pat/strip-10x10.jsonl")]
+    published = [ep.items for ep in read_jsonl(PAT_DIR / "strip-10x10.jsonl")]
     rng = np.random.default_rng(5)
     ours = [StripCut()(rng, 10, 10).items for _ in range(3000)]
     k_pub, k_ours = _strip_counts(published, 10), _strip_counts(ours, 10)
@@ -166,7 +167,7 @@ def test_from_file__malformed_line_error_names_the_line(tmp_path, bad_line, mess
 
 
 def test_from_file__published_benchmark_files_load():
-    eps = read_jsonl("/work/shared/benchmarks/pat/strip-10x10.jsonl")
+    eps = read_jsonl(PAT_DIR / "strip-10x10.jsonl")
     assert len(eps) == 1000 and all(ep.bin == (10, 10) for ep in eps)
     assert all(sum(w * h for w, h in ep.items) == 100 for ep in eps)
 

@@ -196,7 +196,7 @@ class GuillotineCut(Generator):
         return _shuffled(rng, done)
 
 
-# Item-count ranges of the published strip-cut benchmark (see ../shared/benchmarks/pat/README.md).
+# Item-count ranges of the published strip-cut benchmark (see deeppack/data/pat/SOURCE.md).
 STRIP_COUNTS: dict[tuple[int, int], tuple[int, int]] = {
     (10, 10): (10, 20),
     (20, 20): (15, 25),
