@@ -4,8 +4,13 @@ directory is locked while a run writes it."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -139,24 +144,59 @@ def test_fileio__checks_and_fresh_names(tmp_path, full_dir, a_file):
 
 
 # ---------------------------------------------------------------------- training directories
-def test_run_lock__second_writer_refused_at_once(tmp_path):
+@contextlib.contextmanager
+def _held_by_another_process(run_dir: Path):
+    """A child process holding ``run_dir``'s lock for the block."""
+    code = (
+        "import sys, time\n"
+        "from deeppack.training.common import run_lock\n"
+        "with run_lock(sys.argv[1]):\n"
+        "    print('locked', flush=True)\n"
+        "    time.sleep(60)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parent.parent / "src")}
+    child = subprocess.Popen(
+        [sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE, text=True, env=env
+    )
+    try:
+        assert child.stdout.readline().strip() == "locked"
+        yield child
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_run_lock__another_process_is_refused_at_once_and_released_on_exit(tmp_path):
     from deeppack.training.common import run_lock
 
-    busy = pytest.raises(ValueError, match="in use by another run")
-    with run_lock(tmp_path / "run"), busy, run_lock(tmp_path / "run"):
-        pass
-    with run_lock(tmp_path / "run"):  # released when the first run ends
+    run = tmp_path / "run"
+    with _held_by_another_process(run) as child:
+        t0 = time.perf_counter()
+        busy = pytest.raises(ValueError, match=f"in use by another run \\(pid {child.pid}\\)")
+        with busy, run_lock(run):
+            pass
+        assert time.perf_counter() - t0 < 1
+    with run_lock(run), run_lock(run):  # free once the child is gone; re-entrant in a process
         pass
 
 
-def test_train__directory_in_use_refused_at_once(tmp_path, capsys):
+def test_train__directory_in_use_by_another_run_refused_at_once(tmp_path, capsys):
     pytest.importorskip("torch")
-    from deeppack.training.common import run_lock
-
     out = tmp_path / "run"
-    with run_lock(out):
+    with _held_by_another_process(out):
         argv = ["train", "--preset", "strong", "--bin", "3x3", "--steps", "10", "--out", str(out)]
         _refused([*argv, "--force", "--no-progress"], capsys, "in use by another run")
+    assert sorted(p.name for p in out.iterdir()) == [".deeppack.lock"]
+
+
+def test_run_log__takes_the_lock_for_library_callers_too(tmp_path):
+    from deeppack.training.common import RunLog
+
+    run = tmp_path / "run"
+    with _held_by_another_process(run), pytest.raises(ValueError, match="in use by another"):
+        RunLog(run, ["step"], ["step"], "t")
+    log = RunLog(run, ["step"], ["step"], "t")
+    log.close()
 
 
 def test_write_csv__concurrent_writers_never_share_a_temp_file(tmp_path):

@@ -65,13 +65,26 @@ LOCK_NAME = ".deeppack.lock"
 """The lock file a run holds in its directory while it writes there."""
 
 
+_HELD: dict[str, list[int]] = {}  # resolved run dir -> [lock fd, depth], this process's locks
+
+
 @contextlib.contextmanager
 def run_lock(run_dir: str | Path) -> Any:
-    """Hold ``run_dir``'s lock (``.deeppack.lock``, an exclusive ``flock``) for the block: a
-    second run on the same directory is refused at once with a ``ValueError``, never queued. The
-    lock goes with the process, so a killed run leaves no stale lock."""
+    """Hold ``run_dir``'s lock (``.deeppack.lock``, an exclusive ``flock``) for the block: a run
+    in another process on the same directory is refused at once with a ``ValueError``, never
+    queued. Re-entrant within a process (the CLI holds it around a trainer whose
+    :class:`RunLog` takes it too). The lock goes with the process, so a killed run leaves no
+    stale lock."""
     path = Path(run_dir)
     path.mkdir(parents=True, exist_ok=True)
+    key = str(path.resolve())
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield path
+        finally:
+            _HELD[key][1] -= 1
+        return
     fd = os.open(path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
@@ -87,7 +100,11 @@ def run_lock(run_dir: str | Path) -> Any:
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
-        yield path
+        _HELD[key] = [fd, 1]
+        try:
+            yield path
+        finally:
+            _HELD.pop(key, None)
     finally:
         os.close(fd)
 
@@ -117,7 +134,7 @@ class RunLog:
     """The logs of one run directory: ``metrics.csv``, ``eval.csv``, ``tb/`` and ``curves.png``.
 
     Args:
-        run_dir: the directory (created).
+        run_dir: the directory (created); locked (:func:`run_lock`) until :meth:`close`.
         metric_fields: the columns of ``metrics.csv``; rows need ``step``, ``loss`` and
             ``recent_pe`` for the curves.
         eval_fields: the columns of ``eval.csv``; rows need ``step`` and ``eval_key``.
@@ -137,7 +154,8 @@ class RunLog:
         evals: Iterable[dict[str, Any]] = (),
     ) -> None:
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = run_lock(self.run_dir)  # refuses a directory another run writes, at once
+        self._lock.__enter__()
         self.metric_fields, self.eval_fields = tuple(metric_fields), tuple(eval_fields)
         self.title, self.eval_key = title, eval_key
         self.metrics: list[dict[str, Any]] = list(metrics)
@@ -178,10 +196,15 @@ class RunLog:
                 raise
 
     def close(self) -> None:
-        """:meth:`write`, then close TensorBoard."""
-        self.write()
-        if self.tb is not None:
-            self.tb.close()
+        """:meth:`write`, then close TensorBoard and release the directory's lock."""
+        try:
+            self.write()
+            if self.tb is not None:
+                self.tb.close()
+        finally:
+            if self._lock is not None:
+                self._lock.__exit__(None, None, None)
+                self._lock = None
 
 
 # ---------------------------------------------------------------------- Ctrl-C, progress
