@@ -389,6 +389,10 @@ def train(
     curve: list[dict] = []
     best = {"val_pe": -1.0, "iteration": -1}
     prior_val = {"val_pe": float("nan")}
+    title = f"afterstate {W}x{H} {cfg.generator}"
+    run_log = (  # first: it locks run_dir before anything is written
+        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
+    )
     log_fh = None
     writer = None
     if log is not None:
@@ -396,10 +400,6 @@ def train(
         log_fh = open(log, "w", newline="")  # noqa: SIM115 (closed at the end of train)
         writer = csv.DictWriter(log_fh, EVAL_FIELDS[1:])
         writer.writeheader()
-    title = f"afterstate {W}x{H} {cfg.generator}"
-    run_log = (
-        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
-    )
     stop = SigintFlag()
     bar = progress_bar(
         progress, cfg.max_steps or cfg.iterations, unit="step" if cfg.max_steps else "round"

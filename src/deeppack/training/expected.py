@@ -319,14 +319,14 @@ def train(
     curve: list[dict] = []
     best = {"val_pe": -1.0, "round": -1}
     fields = EVAL_FIELDS[1:]
+    title = f"staged DP {W}x{H} {cfg.generator}"
+    run_log = (  # first: it locks run_dir before anything is written
+        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
+    )
     log_fh = open(log, "w", newline="") if log else None  # noqa: SIM115 (closed below)
     writer = csv.DictWriter(log_fh, fields) if log_fh else None
     if writer:
         writer.writeheader()
-    title = f"staged DP {W}x{H} {cfg.generator}"
-    run_log = (
-        None if run_dir is None else RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, title, "val_pe")
-    )
     stop = SigintFlag()
     bar = progress_bar(
         progress, cfg.max_steps or cfg.rounds, unit="step" if cfg.max_steps else "round"
