@@ -467,3 +467,11 @@ def test_strong_agent__observation_of_another_bin_is_refused():
     obs, mask = _obs(4, 4)
     with pytest.raises(ValueError, match="5 x 5"):
         deeppack.load("5x5").act(obs, mask)
+
+
+def test_load__user_dqn_model_is_named_by_its_path(tmp_path):
+    pytest.importorskip("torch")
+    import deeppack
+
+    js = _dqn_copy(tmp_path)
+    assert deeppack.load(str(js)).name == f"agent:{js}"
