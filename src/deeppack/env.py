@@ -99,7 +99,12 @@ class DeepPackEnv(gym.Env):
     - ``render_mode``: ``None``, ``"rgb_array"`` (bin and item as an image) or ``"ansi"`` (text).
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version. Later within v0 (no change to spaces, rewards or dynamics): ``info``
+      keeps one type and shape on every reset and step (``placement`` always a dict with a
+      ``placed`` flag and ``-1`` for nothing placed, instead of ``None``; ``item`` ``(0, 0)``
+      instead of ``None`` after the end; ``episode_over`` added), so ``gymnasium.make_vec``
+      works; ``bool``, float and string actions are refused; an empty sequence is over at once;
+      bin sizes are bounded (:mod:`deeppack.limits`).
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 2}
