@@ -57,28 +57,39 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--benchmark", action="append", default=None)
+    parser.add_argument(
+        "--symmetry",
+        default=None,
+        help="load the agents with this symmetry (none, transpose, flips, d4; default: each "
+        "model's own); runs in this process",
+    )
     args = parser.parse_args()
     names = args.benchmark or list(DEFAULT)
     heuristics = [n for n in policies.available() if n != "random"]
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}; {args.episodes} episodes per benchmark, "
-        f"{args.workers} workers"
+        f"{args.workers} workers, agents' symmetry: {args.symmetry or 'their own'}"
     )
     jobs, agents = [], {}
     for name in names:
         b = BENCHMARKS[name]
         seqs = b.sequences(args.episodes)
         spec = f"agent:{b.width}x{b.height}"
+        kwargs = {} if args.symmetry is None else {"symmetry": args.symmetry}
         try:
-            policies.get(spec)
+            agent = policies.get(spec, **kwargs)
             agents[name] = spec
         except Exception as exc:  # no model for this bin: the row says so
             agents[name] = f"none ({type(exc).__name__})"
-        for p in heuristics + ([spec] if agents[name] == spec else []):
+        for p in heuristics:
             jobs.append(Job((name, p), p, b.width, b.height, seqs, dedupe=True))
+        if agents[name] == spec:
+            policy = agent if kwargs else spec
+            jobs.append(Job((name, spec), policy, b.width, b.height, seqs, dedupe=True, name=spec))
     t0 = time.perf_counter()
-    results = evaluate_many(jobs, workers=args.workers)
+    workers = 1 if args.symmetry is not None else args.workers
+    results = evaluate_many(jobs, workers=workers)
     seconds = time.perf_counter() - t0
     print()
     print(

@@ -27,6 +27,7 @@ CORE = {
     "deeppack.render",
     "deeppack.env",
     "deeppack.vector",
+    "deeppack.limits",
 }
 
 

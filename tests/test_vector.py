@@ -48,7 +48,7 @@ def test_vector_env__matches_separate_envs_step_by_step(generator, W, H, reward,
             np.testing.assert_array_equal(obs[i], o)
             np.testing.assert_array_equal(info["action_mask"][i], inf["action_mask"])
             assert info["pe"][i] == inf["pe"] and info["items_left"][i] == inf["items_left"]
-            assert tuple(info["item"][i]) == (inf["item"] or (0, 0))
+            assert tuple(info["item"][i]) == inf["item"]
             for k in ("placed", "skipped", "invalid"):
                 assert info[k][i] == inf[k]
         actions = _actions(rng, info["action_mask"])
@@ -57,16 +57,15 @@ def test_vector_env__matches_separate_envs_step_by_step(generator, W, H, reward,
         for i, e in enumerate(envs):
             if auto[i]:
                 o, inf = e.reset()
-                r, t, placement = 0.0, False, None
+                r, t = 0.0, False
             else:
                 o, r, t, _tr, inf = e.step(int(actions[i]))
-                placement = inf["placement"]
-                invalid += placement is None and actions[i] != W * H
+                invalid += not inf["placement"]["placed"] and actions[i] != W * H
             singles.append((o, inf))
             assert rew[i] == r and term[i] == t and not trunc[i]
             got = {k: int(info["placement"][k][i]) for k in ("row", "col", "width", "height")}
-            assert bool(info["placement"]["placed"][i]) == (placement is not None)
-            assert got == (placement or dict.fromkeys(got, -1))
+            got["placed"] = bool(info["placement"]["placed"][i])
+            assert got == inf["placement"] and info["episode_over"][i] == inf["episode_over"]
             auto[i] = t
             ended += t
     assert ended > 0 and invalid > 0  # autoreset and the infeasible-action rule were exercised

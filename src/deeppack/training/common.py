@@ -15,9 +15,13 @@ Nothing here imports torch or a trainer.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import io
 import json
+import math
+import os
 import re
 import signal
 import threading
@@ -25,6 +29,8 @@ import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
+
+from ..fileio import atomic_write_bytes
 
 C = TypeVar("C")
 
@@ -55,15 +61,63 @@ def new_run_dir(
     return path
 
 
+LOCK_NAME = ".deeppack.lock"
+"""The lock file a run holds in its directory while it writes there."""
+
+
+_HELD: dict[str, list[int]] = {}  # resolved run dir -> [lock fd, depth], this process's locks
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: str | Path) -> Any:
+    """Hold ``run_dir``'s lock (``.deeppack.lock``, an exclusive ``flock``) for the block: a run
+    in another process on the same directory is refused at once with a ``ValueError``, never
+    queued. Re-entrant within a process (the CLI holds it around a trainer whose
+    :class:`RunLog` takes it too). The lock goes with the process, so a killed run leaves no
+    stale lock."""
+    path = Path(run_dir)
+    path.mkdir(parents=True, exist_ok=True)
+    key = str(path.resolve())
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield path
+        finally:
+            _HELD[key][1] -= 1
+        return
+    fd = os.open(path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            import fcntl
+
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except ImportError:  # not POSIX: no lock, as before
+            pass
+        except OSError:
+            other = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            raise ValueError(
+                f"{path} is in use by another run (pid {other}); wait for it or pass another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        _HELD[key] = [fd, 1]
+        try:
+            yield path
+        finally:
+            _HELD.pop(key, None)
+    finally:
+        os.close(fd)
+
+
 # ---------------------------------------------------------------------- logs
 def write_csv(path: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str]) -> None:
-    """Write ``rows`` as CSV atomically (a temporary file, then a rename); extra keys dropped."""
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(fields), extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
+    """Write ``rows`` as CSV atomically (a temporary file unique to this writer, then a rename);
+    extra keys dropped."""
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=list(fields), extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())
 
 
 def tensorboard(run_dir: Path) -> Any:
@@ -80,7 +134,7 @@ class RunLog:
     """The logs of one run directory: ``metrics.csv``, ``eval.csv``, ``tb/`` and ``curves.png``.
 
     Args:
-        run_dir: the directory (created).
+        run_dir: the directory (created); locked (:func:`run_lock`) until :meth:`close`.
         metric_fields: the columns of ``metrics.csv``; rows need ``step``, ``loss`` and
             ``recent_pe`` for the curves.
         eval_fields: the columns of ``eval.csv``; rows need ``step`` and ``eval_key``.
@@ -100,7 +154,8 @@ class RunLog:
         evals: Iterable[dict[str, Any]] = (),
     ) -> None:
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = run_lock(self.run_dir)  # refuses a directory another run writes, at once
+        self._lock.__enter__()
         self.metric_fields, self.eval_fields = tuple(metric_fields), tuple(eval_fields)
         self.title, self.eval_key = title, eval_key
         self.metrics: list[dict[str, Any]] = list(metrics)
@@ -141,10 +196,15 @@ class RunLog:
                 raise
 
     def close(self) -> None:
-        """:meth:`write`, then close TensorBoard."""
-        self.write()
-        if self.tb is not None:
-            self.tb.close()
+        """:meth:`write`, then close TensorBoard and release the directory's lock."""
+        try:
+            self.write()
+            if self.tb is not None:
+                self.tb.close()
+        finally:
+            if self._lock is not None:
+                self._lock.__exit__(None, None, None)
+                self._lock = None
 
 
 # ---------------------------------------------------------------------- Ctrl-C, progress
@@ -172,10 +232,27 @@ class SigintFlag:
 
 def progress_bar(enabled: bool, total: int | None, initial: int = 0, unit: str = "step") -> Any:
     """A tqdm bar (counts, rate and ETA once ``total`` is known); disabled when not
-    ``enabled``."""
+    ``enabled``. A postfix value not measured yet (``nan``: no loss before the first update, no
+    validation before the first one) shows as ``-``."""
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, disable=not enabled, unit=unit, dynamic_ncols=True)
+    class Bar(tqdm):  # type: ignore[misc, valid-type]
+        def set_postfix(
+            self, ordered_dict: Any = None, refresh: bool = True, **kwargs: Any
+        ) -> None:
+            kwargs = {k: _unmeasured(v) for k, v in kwargs.items()}
+            super().set_postfix(ordered_dict, refresh=refresh, **kwargs)
+
+    return Bar(total=total, initial=initial, disable=not enabled, unit=unit, dynamic_ncols=True)
+
+
+def _unmeasured(value: Any) -> Any:
+    """``"-"`` for a NaN (a float or its formatted text), else ``value``."""
+    if isinstance(value, float) and math.isnan(value):
+        return "-"
+    if isinstance(value, str) and value.strip().lower() == "nan":
+        return "-"
+    return value
 
 
 # ---------------------------------------------------------------------- --set KEY=VALUE
@@ -248,6 +325,8 @@ def _coerce(current: Any, value: Any, key: str) -> Any:
     if isinstance(current, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad()
+        if not math.isfinite(value):
+            raise ValueError(f"--set: {key} must be a finite number, got {value!r}")
         return float(value)
     if isinstance(current, str):
         return value if isinstance(value, str) else json.dumps(value)
