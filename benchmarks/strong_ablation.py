@@ -1,6 +1,8 @@
 """Ablation of the strong agent's ingredients at 5 x 5 (guillotine cuts), equal training budget.
 
-Run: ``.venv/bin/python benchmarks/strong_ablation.py [--iterations 60] [--out docs/strong]``.
+Run: ``.venv/bin/python benchmarks/strong_ablation.py [--iterations 60] [--out DIR [--force]]``
+(without ``--out`` it writes to a fresh ``runs/strong_ablation-STAMP`` folder; the figures in
+``docs/strong`` came from ``--out docs/strong``).
 Each variant is trained from scratch with the same seed and budget, then measured through the env
 on the ``paper-5x5`` sequences (the same for every row), beside max contact.
 """
@@ -18,6 +20,7 @@ from pathlib import Path
 from deeppack import benchmarks as B
 from deeppack.agents.afterstate import StrongNetConfig, load_model
 from deeppack.evaluate import evaluate, summarize
+from deeppack.fileio import check_out_dir, fresh_dir
 from deeppack.training.afterstate import StrongTrainConfig, train
 
 VARIANTS = {
@@ -34,9 +37,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--episodes", type=int, default=5000, help="paper-5x5 episodes measured")
-    p.add_argument("--out", type=Path, default=Path("docs/strong"))
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: a fresh runs/ folder)"
+    )
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--only", nargs="*", default=None, help="variant names to run")
     a = p.parse_args()
+    a.out = fresh_dir("strong_ablation") if a.out is None else check_out_dir(a.out, a.force)
     import torch
 
     torch.set_num_threads(1)

@@ -12,12 +12,21 @@ import argparse
 import csv
 from pathlib import Path
 
+from deeppack.fileio import check_out_file, fresh_dir
+
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", help="NAME=PATH.csv")
-    p.add_argument("--out", type=Path, default=Path("docs/strong/curves.png"))
+    p.add_argument(
+        "--out", type=Path, default=None, help="PNG (default: a fresh runs/ folder's curves.png)"
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = p.parse_args()
+    if a.out is None:
+        a.out = fresh_dir("strong_curves") / "curves.png"
+    else:
+        check_out_file(a.out, a.force)
     import matplotlib
 
     matplotlib.use("Agg")
