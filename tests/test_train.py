@@ -212,3 +212,14 @@ def test_train__learns_to_fill_a_2x2_bin_of_unit_items(tmp_path):
     result = train(cfg, tmp_path / "unit", progress=False)
     assert result.evals[-1]["pe"] == 1.0
     assert result.evals[-1]["invalid"] == 0.0
+
+
+def test_train__resume_mid_log_interval_gives_the_uninterrupted_metrics(tmp_path):
+    # Stopped between two metric rows: the losses since the last row are part of the checkpoint,
+    # so the resumed metrics.csv has the uninterrupted run's losses (timings aside).
+    whole = train(tiny(steps=300), tmp_path / "whole", progress=False)
+    train(tiny(steps=300), tmp_path / "part", progress=False, stop_at=130)
+    resumed = train(tiny(steps=300), tmp_path / "part", resume=True, progress=False)
+    keep = ("step", "updates", "episodes", "epsilon", "lr", "loss", "recent_pe", "eval_pe")
+    rows = [{k: m[k] for k in keep} for m in whole.metrics]
+    np.testing.assert_equal([{k: m[k] for k in keep} for m in resumed.metrics], rows)  # nan == nan

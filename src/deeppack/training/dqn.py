@@ -173,6 +173,7 @@ def train(
         seconds_before = meta["seconds"]
         metrics, evals = meta["metrics"], meta["evals"]
         recent_pe, recent_invalid = meta["recent_pe"], meta["recent_invalid"]
+        losses = list(meta.get("losses_since_log", []))  # absent in checkpoints before this
         in_flight = [
             _replay_episode(envs[i], accumulators[i], e)
             for i, e in enumerate(meta["episodes_in_flight"])
@@ -198,6 +199,7 @@ def train(
             "episodes_in_flight": [{"items": e.items, "actions": e.actions} for e in in_flight],
             "recent_pe": recent_pe,
             "recent_invalid": recent_invalid,
+            "losses_since_log": losses,  # the next metrics row's loss is their mean
             "metrics": metrics,
             "evals": evals,
         }
