@@ -39,6 +39,12 @@ class DeepPackEnv(gym.Env):
     ``Discrete(W*H + 1)``. Action ``a = r*W + c`` (``a < W*H``) places the current item's top-left
     cell at ``(r, c)``; ``a = W*H`` is "no placement" (skip).
 
+    With ``rotation=True``: ``Discrete(2*W*H + 1)``, ``a = o*W*H + r*W + c`` where ``o = 0``
+    places the item as it arrives and ``o = 1`` turned 90° (width and height swapped), top-left
+    at ``(r, c)``; ``a = 2*W*H`` skips. ``info["action_mask"]`` has the same layout (both halves
+    feasible alike for a square item); the observation shows the item as it arrives, and
+    ``info["placement"]`` gains ``rotated`` (bool). See :class:`~deeppack.types.ActionCodec`.
+
     ## Observation Space
     ``Box(0, 1, (2, H, W), uint8)`` following the paper's Fig. 1: channel 0 is the bin
     (1 = free, 0 = occupied), channel 1 is the item image (0 on the item's cells in the top-left
@@ -97,6 +103,7 @@ class DeepPackEnv(gym.Env):
     - ``reward``: a :class:`~deeppack.rewards.Reward` or ``"deeppack"`` / ``"area"``.
     - ``layout``: ``"stacked"`` (default, ``(2, H, W)``) or ``"side_by_side"`` (``(1, H, 2W)``).
     - ``render_mode``: ``None``, ``"rgb_array"`` (bin and item as an image) or ``"ansi"`` (text).
+    - ``rotation``: allow 90° turns (default ``False``: exactly the env without the option).
 
     ## Version History
     - v0: initial version. Later within v0 (no change to spaces, rewards or dynamics): ``info``
@@ -117,8 +124,11 @@ class DeepPackEnv(gym.Env):
         reward: str | Reward | None = None,
         layout: str = "stacked",
         render_mode: str | None = None,
+        rotation: bool = False,
     ) -> None:
         check_bin(width, height)
+        if not isinstance(rotation, (bool, np.bool_)):
+            raise ValueError(f"rotation must be True or False, got {rotation!r}")
         if layout not in ("stacked", "side_by_side"):
             raise ValueError(f"layout must be 'stacked' or 'side_by_side', got {layout!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -128,7 +138,8 @@ class DeepPackEnv(gym.Env):
         self.reward_fn = make_reward(reward)
         self.layout = layout
         self.render_mode = render_mode
-        self.codec = ActionCodec(self.width, self.height)
+        self.rotation = bool(rotation)
+        self.codec = ActionCodec(self.width, self.height, self.rotation)
         self.skip_action = self.codec.skip
         self.action_space = spaces.Discrete(self.codec.n)
         shape = (
@@ -253,8 +264,16 @@ class DeepPackEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _update_mask(self) -> None:
         item = self.current_item
-        feasible = None if item is None else G.feasible_map(self._state.free, *item, self._sat)
-        self._mask = self.codec.mask(feasible)
+        if item is None:
+            self._mask = self.codec.mask(None)
+            return
+        free, (w, h) = self._state.free, item
+        feasible = G.feasible_map(free, w, h, self._sat)
+        if not self.rotation:
+            self._mask = self.codec.mask(feasible)
+        else:
+            turned = feasible if w == h else G.feasible_map(free, h, w, self._sat)
+            self._mask = self.codec.mask(feasible, turned)
 
     def _obs(self) -> np.ndarray:
         w, h = self.current_item or (0, 0)
@@ -280,8 +299,16 @@ class DeepPackEnv(gym.Env):
             "item": (0, 0) if item is None else (int(item[0]), int(item[1])),
             "items_left": self.items_left,
             "episode_over": self._done,
-            "placement": dict(NO_PLACEMENT) if last is None else {"placed": True, **last.as_dict()},
+            "placement": self._placement_info(last),
         }
+
+    def _placement_info(self, last: Placement | None) -> dict[str, Any]:
+        if last is None:
+            out = dict(NO_PLACEMENT)
+            if self.rotation:
+                out["rotated"] = False
+            return out
+        return {"placed": True, **last.as_dict(rotated=self.rotation)}
 
 
 class SideBySide(gym.ObservationWrapper):

@@ -5,6 +5,7 @@
 - **skip** (``codec.skip``): nothing is placed; ``skipped += 1``, ``discarded += item area``;
 - **a feasible placement** (inside the bin, on free cells only): the item's cells become
   occupied (``free = 0``) and carry the item's id (``placed`` after the step); ``placed += 1``;
+  with a rotation codec, an action of orientation 1 places the item turned 90° (``(h, w)``);
 - **an infeasible placement** (outside the bin or overlapping): the grid is unchanged and the
   item is discarded; ``invalid += 1``, ``discarded += item area``.
 
@@ -39,8 +40,9 @@ def step(
         ValueError: when ``action`` is outside the codec's ``Discrete(n)``.
     """
     codec = codec or ActionCodec(state.width, state.height)
-    w, h = item
     pos = codec.decode(action)
+    turned = codec.rotation and codec.orientation(action) == 1
+    w, h = (item[1], item[0]) if turned else (item[0], item[1])
     s = state
     if pos is None:
         nxt = PackState(
@@ -58,7 +60,7 @@ def step(
     free[r : r + h, c : c + w] = 0
     ids[r : r + h, c : c + w] = s.placed + 1
     nxt = PackState(free, ids, s.t + 1, s.placed + 1, s.skipped, s.invalid, s.discarded, s.extra)
-    return nxt, Placement(r, c, w, h), False
+    return nxt, Placement(r, c, w, h, turned), False
 
 
 def done(state: PackState, n_items: int) -> bool:

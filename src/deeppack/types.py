@@ -45,6 +45,14 @@ class Item(NamedTuple):
         """Cells covered: ``width * height``."""
         return self.width * self.height
 
+    def turned(self) -> Item:
+        """The item turned 90°: ``(height, width)``."""
+        return Item(self.height, self.width)
+
+    def oriented(self, orientation: int) -> Item:
+        """The item as placed in ``orientation`` (0: as it arrives, 1: turned 90°)."""
+        return self.turned() if orientation else self
+
     @classmethod
     def parse(cls, obj: object, bin_width: int, bin_height: int) -> Item:
         """``obj`` as an :class:`Item` that fits a ``bin_width x bin_height`` bin, or a
@@ -54,22 +62,27 @@ class Item(NamedTuple):
 
 @dataclass(frozen=True)
 class Placement:
-    """An item placed with its top-left cell at ``(row, col)``, covering ``width x height``."""
+    """An item placed with its top-left cell at ``(row, col)``, covering ``width x height``
+    (the size as placed); ``rotated`` when it was turned 90° from how it arrived."""
 
     row: int
     col: int
     width: int
     height: int
+    rotated: bool = False
 
     @property
     def area(self) -> int:
         """Cells covered."""
         return self.width * self.height
 
-    def as_dict(self) -> dict[str, int]:
+    def as_dict(self, rotated: bool = False) -> dict[str, int]:
         """``{"row", "col", "width", "height"}`` (the env's ``info["placement"]`` adds
-        ``"placed": True``)."""
-        return {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
+        ``"placed": True``), and ``"rotated"`` when asked (an env with rotation)."""
+        out = {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
+        if rotated:
+            out["rotated"] = self.rotated
+        return out
 
 
 @dataclass(frozen=True)
@@ -77,12 +90,21 @@ class ActionCodec:
     """The flat action encoding of a ``width x height`` bin, in one place.
 
     ``Discrete(n)`` with ``n = W*H + 1``: ``a = r*W + c`` places the top-left cell at ``(r, c)``,
-    ``a = skip = W*H`` discards the item. Every module that turns a cell into an action (the env,
-    the heuristics, the agents, the trainers, the vision path) uses this class.
+    ``a = skip = W*H`` discards the item. With ``rotation=True``, ``n = 2*W*H + 1`` and
+    ``a = o*W*H + r*W + c``: orientation ``o = 0`` places the item as it arrives, ``o = 1`` turned
+    90° (width and height swapped), top-left at ``(r, c)``; ``a = skip = 2*W*H``. The mask has the
+    same layout. Every module that turns a cell into an action (the env, the heuristics, the
+    agents, the trainers, the vision path) uses this class.
     """
 
     width: int
     height: int
+    rotation: bool = False
+
+    @property
+    def orientations(self) -> int:
+        """Orientation blocks of actions: 2 with rotation, else 1."""
+        return 2 if self.rotation else 1
 
     @property
     def cells(self) -> int:
@@ -91,24 +113,30 @@ class ActionCodec:
 
     @property
     def skip(self) -> int:
-        """The skip (discard) action, ``W * H``."""
-        return self.width * self.height
+        """The skip (discard) action: ``W * H``, or ``2 * W * H`` with rotation."""
+        return self.orientations * self.width * self.height
 
     @property
     def n(self) -> int:
-        """Number of actions, ``W*H + 1`` (also the action mask's length)."""
-        return self.width * self.height + 1
+        """Number of actions, ``skip + 1`` (also the action mask's length)."""
+        return self.skip + 1
 
-    def encode(self, row: int, col: int) -> int:
-        """``(row, col)`` to the action ``row * W + col``."""
-        return int(row) * self.width + int(col)
+    def encode(self, row: int, col: int, orientation: int = 0) -> int:
+        """``(row, col)`` (and orientation) to the action ``o * W*H + row * W + col``."""
+        if orientation and not self.rotation:
+            raise ValueError("orientation 1 (turned) needs a codec with rotation=True")
+        return int(orientation) * self.cells + int(row) * self.width + int(col)
 
-    def encode_many(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def encode_many(
+        self, rows: np.ndarray, cols: np.ndarray, orientation: int | np.ndarray = 0
+    ) -> np.ndarray:
         """Vectorized :meth:`encode`: ``(K,)`` rows and columns to ``(K,)`` int64 actions."""
-        return np.asarray(rows, np.int64) * self.width + np.asarray(cols, np.int64)
+        o = np.asarray(orientation, np.int64)
+        return o * self.cells + np.asarray(rows, np.int64) * self.width + np.asarray(cols, np.int64)
 
     def decode(self, action: int) -> tuple[int, int] | None:
-        """Action to ``(row, col)``, or ``None`` for skip.
+        """Action to ``(row, col)`` of the item's top-left cell, or ``None`` for skip (the
+        orientation is :meth:`orientation`).
 
         Raises:
             ValueError: when ``action`` is not in ``0 .. n - 1``.
@@ -116,7 +144,12 @@ class ActionCodec:
         a = self.check(action)
         if a == self.skip:
             return None
-        return divmod(a, self.width)
+        return divmod(a % self.cells, self.width)
+
+    def orientation(self, action: int) -> int:
+        """0 for a placement as the item arrives (and for skip), 1 for a turned one."""
+        a = self.check(action)
+        return 0 if a == self.skip else a // self.cells
 
     def check(self, action: object) -> int:
         """``action`` as an int in ``0 .. n - 1``, or a ``ValueError`` naming it.
@@ -138,18 +171,25 @@ class ActionCodec:
             raise ValueError(f"action {action!r} outside Discrete({self.n})")
         return a
 
-    def mask(self, feasible: np.ndarray | None) -> np.ndarray:
-        """The action mask ``(n,)`` int8 from an ``(H, W)`` bool map of feasible top-left cells;
-        skip (last) is always 1. ``None`` (no item) gives a mask where only skip is allowed."""
+    def mask(self, feasible: np.ndarray | None, turned: np.ndarray | None = None) -> np.ndarray:
+        """The action mask ``(n,)`` int8 from an ``(H, W)`` bool map of feasible top-left cells
+        (and, with rotation, the map for the turned item); skip (last) is always 1. ``None`` (no
+        item) gives a mask where only skip is allowed."""
         out = np.zeros(self.n, dtype=np.int8)
         out[-1] = 1
         if feasible is not None:
-            out[:-1] = np.asarray(feasible).ravel()
+            out[: self.cells] = np.asarray(feasible).ravel()
+        if turned is not None:
+            if not self.rotation:
+                raise ValueError("a turned item's map needs a codec with rotation=True")
+            out[self.cells : 2 * self.cells] = np.asarray(turned).ravel()
         return out
 
-    def feasible(self, mask: np.ndarray) -> np.ndarray:
-        """The ``(H, W)`` bool map of feasible top-left cells in an action mask."""
-        return np.asarray(mask[: self.cells], bool).reshape(self.height, self.width)
+    def feasible(self, mask: np.ndarray, orientation: int = 0) -> np.ndarray:
+        """The ``(H, W)`` bool map of feasible top-left cells in an action mask (of the item as
+        it arrives, or turned with ``orientation=1``)."""
+        lo = orientation * self.cells
+        return np.asarray(mask[lo : lo + self.cells], bool).reshape(self.height, self.width)
 
 
 @dataclass(frozen=True, eq=False)

@@ -98,24 +98,28 @@ class Policy:
         return free, w, h
 
     @staticmethod
-    def codec(free: np.ndarray) -> ActionCodec:
-        """The action encoding of the ``(H, W)`` bin ``free``."""
-        return ActionCodec(free.shape[1], free.shape[0])
+    def codec(free: np.ndarray, action_mask: np.ndarray | None = None) -> ActionCodec:
+        """The action encoding of the ``(H, W)`` bin ``free``: with rotation when the env's
+        mask has the rotation layout (``2*W*H + 1`` entries)."""
+        H, W = free.shape
+        rotation = action_mask is not None and np.asarray(action_mask).shape == (2 * W * H + 1,)
+        return ActionCodec(W, H, rotation)
 
     @staticmethod
     def mask_for(free: np.ndarray, w: int, h: int, action_mask: np.ndarray | None) -> np.ndarray:
-        """The action mask, computed from the grid when not given.
+        """The action mask, computed from the grid when not given (without rotation).
 
         Raises:
-            ValueError: a given mask that is not ``(W*H + 1,)`` of 0 / 1 for the bin ``free``.
+            ValueError: a given mask that is not ``(W*H + 1,)`` (or ``(2*W*H + 1,)``, an env with
+                rotation) of 0 / 1 for the bin ``free``.
         """
         n = free.shape[0] * free.shape[1] + 1
         if action_mask is not None:
             mask = np.asarray(action_mask)
-            if mask.shape != (n,):
+            if mask.shape not in ((n,), (2 * n - 1,)):
                 raise ValueError(
-                    f"action mask must have shape ({n},) for a {free.shape[1]} x {free.shape[0]} "
-                    f"bin, got {mask.shape}"
+                    f"action mask must have shape ({n},) (or ({2 * n - 1},) with rotation) for a "
+                    f"{free.shape[1]} x {free.shape[0]} bin, got {mask.shape}"
                 )
             if mask.dtype.kind not in "biuf" or not ((mask == 0) | (mask == 1)).all():
                 raise ValueError("action mask values must be 0 or 1")

@@ -29,7 +29,7 @@ class OnlineOptimalPolicy(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         H, W = free.shape
-        codec = self.codec(free)
+        codec = self.codec(free, action_mask)
         skip = codec.skip
         t = min(self._t + 1, len(self.tables) - 1)  # the afterstate has t items seen
         self._t += 1

@@ -16,8 +16,8 @@ class FirstFit(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
-        feasible = np.flatnonzero(mask[:-1])
-        return int(feasible[0]) if feasible.size else self.codec(free).skip
+        feasible = np.flatnonzero(mask[:-1])  # both orientations' blocks, as the env orders them
+        return int(feasible[0]) if feasible.size else self.codec(free, mask).skip
 
 
 def contact_scores(free: np.ndarray, item_width: int, item_height: int) -> np.ndarray:
@@ -68,17 +68,25 @@ class MaxContact(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
-        codec = self.codec(free)
+        codec = self.codec(free, mask)
         H, W = free.shape
         if w == 0:
             return codec.skip
-        nr, nc = H - h + 1, W - w + 1
-        feasible = codec.feasible(mask)[:nr, :nc]
-        if not feasible.any():
-            return codec.skip
-        # Row-major argmax over (nr, nc) = lowest action index among the best.
-        k = int(np.argmax(np.where(feasible, contact_scores(free, w, h), -1)))
-        return codec.encode(*divmod(k, nc))
+        best, action = -1, codec.skip
+        for o in range(codec.orientations):  # with rotation, the turned item too
+            iw, ih = (h, w) if o else (w, h)
+            nr, nc = H - ih + 1, W - iw + 1
+            if nr <= 0 or nc <= 0:
+                continue
+            feasible = codec.feasible(mask, o)[:nr, :nc]
+            if not feasible.any():
+                continue
+            # Row-major argmax over (nr, nc) = lowest action index among the best.
+            scores = np.where(feasible, contact_scores(free, iw, ih), -1)
+            k = int(np.argmax(scores))
+            if scores.flat[k] > best:  # ties keep the item as it arrives
+                best, action = int(scores.flat[k]), codec.encode(*divmod(k, nc), o)
+        return action
 
 
 class RandomPolicy(Policy):
@@ -99,4 +107,4 @@ class RandomPolicy(Policy):
         free, w, h = self.decode(observation)
         mask = self.mask_for(free, w, h, action_mask)
         feasible = np.flatnonzero(mask[:-1])
-        return int(self._rng.choice(feasible)) if feasible.size else self.codec(free).skip
+        return int(self._rng.choice(feasible)) if feasible.size else self.codec(free, mask).skip

@@ -68,7 +68,7 @@ class SkylineBL(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        codec = self.codec(free)
+        codec = self.codec(free, action_mask)  # placed as the item arrives (orientation 0)
         if action_mask is not None:
             action_mask = self.mask_for(free, w, h, action_mask)  # checks its shape and values
         if w == 0:

@@ -41,7 +41,7 @@ class StatefulHeuristic(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        codec = self.codec(free)
+        codec = self.codec(free, action_mask)  # placed as the item arrives (orientation 0)
         skip = codec.skip
         if w == 0:
             return skip

@@ -92,25 +92,30 @@ class StrongPolicy(Policy):
                 f"this strong model is for a {cfg.width} x {cfg.height} bin, "
                 f"the observation is {W} x {H}"
             )
-        skip = self.codec.skip
+        codec = Policy.codec(free, action_mask)  # with rotation when the env's mask says so
+        skip = codec.skip
         if w == 0:
             return skip
         free_sum = int(free.sum())
         if free_sum == free.size:  # an empty bin starts a new episode
             self._t, self._discarded = 0, 0
         mask = self.mask_for(free, w, h, action_mask)
-        feasible = self.codec.feasible(mask)
-        if not feasible.any():
-            action = skip
-        else:
+        best, action = -np.inf, skip
+        skip_score = -np.inf
+        for o in range(codec.orientations if w != h else 1):  # a square item turns to itself
+            iw, ih = (h, w) if o else (w, h)
+            feasible = codec.feasible(mask, o)
+            if not feasible.any():
+                continue
             dec = score_symmetric(
-                self._scorer, free, w, h, self._t, self._discarded, feasible, self._symmetry
+                self._scorer, free, iw, ih, self._t, self._discarded, feasible, self._symmetry
             )
-            best = int(np.argmax(dec.scores))
-            if best == dec.rows.size:
-                action = skip
-            else:
-                action = self.codec.encode(dec.rows[best], dec.cols[best])
+            k = int(np.argmax(dec.scores[:-1]))
+            skip_score = float(dec.scores[-1])  # the same afterstate whichever way it is turned
+            if dec.scores[k] > best:
+                best, action = float(dec.scores[k]), codec.encode(dec.rows[k], dec.cols[k], o)
+        if skip_score > best:  # skip only when it scores best (ties go to the placement)
+            action = skip
         if action == skip:
             self._discarded += w * h
         self._t += 1
