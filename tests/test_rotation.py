@@ -109,3 +109,27 @@ def test_heuristics_without_rotation__place_as_the_item_arrives_in_a_rotation_en
             assert a == env.codec.skip or env.codec.orientation(a) == 0
             obs, _, done, _, info = env.step(a)
         assert info["invalid"] == 0
+
+
+def test_randomly_turned__turns_about_half_and_keeps_the_multiset_up_to_turns():
+    from deeppack.generators import RandomlyTurned, StripCut
+
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    base = StripCut()(rng_a, 10, 10).items
+    turned = RandomlyTurned(StripCut())(rng_b, 10, 10).items
+    assert sorted(tuple(sorted(it)) for it in base) == sorted(tuple(sorted(it)) for it in turned)
+    many = [RandomlyTurned(StripCut())(np.random.default_rng(s), 10, 10) for s in range(200)]
+    assert all(w <= 10 and h <= 10 for seq in many for w, h in seq.items)
+
+
+def test_evaluate__rotation_benchmark_plays_with_turns_allowed():
+    from deeppack.benchmarks import BENCHMARKS
+    from deeppack.evaluate import evaluate
+
+    b = BENCHMARKS["rot:strip-10x10"]
+    assert b.rotation
+    seqs = b.sequences(30)
+    with_turns = evaluate("max-contact", 10, 10, seqs, rotation=True)
+    without = evaluate("max-contact", 10, 10, seqs)
+    assert np.mean([r.pe for r in with_turns]) > np.mean([r.pe for r in without])
+    assert all(r.invalid == 0 for r in with_turns)

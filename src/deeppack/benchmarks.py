@@ -26,6 +26,7 @@ from .generators import (
     Item,
     PaperRandom,
     PaperTable1,
+    RandomlyTurned,
     Squares,
     StripCut,
     Turned,
@@ -53,6 +54,8 @@ class Benchmark:
     ``"compute"`` (needs the offline solver)."""
     path: str | None = None
     tags: tuple[str, ...] = field(default_factory=tuple)
+    rotation: bool = False
+    """Played with 90° turns allowed (``DeepPackEnv(rotation=True)``)."""
     preloaded: tuple[tuple[Item, ...], ...] | None = field(default=None, repr=False, compare=False)
     """A file benchmark's sequences when :func:`from_file` has read them (the file is read once)."""
 
@@ -170,6 +173,27 @@ def _builtin() -> dict[str, Benchmark]:
         tags=("rect",),
     )
     out.update(_generalist())
+    out.update(_rotation())
+    return out
+
+
+def _rotation() -> dict[str, Benchmark]:
+    """Strip cuts with every item turned 90° with probability 1/2 (``rot:strip``), played with
+    rotation allowed: a perfect packing needs turns. Seeds 900..940."""
+    out: dict[str, Benchmark] = {}
+    for side in (10, 20, 40):
+        out[f"rot:strip-{side}x{side}"] = Benchmark(
+            f"rot:strip-{side}x{side}",
+            side,
+            side,
+            partial(RandomlyTurned, StripCut()),
+            1000,
+            seed=900 + side,
+            description=f"strip cuts of a {side} x {side} bin, each item turned with "
+            "probability 1/2; rotation allowed",
+            tags=("rotation", "strip"),
+            rotation=True,
+        )
     return out
 
 
@@ -238,6 +262,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),
     "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
     "generalist": tuple(sorted(_generalist())),
+    "rotation": tuple(sorted(_rotation())),
     "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),
 }
 """Group name -> member benchmark names."""

@@ -124,10 +124,11 @@ def _run_chunk(
     height: int,
     chunk: list[tuple[int, list[Item]]],
     name: str | None = None,
+    rotation: bool = False,
 ) -> list[EpisodeRecord]:
     """Run episodes ``chunk = [(index, items), ...]``; episode ``index`` is reset with that seed."""
     policy = cached_policy(spec)
-    env = DeepPackEnv(width, height, reward="area")
+    env = DeepPackEnv(width, height, reward="area", rotation=rotation)
     name = name or _label(spec)
     out = []
     for i, items in chunk:
@@ -184,6 +185,8 @@ class Job:
     policy gives the same episode for the same sequence; never use it for ``random``)."""
     name: str | None = None
     """Policy name in the records (default: the spec)."""
+    rotation: bool = False
+    """Play in an env that allows 90° turns (``DeepPackEnv(rotation=True)``)."""
 
 
 def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
@@ -243,7 +246,14 @@ def evaluate_many(
 
     def args(j: int, chunk: list) -> tuple:
         job = jobs[j]
-        return job.policy, job.width, job.height, chunk, job.name or _label(job.policy)
+        return (
+            job.policy,
+            job.width,
+            job.height,
+            chunk,
+            job.name or _label(job.policy),
+            job.rotation,
+        )
 
     if backend == "ray":
         for j, recs in _run_on_ray([(j, args(j, chunk)) for j, chunk in tasks], workers, address):
@@ -281,6 +291,7 @@ def evaluate(
     progress: bool = False,
     desc: str | None = None,
     dedupe: bool = False,
+    rotation: bool = False,
 ) -> list[EpisodeRecord]:
     """Run ``policy`` on every sequence; episode ``i`` is reset with ``seed=i``.
 
@@ -293,12 +304,15 @@ def evaluate(
         progress: show a progress bar (tqdm) on stderr.
         desc: the progress bar's label and the records' policy name (default: the policy's).
         dedupe: run each distinct sequence once (deterministic policies only, see :class:`Job`).
+        rotation: play in an env that allows 90° turns.
 
     Returns:
         One :class:`EpisodeRecord` per sequence, in sequence order.
     """
     label = desc or _label(policy)
-    job = Job("job", policy, width, height, sequences, dedupe=dedupe, name=str(label))
+    job = Job(
+        "job", policy, width, height, sequences, dedupe=dedupe, name=str(label), rotation=rotation
+    )
     return evaluate_many([job], workers=workers, progress=progress, desc=str(label))["job"]
 
 

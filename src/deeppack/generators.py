@@ -516,6 +516,32 @@ class Turned(Generator):
         return [(h, w) for w, h in types], probs, n
 
 
+class RandomlyTurned(Generator):
+    """Another generator's items, each turned 90° with probability ``p`` (so a perfectly
+    packable stream needs rotation to pack perfectly). ``make_generator("rot:strip")``.
+
+    Args:
+        base: the generator (an object or a name).
+        p: the chance each item is turned.
+    """
+
+    name = "rot"
+
+    def __init__(self, base: Generator | str = "strip", p: float = 0.5) -> None:
+        super().__init__()
+        if not 0.0 <= float(p) <= 1.0:
+            raise ValueError(f"p must be in [0, 1], got {p!r}")
+        self.base = make_generator(base)
+        self.p = float(p)
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        seq = self.base(rng, width, height)
+        turn = rng.random(len(seq.items)) < self.p
+        items = [((h, w) if t else (w, h)) for (w, h), t in zip(seq.items, turn, strict=True)]
+        items = [(w, h) if w <= width and h <= height else (h, w) for w, h in items]
+        return ItemSequence(items)  # the perfect packing needs the turns back: not replayable
+
+
 GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,
@@ -538,11 +564,13 @@ def make_generator(spec: str | Generator, **kwargs: object) -> Generator:
         return FromFile(spec[len("file:") :], **kwargs)  # type: ignore[arg-type]
     if spec.startswith("mix:"):
         return Mixture.from_spec(spec[len("mix:") :])
+    if spec.startswith("rot:"):
+        return RandomlyTurned(make_generator(spec[len("rot:") :], **kwargs))
     if spec.startswith("turned:"):
         return Turned(make_generator(spec[len("turned:") :], **kwargs))
     if spec not in GENERATORS:
         raise ValueError(
-            f"unknown generator {spec!r}; known: {sorted(GENERATORS)}, file:PATH, mix:A=w,B=w "
-            "or turned:NAME"
+            f"unknown generator {spec!r}; known: {sorted(GENERATORS)}, file:PATH, mix:A=w,B=w, "
+            "turned:NAME or rot:NAME"
         )
     return GENERATORS[spec](**kwargs)  # type: ignore[arg-type]

@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=1, help="processes to spread episodes over (<= cores)"
     )
     parser.add_argument(
+        "--rotation",
+        action="store_true",
+        help="allow 90° turns (rot:* benchmarks always do); first-fit, max-contact, random and "
+        "the strong agent use them",
+    )
+    parser.add_argument(
         "--backend",
         choices=("local", "ray"),
         default="local",
@@ -115,7 +121,14 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.no_progress and sys.stderr.isatty()
     seqs = {b.name: b.sequences(args.episodes) for b in benches}
     jobs = [
-        Job((b.name, spec), spec, b.width, b.height, seqs[b.name])
+        Job(
+            (b.name, spec),
+            spec,
+            b.width,
+            b.height,
+            seqs[b.name],
+            rotation=args.rotation or b.rotation,
+        )
         for b in benches
         for spec in specs_for[b.name]
     ]
