@@ -26,6 +26,7 @@ CORE = {
     "deeppack.rewards",
     "deeppack.render",
     "deeppack.env",
+    "deeppack.vecenv",
 }
 
 

@@ -111,6 +111,11 @@ def train(
     dev = torch.device(device)
     if env_cfg.num_envs < 1 or sched.total_steps < 1:
         raise ValueError("num_envs and total_steps must be at least 1")
+    if cfg.exploration.skip_only_when_stuck:
+        raise ValueError(
+            "exploration.skip_only_when_stuck is read by the vectorised trainer only "
+            "(deeppack.training.dqn_vec, --preset deeppack)"
+        )
     if resume:  # refuse another bin or network before building anything
         saved_meta = ckpt.read_json(run_dir / "checkpoint.json", ckpt.CHECKPOINT_FORMAT)
         saved_meta["source"] = f"checkpoint in {run_dir}"
@@ -333,7 +338,7 @@ def _validation_sequences(cfg: TrainConfig) -> list[list[tuple[int, int]]]:
     generator's with a seed of their own."""
     W, H, sched = cfg.env.width, cfg.env.height, cfg.schedule
     if not sched.eval_benchmark:
-        gen = make_generator(cfg.env.generator)
+        gen = make_generator(sched.eval_generator or cfg.env.generator)
         rng = np.random.default_rng(10**6 + sched.seed)
         return [gen(rng, W, H).items for _ in range(sched.eval_episodes)]
     bench = benchmarks.get(sched.eval_benchmark)

@@ -19,6 +19,7 @@ checkpoint intact and consistent; older step files are deleted only after the ne
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from ...fileio import atomic_write_bytes
+from .config import NetworkConfig
 
 MODEL_FORMAT = "deeppack-model"
 CHECKPOINT_FORMAT = "deeppack-checkpoint"
@@ -147,7 +149,8 @@ def check_compatible(meta: dict[str, Any], width: int, height: int, network: dic
             f"{src} is for a {W} x {H} bin, not {width} x {height}; "
             f"train or load a {width} x {height} model"
         )
-    saved = meta["config"]["network"]
+    # a field added to NetworkConfig after the file was written takes its default
+    saved = {**json.loads(json.dumps(asdict(NetworkConfig()))), **meta["config"]["network"]}
     network = json.loads(json.dumps(network))  # tuples as lists, as in the saved JSON
     diff = sorted(k for k in set(saved) | set(network) if saved.get(k) != network.get(k))
     if diff:

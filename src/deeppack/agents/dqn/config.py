@@ -63,6 +63,10 @@ class NetworkConfig:
     leave a 5 x 5 bin almost nothing). 1 = no resizing."""
     hidden: int = 64
     """Width of the fully connected hidden layer (the paper's fc1: 64)."""
+    conv5_channels: int = 1
+    """Filters of conv5, the last convolution (the paper's: 1). After three poolings a 3 x 3 or
+    4 x 4 bin's map is 1 x 1 and a 5 x 5 bin's 1 x 2, so one filter hands fc1 one or two numbers;
+    ``--preset deeppack`` widens this layer alone."""
 
 
 @dataclass
@@ -127,6 +131,11 @@ class ExplorationConfig:
     mask_actions: bool = False
     """Act only on feasible actions (random draws among them, argmax over them); the paper's
     agent is unmasked and learns feasibility from the -5 penalty."""
+    skip_only_when_stuck: bool = False
+    """With ``mask_actions``: skip is allowed only when no placement is feasible (the problem
+    statement's "discarded when it cannot be placed"), in acting, in the masked target's argmax
+    and in the greedy policy. Read by the vectorised trainer (:mod:`deeppack.training.dqn_vec`)
+    and the policy; the per-env trainer refuses it."""
 
 
 @dataclass
@@ -145,6 +154,9 @@ class ScheduleConfig:
     their own (``10**6 + seed``)."""
     eval_episodes: int = 200
     """Episodes of the validation benchmark used (its first N)."""
+    eval_generator: str = ""
+    """With no ``eval_benchmark``: the generator the validation sequences are drawn from (seed
+    ``10**6 + seed``); empty: the training generator."""
     checkpoint_interval: int = 10000
     """Environment steps between checkpoints (a final one is always written)."""
     log_interval: int = 500
@@ -237,7 +249,55 @@ def paper(width: int, height: int) -> TrainConfig:
     )
 
 
-PRESETS: dict[str, Callable[[int, int], TrainConfig]] = {"paper": paper}
+def deeppack(width: int, height: int) -> TrainConfig:
+    """Deep-Pack that works: the paper's agent with the deviations the evidence forces, for the
+    vectorised trainer (:mod:`deeppack.training.dqn_vec`).
+
+    Kept from the paper: the ``(2, H, W)`` state (bin, item) drawn side by side as in Fig. 1, the
+    Fig. 4 network (5 conv + 3 pool + 2 FC, fc1 64), the reward (cluster size x compactness as
+    :class:`~deeppack.rewards.DeepPackReward` scores it, -5 for an infeasible move, K x PE with
+    K = 2), Double DQN with a target network and a 20000-transition replay, gamma 0.95, Adam
+    with a learning rate decaying linearly from 1e-3 to 1e-4, epsilon linear from 1 to 0.
+
+    Deviations (each one an ablation row in the README):
+
+    - masked acting and a masked Double-DQN target argmax (``mask_actions``, ``mask_target``);
+    - skip only when nothing fits (``skip_only_when_stuck``), in acting, target and policy;
+    - training on perfectly packable guillotine cuts (``generator="cut"``), not W^2 uniform items;
+    - the best network on a held-out validation set (1000 cut sequences drawn with seed
+      ``10**6 + seed``, disjoint from every named benchmark) is the one kept;
+    - conv5 widened from 1 to 16 filters, the one layer where the paper's leaves fc1 one number
+      (3 x 3, 4 x 4) or two (5 x 5); no resizing of the input (``upscale=1``).
+
+    Ours where the paper is silent: 64 bins stepped together, batch 128 every 32 env steps
+    (4 replayed samples per transition), the target copied every 1000 env steps, epsilon reaching
+    0 at half the budget.
+    """
+    steps = {3: 40_000, 4: 140_000, 5: 200_000}.get(max(width, height), 200_000)
+    return TrainConfig(
+        preset="deeppack",
+        env=EnvConfig(width=width, height=height, generator="cut", num_envs=64),
+        network=NetworkConfig(upscale=1, conv5_channels=16),
+        dqn=DQNConfig(
+            mask_target=True,
+            batch_size=128,
+            train_frequency=32,
+            learning_starts=2000,
+            target_update_interval=1000,
+        ),
+        optim=OptimConfig(lr=1e-3, lr_end=1e-4),
+        exploration=ExplorationConfig(fraction=0.5, mask_actions=True, skip_only_when_stuck=True),
+        schedule=ScheduleConfig(
+            total_steps=steps,
+            eval_interval=5000,
+            eval_generator="cut",
+            eval_episodes=1000,
+            checkpoint_interval=20000,
+        ),
+    )
+
+
+PRESETS: dict[str, Callable[[int, int], TrainConfig]] = {"paper": paper, "deeppack": deeppack}
 """Preset name -> ``f(width, height) -> TrainConfig`` (the Double-DQN presets; the strong
 agent's are :func:`deeppack.training.afterstate.preset` and
 :func:`deeppack.training.expected.preset`)."""

@@ -70,7 +70,8 @@ class ObservationEncoder(nn.Module):
 
 class PaperQNetwork(nn.Module):
     """The paper's Fig. 4: conv1 16@5x5, conv2 32@5x5, pool, conv3 16@3x3, pool, conv4 16@3x3,
-    pool, conv5 1@3x3, fc1 64, fc2 ``W*H + 1``.
+    pool, conv5 1@3x3, fc1 64, fc2 ``W*H + 1`` (conv5's filters: ``cfg.conv5_channels``, the
+    paper's 1 by default).
 
     Our choices where the paper is silent: 'same' zero padding on every convolution, 2x2 / stride
     2 max-pooling with ``ceil_mode=True`` (an odd side rounds up, so no cell is dropped), ReLU after
@@ -94,7 +95,7 @@ class PaperQNetwork(nn.Module):
             nn.Conv2d(16, 16, 3, padding=1),
             nn.ReLU(),
             nn.MaxPool2d(2, 2, ceil_mode=True),
-            nn.Conv2d(16, 1, 3, padding=1),
+            nn.Conv2d(16, cfg.conv5_channels, 3, padding=1),
             nn.Flatten(),
         )
         with torch.no_grad():

@@ -20,7 +20,7 @@ from ...types import ActionCodec
 from .checkpoint import check_compatible, model_files, read_tensors
 from .config import TrainConfig
 from .network import build_network
-from .update import masked_argmax
+from .update import masked_argmax, skip_only_when_stuck
 
 
 class AgentPolicy:
@@ -30,6 +30,7 @@ class AgentPolicy:
         net: maps ``(B, 2, H, W)`` uint8 to ``(B, W*H + 1)`` Q-values.
         width, height: the bin it was trained for.
         masked: argmax over feasible actions only (the action mask) instead of all actions.
+        skip_only_when_stuck: with ``masked``, skip only when no placement is feasible.
         name: the policy's name in tables.
         meta: the model's JSON metadata (config, figures), kept for inspection.
         compiled: for single decisions, use a traced and frozen TorchScript copy of ``net``
@@ -46,6 +47,7 @@ class AgentPolicy:
         height: int,
         masked: bool = False,
         name: str = "agent",
+        skip_only_when_stuck: bool = False,
         meta: dict[str, Any] | None = None,
         compiled: bool = False,
     ) -> None:
@@ -57,6 +59,7 @@ class AgentPolicy:
         self.codec = ActionCodec(self.width, self.height)
         self.n_actions = self.codec.n
         self.masked = bool(masked)
+        self.skip_only_when_stuck = bool(skip_only_when_stuck)
         self.name = name
         self.meta = meta or {}
 
@@ -105,8 +108,15 @@ class AgentPolicy:
             x = torch.from_numpy(obs)[None].to(self._device)
             q = net(x)[0].cpu()  # (A,)
             if self.masked and action_mask is not None:
-                q = q.masked_fill(torch.from_numpy(np.asarray(action_mask) == 0), float("-inf"))
+                allowed = self._allowed(np.asarray(action_mask)[None])[0]
+                q = q.masked_fill(torch.from_numpy(~allowed), float("-inf"))
             return int(q.argmax())
+
+    def _allowed(self, masks: np.ndarray) -> np.ndarray:
+        """``(B, A)`` bool: the actions the greedy argmax may take, given the env's masks."""
+        if self.skip_only_when_stuck:
+            return skip_only_when_stuck(masks)
+        return masks != 0
 
     def act_batch(
         self, observations: np.ndarray, action_masks: np.ndarray | None = None
@@ -118,7 +128,7 @@ class AgentPolicy:
             q = self.net(x).cpu()  # (B, A)
             mask = None
             if self.masked and action_masks is not None:
-                mask = torch.from_numpy(np.asarray(action_masks) != 0)
+                mask = torch.from_numpy(self._allowed(np.asarray(action_masks)))
             return masked_argmax(q, mask).numpy()
 
     def __repr__(self) -> str:
@@ -168,6 +178,15 @@ def load_dqn(
     use_mask = cfg.exploration.mask_actions if masked is None else masked
     if threads is not None and device == "cpu":
         torch.set_num_threads(threads)
-    policy = AgentPolicy(net, W, H, masked=use_mask, name=name, meta=meta, compiled=compiled)
+    policy = AgentPolicy(
+        net,
+        W,
+        H,
+        masked=use_mask,
+        name=name,
+        meta=meta,
+        compiled=compiled,
+        skip_only_when_stuck=use_mask and cfg.exploration.skip_only_when_stuck,
+    )
     policy._single()  # trace now, so the first decision is as fast as the others
     return policy

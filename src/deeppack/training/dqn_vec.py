@@ -1,0 +1,283 @@
+"""The vectorised Double-DQN trainer, read top to bottom: :func:`train` (``--preset deeppack``).
+
+The same learner as :mod:`deeppack.training.dqn` (the Q-network, replay buffer, Double-DQN loss,
+target update, epsilon-greedy and schedules of :mod:`deeppack.agents.dqn`), on a
+:class:`~deeppack.vecenv.VecPackEnv`: ``num_envs`` bins stepped with
+:func:`deeppack.transition.step`, their observations and masks in two batched arrays, so one
+forward pass chooses every bin's action and no Gymnasium env sits in the loop. What differs from
+the per-env trainer:
+
+- ``exploration.skip_only_when_stuck`` is read: with it, skip is removed from every mask where a
+  placement is feasible, in acting, in the replayed next-state masks (so the masked target's
+  argmax uses the same rule) and in validation;
+- validation runs every bin of the validation set at once (greedy, the policy's own action rule),
+  and the model written at the end is the **best validated** network, not the last;
+- no resume: ``checkpoint_interval`` writes the best model so far (``model.json``), and Ctrl-C
+  stops with the best model written. ``deeppack train --resume`` refuses this trainer.
+
+Randomness: the item sequences, exploration and replay sampling all draw from one numpy
+``Generator`` seeded with ``schedule.seed``; torch's initialisation is seeded with it too, so with
+one torch thread a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..agents.dqn import checkpoint as ckpt
+from ..agents.dqn.config import TrainConfig
+from ..agents.dqn.network import build_network
+from ..agents.dqn.policy import AgentPolicy
+from ..agents.dqn.replay import NStepAccumulator, ReplayBuffer
+from ..agents.dqn.update import (
+    LinearSchedule,
+    dqn_loss,
+    epsilon_greedy,
+    masked_argmax,
+    skip_only_when_stuck,
+    update_target,
+)
+from ..generators import make_generator
+from ..vecenv import VecPackEnv
+from .common import RunLog, SigintFlag, progress_bar
+from .dqn import EVAL_FIELDS, METRIC_FIELDS, TrainResult, _crossed, _validation_sequences
+
+
+def train(
+    cfg: TrainConfig,
+    run_dir: str | Path,
+    device: str = "cpu",
+    progress: bool = True,
+    stop_at: int | None = None,
+    command: str | None = None,
+) -> TrainResult:
+    """Train a Q-network with ``cfg`` on ``cfg.env.num_envs`` bins at once.
+
+    Args:
+        cfg: the run's configuration (``--preset deeppack``'s, or any :class:`TrainConfig`).
+        run_dir: output directory (created): ``metrics.csv``, ``eval.csv``, ``curves.png`` and
+            ``model.json`` / ``model.safetensors`` (the best validated network).
+        device: ``"cpu"`` or ``"cuda"``.
+        progress: show a tqdm progress bar.
+        stop_at: stop once this many env steps are done, as Ctrl-C would.
+        command: the command line that started the run, recorded in ``model.json``.
+    """
+    run_dir = Path(run_dir)
+    env_cfg, dqn_cfg, sched, explore = cfg.env, cfg.dqn, cfg.schedule, cfg.exploration
+    W, H, N = env_cfg.width, env_cfg.height, env_cfg.num_envs
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("--device cuda asked for, but torch sees no CUDA device")
+    dev = torch.device(device)
+    if N < 1 or sched.total_steps < 1:
+        raise ValueError("num_envs and total_steps must be at least 1")
+    if explore.skip_only_when_stuck and not explore.mask_actions:
+        raise ValueError("exploration.skip_only_when_stuck needs exploration.mask_actions")
+
+    def allowed(masks: np.ndarray) -> np.ndarray:  # (N, A) bool: the actions the agent may take
+        return skip_only_when_stuck(masks) if explore.skip_only_when_stuck else masks.copy()
+
+    # ---------------------------------------------------------------- the pieces
+    torch.manual_seed(sched.seed)
+    rng = np.random.default_rng(sched.seed)
+    online = build_network(cfg.network, W, H).to(dev)
+    target = build_network(cfg.network, W, H).to(dev)
+    target.load_state_dict(online.state_dict())
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.optim.lr, eps=cfg.optim.adam_eps)
+    replay = ReplayBuffer(cfg.replay.capacity, (2, H, W), W * H + 1)
+    generator = make_generator(env_cfg.generator)
+    envs = VecPackEnv(W, H, N, reward=env_cfg.reward)
+    accumulators = [NStepAccumulator(dqn_cfg.n_step, dqn_cfg.gamma) for _ in range(N)]
+    epsilon = LinearSchedule(
+        explore.eps_start, explore.eps_end, round(explore.fraction * sched.total_steps)
+    )
+    lr = LinearSchedule(cfg.optim.lr, cfg.optim.lr_end, sched.total_steps)
+    val_sequences = _validation_sequences(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for i in range(N):
+        envs.reset(i, generator(rng, W, H).items)
+
+    step = updates = episodes_done = 0
+    recent_pe: list[float] = []
+    recent_invalid: list[int] = []
+    losses: list[float] = []
+    best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
+
+    def validate() -> None:
+        pe, invalid = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions)
+        row = {
+            "step": step,
+            "seconds": round(time.perf_counter() - t_start, 3),
+            "pe": float(pe.mean()),
+            "ci95": float(1.96 * pe.std(ddof=1) / math.sqrt(len(pe))) if len(pe) > 1 else 0.0,
+            "invalid": float(invalid.mean()),
+            "perfect": float((pe >= 1.0 - 1e-9).mean()),
+        }
+        log.evaluation(row)
+        if row["pe"] > best["pe"]:
+            best.update(pe=row["pe"], weights=copy.deepcopy(online.state_dict()), row=row)
+
+    def save_best() -> None:
+        weights = best["weights"] if best["weights"] is not None else online.state_dict()
+        meta = {
+            "name": f"{cfg.preset}-{W}x{H}",
+            "config": cfg.to_dict(),
+            "bin": [W, H],
+            "step": best["row"]["step"] if best["row"] else step,
+            "validation": best["row"],
+            "training": {
+                "trainer": "deeppack.training.dqn_vec",
+                "command": command,
+                "steps": step,
+                "updates": updates,
+                "episodes": episodes_done,
+                "seconds": round(time.perf_counter() - t_start, 1),
+                "torch_threads": torch.get_num_threads(),
+                "validation": evals,
+            },
+        }
+        ckpt.save_model(run_dir / "model", weights, meta)
+        log.write()
+
+    # ---------------------------------------------------------------- the loop
+    log = RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, f"{cfg.preset} {W}x{H}", "pe")
+    metrics, evals = log.metrics, log.evals
+    stop = SigintFlag()
+    bar = progress_bar(progress, sched.total_steps, 0)
+    t_start = time.perf_counter()
+    t_log, step_log = t_start, 0
+    with stop:
+        while step < sched.total_steps and not stop.raised:
+            if stop_at is not None and step >= stop_at:
+                stop.raised = True
+                break
+            # act: one batched forward pass for all bins
+            eps = epsilon(step)
+            obs = envs.obs.copy()  # (N, 2, H, W) uint8
+            masks = allowed(envs.masks) if explore.mask_actions else None  # (N, A) bool
+            with torch.inference_mode():
+                q = online(torch.from_numpy(obs).to(dev)).cpu().numpy()  # (N, A)
+            actions = epsilon_greedy(q, masks, eps, rng)  # (N,)
+
+            # step every bin with transition.step, store transitions, start new episodes
+            rewards, dones = envs.step(actions)  # (N,), (N,)
+            next_masks = allowed(envs.masks)  # (N, A): the target's argmax uses the same rule
+            for i in range(N):
+                for tr in accumulators[i].push(
+                    obs[i], int(actions[i]), float(rewards[i]), envs.obs[i], bool(dones[i]),
+                    next_masks[i],
+                ):  # fmt: skip
+                    replay.add(*tr)
+                if dones[i]:
+                    episodes_done += 1
+                    recent_pe = [*recent_pe, envs.pe(i)][-sched.recent_episodes :]
+                    recent_invalid = [*recent_invalid, envs.states[i].invalid]
+                    recent_invalid = recent_invalid[-sched.recent_episodes :]
+                    accumulators[i].reset()
+                    envs.reset(i, generator(rng, W, H).items)
+            prev, step = step, step + N
+
+            # learn: one gradient step every train_frequency env steps after learning_starts
+            due = max(0, (step - dqn_cfg.learning_starts) // dqn_cfg.train_frequency)
+            while updates < due:
+                for group in optimizer.param_groups:
+                    group["lr"] = lr(step)
+                batch = replay.sample(dqn_cfg.batch_size, rng)
+                loss = dqn_loss(online, target, batch, dqn_cfg, dev)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(online.parameters(), dqn_cfg.max_grad_norm)
+                optimizer.step()
+                updates += 1
+                losses.append(float(loss.detach()))
+            if _crossed(prev, step, dqn_cfg.target_update_interval):
+                update_target(online, target, dqn_cfg.tau)
+
+            # validate, log, write the best model so far
+            if _crossed(prev, step, sched.eval_interval) or step >= sched.total_steps:
+                validate()
+            if _crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
+                now = time.perf_counter()
+                row = {
+                    "step": step,
+                    "updates": updates,
+                    "episodes": episodes_done,
+                    "seconds": round(now - t_start, 3),
+                    "steps_per_s": round((step - step_log) / max(now - t_log, 1e-9), 1),
+                    "epsilon": round(eps, 5),
+                    "lr": lr(step),
+                    "loss": float(np.mean(losses)) if losses else math.nan,
+                    "recent_pe": float(np.mean(recent_pe)) if recent_pe else math.nan,
+                    "recent_invalid": float(np.mean(recent_invalid)) if recent_invalid else math.nan,
+                    "eval_pe": evals[-1]["pe"] if evals else math.nan,
+                }
+                log.metric(row, ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"))
+                losses = []
+                t_log, step_log = now, step
+                bar.set_postfix(
+                    eps=f"{eps:.2f}", pe=f"{row['recent_pe']:.3f}", val=f"{row['eval_pe']:.3f}",
+                    refresh=False,
+                )  # fmt: skip
+            if _crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
+                save_best()
+            bar.update(step - prev)
+
+    bar.close()
+    if not evals:
+        validate()
+    save_best()
+    log.close()
+    online.load_state_dict(best["weights"])
+    return TrainResult(
+        run_dir,
+        step,
+        stop.raised,
+        metrics,
+        evals,
+        time.perf_counter() - t_start,
+        AgentPolicy(
+            online,
+            W,
+            H,
+            masked=explore.mask_actions,
+            name=f"{cfg.preset}-{W}x{H}",
+            skip_only_when_stuck=explore.skip_only_when_stuck,
+        ),
+    )
+
+
+def greedy_pe(
+    net: nn.Module,
+    width: int,
+    height: int,
+    sequences: list[list[tuple[int, int]]],
+    allowed: Any,
+    masked: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Play every sequence at once, greedily: ``(pe, invalid)``, each ``(len(sequences),)``.
+
+    ``allowed(masks) -> masks`` is the agent's action rule (the env's mask, or it with skip
+    removed where a placement fits); ``masked=False`` takes the argmax over all actions.
+    """
+    envs = VecPackEnv(width, height, len(sequences), reward="area")
+    for i, items in enumerate(sequences):
+        envs.reset(i, items)
+    dev = next(net.parameters()).device
+    was_training = net.training
+    net.eval()
+    with torch.inference_mode():
+        while not envs.done.all():
+            q = net(torch.from_numpy(envs.obs).to(dev)).cpu()  # (N, A)
+            mask = torch.from_numpy(allowed(envs.masks)) if masked else None
+            envs.step(masked_argmax(q, mask).numpy())
+    net.train(was_training)
+    pe = np.array([envs.pe(i) for i in range(envs.num_envs)])
+    invalid = np.array([envs.states[i].invalid for i in range(envs.num_envs)], dtype=float)
+    return pe, invalid
