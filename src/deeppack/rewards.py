@@ -7,7 +7,9 @@ episode ends. The env never computes a reward itself.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -86,7 +88,13 @@ class AreaReward(Reward):
         return placement.width * placement.height / free.size
 
 
-REWARDS: dict[str, type[Reward]] = {"deeppack": DeepPackReward, "area": AreaReward}
+REWARDS: dict[str, Callable[[], Reward]] = {
+    "deeppack": DeepPackReward,
+    "deeppack-unscaled": partial(DeepPackReward, cluster_scale=1.0),
+    "area": AreaReward,
+}
+"""Reward names: ``"deeppack"`` (Fig. 3's printed scale, a tenth), ``"deeppack-unscaled"`` (the
+text's cluster size x compactness, scale 1), ``"area"``."""
 
 
 def make_reward(spec: str | Reward | None) -> Reward:

@@ -1,7 +1,9 @@
 """``deeppack train``: train an agent from a preset, one command for every trainer.
 
-Presets (:data:`PRESETS`): ``paper``, the paper's Double DQN (:mod:`deeppack.training.dqn`);
-``strong`` (the default), the strong afterstate agent: fitted value iteration
+Presets (:data:`PRESETS`): ``paper``, the paper's Double DQN as the paper reads
+(:mod:`deeppack.training.dqn`); ``deeppack``, the same learner with the deviations that make it
+work, on the vectorised trainer (:mod:`deeppack.training.dqn_vec`; no ``--resume``: it keeps the
+best validated model); ``strong`` (the default), the strong afterstate agent: fitted value iteration
 (:mod:`deeppack.training.afterstate`), or on independent items (``paper-random``) in bins of at
 most 25 cells the staged-DP trainer (:mod:`deeppack.training.expected`); ``afterstate`` and
 ``expected`` name those two trainers directly.
@@ -30,7 +32,9 @@ CLI_DEFAULT_PRESET = "strong"
 run with its own saved config)."""
 
 PRESETS: dict[str, str] = {
-    "paper": "the paper's Double DQN (deeppack.training.dqn)",
+    "paper": "the paper's Double DQN, as the paper reads (deeppack.training.dqn)",
+    "deeppack": "Deep-Pack that works: the paper's Double DQN with masking, cut training, skip "
+    "only when nothing fits and best-on-validation, vectorised (deeppack.training.dqn_vec)",
     "strong": "the strong afterstate agent: fitted value iteration, or on independent items "
     "(paper-random) in bins of at most 25 cells the staged-DP trainer",
     "afterstate": "the strong agent by fitted value iteration on afterstates, any generator "
@@ -129,6 +133,13 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads or 1))
     if args.preset == "paper":
         return _run_dqn(args, bin_given)
+    if args.preset == "deeppack":
+        if args.resume:
+            raise ValueError(
+                "--resume does not apply to --preset deeppack: the vectorised trainer keeps the "
+                "best validated model, not a resumable checkpoint; start a new run"
+            )
+        return _run_dqn(args, bin_given)
     for dest, flag in DQN_ONLY.items():
         if args.resume if dest == "resume" else getattr(args, dest) is not None:
             raise ValueError(
@@ -215,6 +226,7 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
     from ..training.dqn import train
 
     W, H = args.bin
+    vectorised = args.preset == "deeppack"
     sections: dict[str, dict] = {}
     if args.resume:  # the run's own config; what is given here is checked against it by train()
         if args.out is None:
@@ -251,18 +263,49 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
             env,
             cfg.preset,
             cfg.schedule.seed,
-            ("checkpoint.json",),
-            "pass --resume to continue it",
+            ("model.json",) if vectorised else ("checkpoint.json",),
+            "" if vectorised else "pass --resume to continue it",
         )
-    result = train(
-        cfg, out, resume=args.resume, device=args.device or "cpu", progress=not args.no_progress
-    )
+    if vectorised:
+        from ..training.dqn_vec import train as train_vec
+
+        result = train_vec(
+            cfg,
+            out,
+            device=args.device or "cpu",
+            progress=not args.no_progress,
+            command=_command_line(args, cfg),
+        )
+    else:
+        result = train(
+            cfg, out, resume=args.resume, device=args.device or "cpu", progress=not args.no_progress
+        )
     last = result.evals[-1] if result.evals else None
-    status = "interrupted, checkpoint written" if result.interrupted else "done"
+    if vectorised and result.evals:
+        last = max(result.evals, key=lambda row: row["pe"])
+    written = "best model written" if vectorised else "checkpoint written"
+    status = f"interrupted, {written}" if result.interrupted else "done"
     line = f"{status}: {result.step} steps in {result.seconds:.0f} s"
     if last:
-        where = cfg.schedule.eval_benchmark or "held-out training sequences"
-        line += f"; validation PE {last['pe']:.4f} on {where}"
+        where = cfg.schedule.eval_benchmark or (
+            f"held-out {cfg.schedule.eval_generator or cfg.env.generator} sequences"
+        )
+        best = "best " if vectorised else ""
+        line += f"; {best}validation PE {last['pe']:.4f} on {where}"
+        if vectorised:
+            line += f" at step {last['step']}"
     print(line)
     print(f"run directory: {out}")
     return 130 if result.interrupted else 0
+
+
+def _command_line(args: argparse.Namespace, cfg) -> str:
+    """The ``deeppack train`` command that makes this run again (recorded in ``model.json``)."""
+    parts = ["deeppack train --preset", args.preset, f"--bin {cfg.env.width}x{cfg.env.height}"]
+    parts += [f"--steps {cfg.schedule.total_steps}", f"--seed {cfg.schedule.seed}"]
+    if args.generator:
+        parts.append(f"--generator {args.generator}")
+    parts += [f"--set {pair}" for pair in args.set]
+    if args.threads:
+        parts.append(f"--threads {args.threads}")
+    return " ".join(parts)
