@@ -215,7 +215,9 @@ def train(
                     "lr": lr(step),
                     "loss": float(np.mean(losses)) if losses else math.nan,
                     "recent_pe": float(np.mean(recent_pe)) if recent_pe else math.nan,
-                    "recent_invalid": float(np.mean(recent_invalid)) if recent_invalid else math.nan,
+                    "recent_invalid": (
+                        float(np.mean(recent_invalid)) if recent_invalid else math.nan
+                    ),
                     "eval_pe": evals[-1]["pe"] if evals else math.nan,
                 }
                 log.metric(row, ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"))
