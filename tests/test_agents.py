@@ -300,7 +300,11 @@ def test_load__shipped_paper_models_load_by_name_and_carry_their_figures(side):
     actions = policy.act_batch(obs, masks)
     assert [policy.act(o, m) for o, m in zip(obs, masks, strict=True)] == actions.tolist()
     assert all(0 <= a <= side * side for a in actions)
-    assert policy.meta["config"]["preset"] == "paper" and policy.meta["bin"] == [side, side]
+    assert policy.meta["config"]["preset"] == "deeppack" and policy.meta["bin"] == [side, side]
+    assert policy.masked and policy.skip_only_when_stuck
+    assert policy.meta["training"]["command"].startswith(
+        f"deeppack train --preset deeppack --bin {side}x{side} "
+    )
     assert f"paper-{side}x{side}" in policy.meta["figures"]
     with pytest.raises(ValueError, match="got"):
         policy.act(np.ones((2, side + 1, side + 1), dtype=np.uint8))
