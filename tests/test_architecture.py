@@ -28,6 +28,7 @@ CORE = {
     "deeppack.env",
     "deeppack.vector",
     "deeppack.limits",
+    "deeppack.vecenv",
 }
 
 
