@@ -475,3 +475,17 @@ def test_load__user_dqn_model_is_named_by_its_path(tmp_path):
 
     js = _dqn_copy(tmp_path)
     assert deeppack.load(str(js)).name == f"agent:{js}"
+
+
+@pytest.mark.parametrize(
+    "pair",
+    ["dqn.batch_size=-3", "dqn.gamma=2", "optim.lr=0", "replay.capacity=0", "env.num_envs=0",
+     "exploration.eps_start=1.5", "schedule.total_steps=0", "network.upscale=0"],
+)  # fmt: skip
+def test_set__dqn_values_out_of_range_are_one_line_errors(pair):
+    from deeppack.agents.dqn.config import make_config
+    from deeppack.training.common import apply_overrides
+
+    with pytest.raises(ValueError, match=r"must be in \[") as info:
+        apply_overrides(make_config("paper", 5, 5), [pair])
+    assert "\n" not in str(info.value)

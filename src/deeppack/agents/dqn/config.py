@@ -28,6 +28,17 @@ from typing import Any
 from ...paper import TABLE2_CUT_PE
 
 
+def _check_ranges(obj: object, **rules: tuple[float, float]) -> None:
+    """Raise a one-line ``ValueError`` naming the field when a number is out of its range
+    ``[lo, hi]`` (or not finite): a config that nothing could train is refused when it is made."""
+    for name, (lo, hi) in rules.items():
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number, got {v!r}")
+        if not lo <= v <= hi:
+            raise ValueError(f"{type(obj).__name__}.{name} must be in [{lo}, {hi}], got {v!r}")
+
+
 @dataclass
 class EnvConfig:
     """The environment the agent is trained on."""
@@ -42,6 +53,9 @@ class EnvConfig:
     """Reward name for :func:`deeppack.rewards.make_reward` (the paper's: ``"deeppack"``)."""
     num_envs: int = 1
     """Environments stepped side by side; one batched forward pass chooses all their actions."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, width=(1, 1024), height=(1, 1024), num_envs=(1, 4096))
 
 
 @dataclass
@@ -67,6 +81,9 @@ class NetworkConfig:
     """Filters of conv5, the last convolution (the paper's: 1). After three poolings a 3 x 3 or
     4 x 4 bin's map is 1 x 1 and a 5 x 5 bin's 1 x 2, so one filter hands fc1 one or two numbers;
     ``--preset deeppack`` widens this layer alone."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, upscale=(1, 16), hidden=(1, 65536), conv5_channels=(1, 4096))
 
 
 @dataclass
@@ -97,6 +114,20 @@ class DQNConfig:
     max_grad_norm: float = 10.0
     """Gradient-norm clipping threshold."""
 
+    def __post_init__(self) -> None:
+        _check_ranges(
+            self,
+            gamma=(0.0, 1.0),
+            n_step=(1, 1000),
+            batch_size=(1, 1 << 20),
+            train_frequency=(1, 1 << 30),
+            learning_starts=(0, 1 << 40),
+            target_update_interval=(1, 1 << 40),
+            tau=(1e-9, 1.0),
+            huber_delta=(1e-9, 1e9),
+            max_grad_norm=(1e-9, 1e9),
+        )
+
 
 @dataclass
 class OptimConfig:
@@ -109,6 +140,9 @@ class OptimConfig:
     adam_eps: float = 1e-8
     """Adam's epsilon."""
 
+    def __post_init__(self) -> None:
+        _check_ranges(self, lr=(1e-12, 10.0), lr_end=(0.0, 10.0), adam_eps=(1e-20, 1.0))
+
 
 @dataclass
 class ReplayConfig:
@@ -116,6 +150,9 @@ class ReplayConfig:
 
     capacity: int = 20000
     """Transitions kept (paper: 20000); the oldest are overwritten first."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, capacity=(1, 1 << 26))
 
 
 @dataclass
@@ -136,6 +173,9 @@ class ExplorationConfig:
     statement's "discarded when it cannot be placed"), in acting, in the masked target's argmax
     and in the greedy policy. Read by the vectorised trainer (:mod:`deeppack.training.dqn_vec`)
     and the policy; the per-env trainer refuses it."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(self, eps_start=(0.0, 1.0), eps_end=(0.0, 1.0), fraction=(0.0, 1.0))
 
 
 @dataclass
@@ -163,6 +203,17 @@ class ScheduleConfig:
     """Environment steps between rows of the metrics CSV."""
     recent_episodes: int = 100
     """Finished training episodes averaged for the "recent PE" figure."""
+
+    def __post_init__(self) -> None:
+        _check_ranges(
+            self,
+            total_steps=(1, 1 << 40),
+            eval_interval=(0, 1 << 40),
+            eval_episodes=(1, 1 << 20),
+            checkpoint_interval=(0, 1 << 40),
+            log_interval=(1, 1 << 40),
+            recent_episodes=(1, 1 << 20),
+        )
 
 
 @dataclass
