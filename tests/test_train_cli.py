@@ -92,7 +92,7 @@ def test_train_cli__unknown_preset_lists_all(capsys) -> None:
     assert "unknown preset 'nope'" in err and len(err.strip().splitlines()) == 1
     for name in PRESETS:
         assert f"{name}:" in err
-    assert set(PRESETS) == {"paper", "strong", "afterstate", "expected"}
+    assert set(PRESETS) == {"paper", "deeppack", "strong", "afterstate", "expected"}
 
 
 @pytest.mark.parametrize(
