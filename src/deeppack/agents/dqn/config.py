@@ -273,7 +273,7 @@ def deeppack(width: int, height: int) -> TrainConfig:
     (4 replayed samples per transition), the target copied every 1000 env steps, epsilon reaching
     0 at half the budget.
     """
-    steps = {3: 40_000, 4: 140_000, 5: 200_000}.get(max(width, height), 200_000)
+    steps = {3: 40_000, 4: 300_000, 5: 200_000}.get(max(width, height), 200_000)
     return TrainConfig(
         preset="deeppack",
         env=EnvConfig(width=width, height=height, generator="cut", num_envs=64),
