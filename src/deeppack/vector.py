@@ -131,7 +131,8 @@ class DeepPackVectorEnv(VectorEnv):
             self._rngs[i] = seeding.np_random(seeds[i])[0]
             self._start(i, None if given is None else given[i])
         self._autoreset[:] = self._done  # an episode over at once (no items) restarts next step
-        return self._obs(), self._info(self._no_placement())
+        w, h = self._current()
+        return self._obs(w, h), self._info(self._no_placement(), w, h)
 
     def step(
         self, actions: np.ndarray
@@ -162,7 +163,8 @@ class DeepPackVectorEnv(VectorEnv):
             rewards[ended] += self.reward_fn.k * self._pe()[ended]
         self._autoreset = terminated.copy()
         truncated = np.zeros(self.num_envs, bool)
-        return self._obs(), rewards, terminated, truncated, self._info(placement)
+        w, h = self._current()
+        return self._obs(w, h), rewards, terminated, truncated, self._info(placement, w, h)
 
     # ------------------------------------------------------------------ the rule, batched
     def _start(self, i: int, items: list | None) -> None:
@@ -266,8 +268,7 @@ class DeepPackVectorEnv(VectorEnv):
         mask[:, :-1] = ok.reshape(N, -1)
         return mask
 
-    def _obs(self) -> np.ndarray:
-        w, h = self._current()
+    def _obs(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
         obs = np.empty((self.num_envs, 2, self.height, self.width), np.uint8)
         obs[:, 0] = self._free
         item = (self._rr < h[:, None, None]) & (self._cc < w[:, None, None])
@@ -280,8 +281,7 @@ class DeepPackVectorEnv(VectorEnv):
         out.update({k: np.full(N, -1, np.int64) for k in ("row", "col", "width", "height")})
         return out
 
-    def _info(self, placement: dict[str, np.ndarray]) -> dict[str, Any]:
-        w, h = self._current()
+    def _info(self, placement: dict[str, np.ndarray], w: np.ndarray, h: np.ndarray) -> dict:
         left = np.where(self._done, 0, self._n - self._t)
         info: dict[str, Any] = {
             "pe": self._pe(),
