@@ -335,3 +335,9 @@ def _coerce(current: Any, value: Any, key: str) -> Any:
             raise bad()
         return tuple(value)
     return value
+
+
+def crossed(prev: int, now: int, interval: int) -> bool:
+    """Whether a multiple of ``interval`` lies in ``(prev, now]`` (never for ``interval <= 0``):
+    when a step counter that moved from ``prev`` to ``now`` is due to log, validate or save."""
+    return interval > 0 and now // interval > prev // interval

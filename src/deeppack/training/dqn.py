@@ -31,11 +31,11 @@ from ..agents.dqn.config import TrainConfig
 from ..agents.dqn.network import build_network
 from ..agents.dqn.policy import AgentPolicy
 from ..agents.dqn.replay import NStepAccumulator, ReplayBuffer
-from ..agents.dqn.update import LinearSchedule, dqn_loss, epsilon_greedy, update_target
+from ..agents.dqn.update import LinearSchedule, epsilon_greedy, gradient_steps, update_target
 from ..env import DeepPackEnv
 from ..evaluate import evaluate, summarize
 from ..generators import make_generator
-from .common import RunLog, SigintFlag, progress_bar
+from .common import RunLog, SigintFlag, crossed, progress_bar
 
 METRIC_FIELDS = (
     "step",
@@ -141,7 +141,7 @@ def train(
         round(cfg.exploration.fraction * sched.total_steps),
     )
     lr = LinearSchedule(cfg.optim.lr, cfg.optim.lr_end, sched.total_steps)
-    val_sequences = _validation_sequences(cfg)
+    val_sequences = validation_sequences(cfg)
     policy = AgentPolicy(online, W, H, masked=cfg.exploration.mask_actions, name="validation")
 
     step = updates = episodes_done = 0
@@ -268,24 +268,16 @@ def train(
 
             # learn: one gradient step every train_frequency env steps after learning_starts
             due = max(0, (step - dqn_cfg.learning_starts) // dqn_cfg.train_frequency)
-            while updates < due:
-                for group in optimizer.param_groups:
-                    group["lr"] = lr(step)
-                batch = replay.sample(dqn_cfg.batch_size, rng)
-                loss = dqn_loss(online, target, batch, dqn_cfg, dev)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(online.parameters(), dqn_cfg.max_grad_norm)
-                optimizer.step()
-                updates += 1
-                losses.append(float(loss.detach()))
-            if _crossed(prev, step, dqn_cfg.target_update_interval):
+            updates = gradient_steps(
+                online, target, optimizer, replay, dqn_cfg, lr(step), updates, due, rng, dev, losses
+            )
+            if crossed(prev, step, dqn_cfg.target_update_interval):
                 update_target(online, target, dqn_cfg.tau)
 
             # validate, log, checkpoint
-            if _crossed(prev, step, sched.eval_interval) or step >= sched.total_steps:
+            if crossed(prev, step, sched.eval_interval) or step >= sched.total_steps:
                 validate()
-            if _crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
+            if crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
                 now = time.perf_counter()
                 row = {
                     "step": step,
@@ -312,7 +304,7 @@ def train(
                     val=f"{row['eval_pe']:.3f}",
                     refresh=False,
                 )
-            if _crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
+            if crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
                 save()
             bar.update(step - prev)
 
@@ -335,7 +327,7 @@ def train(
 # -------------------------------------------------------------------------------- helpers
 
 
-def _validation_sequences(cfg: TrainConfig) -> list[list[tuple[int, int]]]:
+def validation_sequences(cfg: TrainConfig) -> list[list[tuple[int, int]]]:
     """The held-out validation sequences: a benchmark's first episodes, or the training
     generator's with a seed of their own."""
     W, H, sched = cfg.env.width, cfg.env.height, cfg.schedule
@@ -350,11 +342,6 @@ def _validation_sequences(cfg: TrainConfig) -> list[list[tuple[int, int]]]:
             f"the run trains {W} x {H}"
         )
     return bench.sequences(sched.eval_episodes)
-
-
-def _crossed(prev: int, now: int, interval: int) -> bool:
-    """Whether a multiple of ``interval`` lies in ``(prev, now]`` (never for ``interval <= 0``)."""
-    return interval > 0 and now // interval > prev // interval
 
 
 def _prefixed(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:

@@ -39,16 +39,16 @@ from ..agents.dqn.policy import AgentPolicy
 from ..agents.dqn.replay import NStepAccumulator, ReplayBuffer
 from ..agents.dqn.update import (
     LinearSchedule,
-    dqn_loss,
     epsilon_greedy,
+    gradient_steps,
     masked_argmax,
     skip_only_when_stuck,
     update_target,
 )
 from ..generators import make_generator
 from ..vecenv import VecPackEnv
-from .common import RunLog, SigintFlag, progress_bar
-from .dqn import EVAL_FIELDS, METRIC_FIELDS, TrainResult, _crossed, _validation_sequences
+from .common import RunLog, SigintFlag, crossed, progress_bar
+from .dqn import EVAL_FIELDS, METRIC_FIELDS, TrainResult, validation_sequences
 
 
 def train(
@@ -99,7 +99,7 @@ def train(
         explore.eps_start, explore.eps_end, round(explore.fraction * sched.total_steps)
     )
     lr = LinearSchedule(cfg.optim.lr, cfg.optim.lr_end, sched.total_steps)
-    val_sequences = _validation_sequences(cfg)
+    val_sequences = validation_sequences(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     for i in range(N):
         envs.reset(i, generator(rng, W, H).items)
@@ -186,24 +186,16 @@ def train(
 
             # learn: one gradient step every train_frequency env steps after learning_starts
             due = max(0, (step - dqn_cfg.learning_starts) // dqn_cfg.train_frequency)
-            while updates < due:
-                for group in optimizer.param_groups:
-                    group["lr"] = lr(step)
-                batch = replay.sample(dqn_cfg.batch_size, rng)
-                loss = dqn_loss(online, target, batch, dqn_cfg, dev)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(online.parameters(), dqn_cfg.max_grad_norm)
-                optimizer.step()
-                updates += 1
-                losses.append(float(loss.detach()))
-            if _crossed(prev, step, dqn_cfg.target_update_interval):
+            updates = gradient_steps(
+                online, target, optimizer, replay, dqn_cfg, lr(step), updates, due, rng, dev, losses
+            )
+            if crossed(prev, step, dqn_cfg.target_update_interval):
                 update_target(online, target, dqn_cfg.tau)
 
             # validate, log, write the best model so far
-            if _crossed(prev, step, sched.eval_interval) or step >= sched.total_steps:
+            if crossed(prev, step, sched.eval_interval) or step >= sched.total_steps:
                 validate()
-            if _crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
+            if crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
                 now = time.perf_counter()
                 row = {
                     "step": step,
@@ -227,7 +219,7 @@ def train(
                     eps=f"{eps:.2f}", pe=f"{row['recent_pe']:.3f}", val=f"{row['eval_pe']:.3f}",
                     refresh=False,
                 )  # fmt: skip
-            if _crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
+            if crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
                 save_best()
             bar.update(step - prev)
 

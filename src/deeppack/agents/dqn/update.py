@@ -149,3 +149,32 @@ class LinearSchedule:
 
     def __repr__(self) -> str:
         return f"LinearSchedule({self.start:g} -> {self.end:g} over {self.duration} steps)"
+
+
+def gradient_steps(
+    online: nn.Module,
+    target: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    replay,
+    cfg: DQNConfig,
+    lr: float,
+    updates: int,
+    due: int,
+    rng: np.random.Generator,
+    device: torch.device | str,
+    losses: list[float],
+) -> int:
+    """Adam steps on replayed batches until ``updates`` reaches ``due``, at learning rate ``lr``,
+    with gradient-norm clipping; each loss is appended to ``losses``. Returns the new count."""
+    while updates < due:
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        batch = replay.sample(cfg.batch_size, rng)
+        loss = dqn_loss(online, target, batch, cfg, device)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(online.parameters(), cfg.max_grad_norm)
+        optimizer.step()
+        updates += 1
+        losses.append(float(loss.detach()))
+    return updates
