@@ -17,7 +17,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...policies.base import Policy
-from ...types import ActionCodec
 from .net import Ensemble, ValueNet, check_members
 from .scoring import SYMMETRIES, score_symmetric
 
@@ -55,7 +54,6 @@ class StrongPolicy(Policy):
         self.name = name
         self.meta = meta or {}
         self.config = self.net.config
-        self.codec = ActionCodec(self.config.width, self.config.height)
         self.symmetry = symmetry
         self._t = 0
         self._discarded = 0
@@ -92,7 +90,7 @@ class StrongPolicy(Policy):
                 f"this strong model is for a {cfg.width} x {cfg.height} bin, "
                 f"the observation is {W} x {H}"
             )
-        codec = Policy.codec(free, action_mask)  # with rotation when the env's mask says so
+        codec = self.codec(free, action_mask)  # with rotation when the env's mask says so
         skip = codec.skip
         if w == 0:
             return skip
