@@ -45,6 +45,18 @@ class DeepPackEnv(gym.Env):
     feasible alike for a square item); the observation shows the item as it arrives, and
     ``info["placement"]`` gains ``rotated`` (bool). See :class:`~deeppack.types.ActionCodec`.
 
+    With ``items="polyomino"`` items may also be irregular: 0/1 masks
+    (:class:`~deeppack.types.MaskItem`, 4-connected, no empty border row or column), placed with
+    the top-left of the mask's bounding box at ``(r, c)``, covering only the mask's cells. This is
+    the exact switch: ``items="polyomino", rotation=True`` gives ``Discrete(4*W*H + 1)``,
+    ``a = o*W*H + r*W + c`` with ``o`` in 0..3 counter-clockwise quarter turns
+    (``np.rot90(mask, o)``; a rectangle's ``o = 2, 3`` equal its ``o = 0, 1``), skip ``4*W*H``,
+    and ``info["placement"]`` gains ``orientation`` (-1 when nothing was placed);
+    ``items="polyomino", rotation=False`` gives ``Discrete(W*H + 1)`` as today. With the default
+    ``items="rect"`` a mask item is refused (``ValueError`` naming it), and so is a generator that
+    makes masks; rectangles play exactly as before whatever ``items`` is, except for the larger
+    rotation codec.
+
     ## Observation Space
     ``Box(0, 1, (2, H, W), uint8)`` following the paper's Fig. 1: channel 0 is the bin
     (1 = free, 0 = occupied), channel 1 is the item image (0 on the item's cells in the top-left
@@ -104,6 +116,9 @@ class DeepPackEnv(gym.Env):
     - ``layout``: ``"stacked"`` (default, ``(2, H, W)``) or ``"side_by_side"`` (``(1, H, 2W)``).
     - ``render_mode``: ``None``, ``"rgb_array"`` (bin and item as an image) or ``"ansi"`` (text).
     - ``rotation``: allow 90° turns (default ``False``: exactly the env without the option).
+    - ``items``: ``"rect"`` (default) or ``"polyomino"`` (irregular items allowed; the item
+      channel then shows the mask, 0 on the item's cells, bounding box top-left; ``info["item"]``
+      is the bounding box ``(w, h)``).
 
     ## Version History
     - v0: initial version. Later within v0 (no change to spaces, rewards or dynamics): ``info``
@@ -125,21 +140,30 @@ class DeepPackEnv(gym.Env):
         layout: str = "stacked",
         render_mode: str | None = None,
         rotation: bool = False,
+        items: str = "rect",
     ) -> None:
         check_bin(width, height)
         if not isinstance(rotation, (bool, np.bool_)):
             raise ValueError(f"rotation must be True or False, got {rotation!r}")
+        if items not in ("rect", "polyomino"):
+            raise ValueError(f"items must be 'rect' or 'polyomino', got {items!r}")
         if layout not in ("stacked", "side_by_side"):
             raise ValueError(f"layout must be 'stacked' or 'side_by_side', got {layout!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.width, self.height = int(width), int(height)
         self.generator = make_generator(generator)
+        self.items_kind = items
+        if items == "rect" and getattr(self.generator, "shapes", "rect") == "polyomino":
+            raise ValueError(
+                f"generator {self.generator.name!r} makes irregular items (masks): create the env "
+                "with items='polyomino'"
+            )
         self.reward_fn = make_reward(reward)
         self.layout = layout
         self.render_mode = render_mode
         self.rotation = bool(rotation)
-        self.codec = ActionCodec(self.width, self.height, self.rotation)
+        self.codec = ActionCodec(self.width, self.height, self.rotation, items == "polyomino")
         self.skip_action = self.codec.skip
         self.action_space = spaces.Discrete(self.codec.n)
         shape = (
@@ -169,7 +193,16 @@ class DeepPackEnv(gym.Env):
             check_items(len(items), 'options["items"]')
         else:
             items = self.generator(self.np_random, self.width, self.height).items
-        self._items = [Item.parse(it, self.width, self.height) for it in items]
+        self._items = [
+            Item.parse(it, self.width, self.height, f"item {k}") for k, it in enumerate(items)
+        ]
+        if self.items_kind == "rect":
+            bad = next((k for k, it in enumerate(self._items) if not it.rectangular), None)
+            if bad is not None:
+                raise ValueError(
+                    f"item {bad} {self._items[bad]!r} is irregular (a mask): create the env with "
+                    "items='polyomino'"
+                )
         self._state = PackState.empty(self.width, self.height)
         self._last_placement = None
         self._done = transition.done(self._state, len(self._items))
@@ -211,9 +244,11 @@ class DeepPackEnv(gym.Env):
                 else f"PE {self.pe:.3f}"
             )
             return head + "\n" + ids_to_text(self._state.ids) + "\n"
-        mark = None if last is None else (last.row, last.col)
+        mark = None if last is None else last.anchor
+        shape = None if getattr(item, "rectangular", True) else item.mask
         return side_by_side(
-            ids_to_rgb(self._state.ids, mark=mark), item_to_rgb(*item, self.width, self.height)
+            ids_to_rgb(self._state.ids, mark=mark),
+            item_to_rgb(item[0], item[1], self.width, self.height, mask=shape),
         )
 
     def action_masks(self) -> np.ndarray:
@@ -268,25 +303,43 @@ class DeepPackEnv(gym.Env):
             self._mask = self.codec.mask(None)
             return
         free, (w, h) = self._state.free, item
+        if not item.rectangular:  # a polyomino: each orientation's mask
+            maps = [
+                G.mask_feasible_map(free, item.quarter(o).mask)
+                for o in range(self.codec.orientations)
+            ]
+            self._mask = self.codec.mask(*maps)
+            return
         feasible = G.feasible_map(free, w, h, self._sat)
         if not self.rotation:
             self._mask = self.codec.mask(feasible)
         else:
             turned = feasible if w == h else G.feasible_map(free, h, w, self._sat)
-            self._mask = self.codec.mask(feasible, turned)
+            if self.codec.orientations == 4:  # a rectangle turned twice is itself
+                self._mask = self.codec.mask(feasible, turned, feasible, turned)
+            else:
+                self._mask = self.codec.mask(feasible, turned)
 
     def _obs(self) -> np.ndarray:
-        w, h = self.current_item or (0, 0)
+        item = self.current_item
+        w, h = item or (0, 0)
         H, W = self.height, self.width
+        shape = None if item is None or item.rectangular else item.mask.astype(bool)
         if self.layout == "stacked":
             obs = np.empty((2, H, W), dtype=np.uint8)
             obs[0] = self._state.free
             obs[1] = 1
-            obs[1, :h, :w] = 0
+            if shape is None:
+                obs[1, :h, :w] = 0
+            else:
+                obs[1, :h, :w][shape] = 0
             return obs
         obs = np.ones((1, H, 2 * W), dtype=np.uint8)
         obs[0, :, :W] = self._state.free
-        obs[0, :h, W : W + w] = 0
+        if shape is None:
+            obs[0, :h, W : W + w] = 0
+        else:
+            obs[0, :h, W : W + w][shape] = 0
         return obs
 
     def _info(self, after_step: bool) -> dict[str, Any]:
@@ -303,12 +356,15 @@ class DeepPackEnv(gym.Env):
         }
 
     def _placement_info(self, last: Placement | None) -> dict[str, Any]:
+        four = self.codec.orientations == 4
         if last is None:
             out = dict(NO_PLACEMENT)
             if self.rotation:
                 out["rotated"] = False
+            if four:
+                out["orientation"] = -1
             return out
-        return {"placed": True, **last.as_dict(rotated=self.rotation)}
+        return {"placed": True, **last.as_dict(rotated=self.rotation, orientation=four)}
 
 
 class SideBySide(gym.ObservationWrapper):

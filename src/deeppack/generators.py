@@ -38,6 +38,9 @@ class Generator:
     """Base class: subclasses implement :meth:`generate`."""
 
     name: str = "generator"
+    shapes: str = "rect"
+    """``"rect"``: every item is a ``(w, h)`` rectangle; ``"polyomino"``: items may be masks
+    (:class:`~deeppack.types.MaskItem`), so the env needs ``items="polyomino"``."""
 
     def __init__(self) -> None:
         self._last: ItemSequence | None = None
@@ -397,7 +400,19 @@ def _parse_episode(obj: object) -> FileEpisode:
         raise ValueError('"items" is empty: an episode needs at least one item')
     if len(items) > MAX_ITEMS:
         raise ValueError(f'"items" has {len(items)} items; at most {MAX_ITEMS} (deeppack.limits)')
-    return FileEpisode((W, H), [validate_item(it, W, H) for it in items])
+    from .types import Item as _Item
+    from .types import _is_mask
+
+    parsed = []
+    for k, it in enumerate(items):
+        if _is_mask(it):
+            parsed.append(_Item.parse(it, W, H, f"item {k}"))
+        else:
+            try:
+                parsed.append(validate_item(it, W, H))
+            except ValueError as exc:
+                raise ValueError(f"item {k}: {exc}") from None
+    return FileEpisode((W, H), parsed)
 
 
 class FromFile(Generator):
@@ -415,6 +430,8 @@ class FromFile(Generator):
         self.shuffle = shuffle
         self.episodes = read_jsonl(path)
         self._next = 0
+        if any(not getattr(it, "rectangular", True) for ep in self.episodes for it in ep.items):
+            self.shapes = "polyomino"
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
         if self.shuffle:
@@ -437,11 +454,18 @@ class Fixed(Generator):
 
     def __init__(self, items: list[Item]) -> None:
         super().__init__()
-        self.items = [tuple(it) for it in items]
+        from .types import _is_mask
+
+        self.items = [it if _is_mask(it) or hasattr(it, "mask") else tuple(it) for it in items]
+        if any(_is_mask(it) or not getattr(it, "rectangular", True) for it in self.items):
+            self.shapes = "polyomino"
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
         from .grid import validate_item
+        from .types import Item as _Item
 
+        if self.shapes == "polyomino":
+            return ItemSequence([_Item.parse(it, width, height) for it in self.items])
         return ItemSequence([validate_item(it, width, height) for it in self.items])
 
 
@@ -542,6 +566,232 @@ class RandomlyTurned(Generator):
         return ItemSequence(items)  # the perfect packing needs the turns back: not replayable
 
 
+# ---------------------------------------------------------------------------- irregular items
+def _crop(cells: list[Position]) -> tuple[np.ndarray, Position]:
+    """The mask of a set of cells cropped to its bounding box, and the box's top-left."""
+    rows = [r for r, _ in cells]
+    cols = [c for _, c in cells]
+    r0, c0 = min(rows), min(cols)
+    mask = np.zeros((max(rows) - r0 + 1, max(cols) - c0 + 1), np.uint8)
+    for r, c in cells:
+        mask[r - r0, c - c0] = 1
+    return mask, (r0, c0)
+
+
+def _grow(rng: np.random.Generator, start: Position, size: int, ok) -> list[Position]:
+    """A random 4-connected set of up to ``size`` cells grown from ``start``: each new cell is
+    drawn uniformly from the cells beside the set for which ``ok(cell)`` holds."""
+    cells = [start]
+    taken = {start}
+    frontier: list[Position] = []
+    while len(cells) < size:
+        r, c = cells[-1]
+        for nb in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if nb not in taken and nb not in frontier and ok(nb):
+                frontier.append(nb)
+        frontier = [f for f in frontier if f not in taken and ok(f)]
+        if not frontier:
+            break
+        nxt = frontier.pop(int(rng.integers(len(frontier))))
+        cells.append(nxt)
+        taken.add(nxt)
+    return cells
+
+
+def _check_sizes(sizes: object) -> tuple[int, int]:
+    try:
+        lo, hi = (int(v) for v in sizes)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"sizes must be (min, max) cell counts, got {sizes!r}") from None
+    if not 1 <= lo <= hi:
+        raise ValueError(f"sizes must be (min, max) with 1 <= min <= max, got {sizes!r}")
+    return lo, hi
+
+
+class PolyominoCut(Generator):
+    """Perfectly packable irregular items: the bin cut into random polyominoes, shuffled.
+
+    From the first uncut cell in row-major order, a polyomino of a size drawn uniformly in
+    ``sizes`` is grown by adding uncut cells beside it at random (fewer when it is walled in);
+    then each piece smaller than ``sizes[0]`` is merged into a neighbouring piece when the merged
+    size stays within ``sizes[1]`` (else it stays small). Every piece is an item (its mask
+    cropped to its bounding box; an all-ones piece is a plain rectangle) and
+    :meth:`~Generator.solution` gives each one's bounding-box top-left: replayed without turns it
+    packs the bin to PE = 1.
+
+    Args:
+        sizes: ``(min, max)`` cells per piece (default ``(3, 6)``).
+        turn: turn each piece a uniform number of quarter turns (0..3) before it arrives (when
+            the turned piece fits the bin), so a perfect packing needs rotation; the solution is
+            then ``None``.
+    """
+
+    name = "poly-cut"
+    shapes = "polyomino"
+
+    def __init__(self, sizes: tuple[int, int] = (3, 6), turn: bool = False) -> None:
+        super().__init__()
+        self.sizes = _check_sizes(sizes)
+        self.turn = bool(turn)
+
+    def pieces(self, rng: np.random.Generator, width: int, height: int) -> list[list[Position]]:
+        """The cut: a list of pieces, each a list of ``(row, col)`` cells, covering the bin."""
+        lo, hi = self.sizes
+        owner = -np.ones((height, width), np.int64)
+        pieces: list[list[Position]] = []
+
+        def uncut(cell: Position) -> bool:
+            r, c = cell
+            return 0 <= r < height and 0 <= c < width and owner[r, c] < 0
+
+        while (owner < 0).any():
+            start = divmod(int(np.flatnonzero(owner.ravel() < 0)[0]), width)
+            cells = _grow(rng, start, int(rng.integers(lo, hi + 1)), uncut)
+            for r, c in cells:
+                owner[r, c] = len(pieces)
+            pieces.append(cells)
+        merged = True
+        while merged:  # fold pieces below the minimum into a neighbour when it stays <= hi
+            merged = False
+            for k, cells in enumerate(pieces):
+                if not cells or len(cells) >= lo:
+                    continue
+                nbrs = sorted(
+                    {
+                        int(owner[r2, c2])
+                        for r, c in cells
+                        for r2, c2 in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1))
+                        if 0 <= r2 < height and 0 <= c2 < width and owner[r2, c2] != k
+                    }
+                )
+                fit = [j for j in nbrs if len(pieces[j]) + len(cells) <= hi]
+                if not fit:
+                    continue
+                j = fit[int(rng.integers(len(fit)))]
+                for r, c in cells:
+                    owner[r, c] = j
+                pieces[j] = pieces[j] + cells
+                pieces[k] = []
+                merged = True
+        return [p for p in pieces if p]
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        from .types import Item as _Item
+
+        out: list[tuple[object, Position]] = []
+        for cells in self.pieces(rng, width, height):
+            mask, pos = _crop(cells)
+            out.append((_Item.from_mask(mask), pos))
+        seq = _shuffled(rng, out)  # type: ignore[arg-type]
+        if not self.turn:
+            return seq
+        items = []
+        for it in seq.items:
+            k = int(rng.integers(4))
+            turned = it.quarter(k)  # type: ignore[attr-defined]
+            items.append(turned if turned.width <= width and turned.height <= height else it)
+        return ItemSequence(items)
+
+
+def _free_polyominoes(n: int) -> list[np.ndarray]:
+    """Every free polyomino of ``n`` cells (one per class under turns and mirror images), as
+    masks in a fixed order: 5 tetrominoes, 12 pentominoes."""
+    shapes = {frozenset({(0, 0)})}
+    for _ in range(n - 1):
+        grown = set()
+        for s in shapes:
+            for r, c in s:
+                for nb in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+                    if nb not in s:
+                        t = s | {nb}
+                        r0 = min(a for a, _ in t)
+                        c0 = min(b for _, b in t)
+                        grown.add(frozenset((a - r0, b - c0) for a, b in t))
+        shapes = grown
+    out: dict[bytes, np.ndarray] = {}
+    for s in sorted(shapes, key=sorted):
+        mask, _ = _crop(list(s))
+        variants = [np.rot90(m, k) for m in (mask, mask[:, ::-1]) for k in range(4)]
+        canon = min(v.tobytes() + bytes(v.shape) for v in variants)
+        out.setdefault(canon, mask)
+    return list(out.values())
+
+
+class Polyominoes(Generator):
+    """Free random irregular items, independent draws (not packable perfectly in general).
+
+    Args:
+        kind: ``"random"`` (a random 4-connected shape of a size uniform in ``sizes``, grown as
+            :class:`PolyominoCut` grows a piece), ``"tetromino"`` or ``"pentomino"`` (one of the
+            5 / 12 free shapes uniformly, then one of its 8 turns and mirror images uniformly).
+        sizes: ``(min, max)`` cells for ``"random"`` (default ``(3, 6)``).
+        n_items: items per episode; ``None``: ``ceil(2 * W*H / mean size)`` (twice the bin).
+
+    Shapes whose bounding box does not fit the bin are drawn again.
+    """
+
+    name = "polyominoes"
+    shapes = "polyomino"
+
+    def __init__(
+        self, kind: str = "random", sizes: tuple[int, int] = (3, 6), n_items: int | None = None
+    ) -> None:
+        super().__init__()
+        if kind not in ("random", "tetromino", "pentomino"):
+            raise ValueError(f"kind must be 'random', 'tetromino' or 'pentomino', got {kind!r}")
+        if n_items is not None and (isinstance(n_items, bool) or int(n_items) < 1):
+            raise ValueError(f"n_items must be a positive integer, got {n_items!r}")
+        self.kind = kind
+        self.sizes = _check_sizes(sizes)
+        self.n_items = n_items
+        self._library = {"tetromino": 4, "pentomino": 5}.get(kind)
+        self._shapes = _free_polyominoes(self._library) if self._library else []
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        from .types import Item as _Item
+
+        lo, hi = self.sizes
+        if self._library:
+            lo = hi = self._library
+        if lo > width * height or not any(
+            min(m.shape) <= min(width, height) and max(m.shape) <= max(width, height)
+            for m in (self._shapes or [np.ones((1, 1))])
+        ):
+            raise ValueError(f"no {self.kind} polyomino fits a {width} x {height} bin")
+        n = self.n_items or math.ceil(2 * width * height / ((lo + hi) / 2))
+        items = []
+        while len(items) < n:
+            if self._shapes:
+                mask = self._shapes[int(rng.integers(len(self._shapes)))]
+                if rng.integers(2):
+                    mask = mask[:, ::-1]
+                mask = np.rot90(mask, int(rng.integers(4)))
+            else:
+                size = int(rng.integers(lo, hi + 1))
+                mask, _ = _crop(_grow(rng, (0, 0), size, lambda cell: True))
+            if mask.shape[0] <= height and mask.shape[1] <= width:
+                items.append(_Item.from_mask(np.ascontiguousarray(mask)))
+        return ItemSequence(items)  # type: ignore[arg-type]
+
+
+class Tetrominoes(Polyominoes):
+    """:class:`Polyominoes` of ``kind="tetromino"``."""
+
+    name = "tetrominoes"
+
+    def __init__(self, n_items: int | None = None) -> None:
+        super().__init__("tetromino", n_items=n_items)
+
+
+class Pentominoes(Polyominoes):
+    """:class:`Polyominoes` of ``kind="pentomino"``."""
+
+    name = "pentominoes"
+
+    def __init__(self, n_items: int | None = None) -> None:
+        super().__init__("pentomino", n_items=n_items)
+
+
 GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,
@@ -551,6 +801,10 @@ GENERATORS: dict[str, type[Generator]] = {
     "cut": GuillotineCut,
     "guillotine": GuillotineCut,
     "strip": StripCut,
+    "poly-cut": PolyominoCut,
+    "polyominoes": Polyominoes,
+    "tetrominoes": Tetrominoes,
+    "pentominoes": Pentominoes,
 }
 
 

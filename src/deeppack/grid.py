@@ -229,3 +229,184 @@ def contact_map(free: np.ndarray, item_width: int, item_height: int) -> np.ndarr
     right = col_run[1 : nr + 1, w + 1 : w + 1 + nc]
     out[:nr, :nc] = top + bottom + left + right
     return out
+
+
+# ---------------------------------------------------------------------------- irregular items
+# An irregular item is a 0/1 mask, ``(rows, cols)`` uint8, 1 on the item's cells: 4-connected,
+# no empty border row or column (so its shape is its bounding box, ``cols`` wide and ``rows``
+# high); placed with the bounding box's top-left cell at ``(r, c)`` it covers ``(r + i, c + j)``
+# for every ``mask[i, j] == 1``. A rectangle is the all-ones mask. The functions below take an
+# item object duck-typed as :class:`deeppack.types.Item` (``width``, ``height``, ``mask``,
+# ``rectangular``) and keep the rectangle fast paths above for rectangles.
+
+
+def validate_mask(obj: object, width: int, height: int, name: str = "item") -> np.ndarray:
+    """``obj`` (a list of rows of 0/1, or a 2-D array) as a ``(rows, cols)`` uint8 mask, or a
+    one-line ``ValueError`` naming ``name``: empty, not 0/1, ragged, with an empty border row or
+    column, not 4-connected, or larger than the ``width x height`` bin. The size is checked
+    before anything is copied."""
+    if isinstance(obj, np.ndarray):
+        if obj.ndim != 2:
+            raise ValueError(f"{name}: a mask must be 2-D (rows of 0/1), got shape {obj.shape}")
+        rows = obj
+    elif isinstance(obj, (list, tuple)):
+        rows = obj
+    else:
+        raise ValueError(f"{name}: a mask must be a list of rows of 0/1, got {type(obj).__name__}")
+    if len(rows) == 0:
+        raise ValueError(f"{name}: the mask is empty (no rows)")
+    if len(rows) > height:
+        raise ValueError(
+            f"{name}: the mask has {len(rows)} rows, larger than the {width} x {height} bin"
+        )
+    if not isinstance(rows, np.ndarray):
+        for i, row in enumerate(rows):
+            if not isinstance(row, (list, tuple)):
+                raise ValueError(f"{name}: mask row {i} is not a list of 0/1, got {row!r}")
+            if len(row) > width:
+                raise ValueError(
+                    f"{name}: mask row {i} has {len(row)} columns, larger than the "
+                    f"{width} x {height} bin"
+                )
+            if len(row) != len(rows[0]):
+                raise ValueError(f"{name}: mask rows have different lengths ({len(rows[0])}, "
+                                 f"{len(row)})")
+            for v in row:
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v not in (0, 1):
+                    raise ValueError(f"{name}: mask cells must be 0 or 1, got {v!r}")
+        arr = np.array(rows, dtype=np.uint8).reshape(len(rows), len(rows[0]))
+    else:
+        if rows.shape[1] > width:
+            raise ValueError(
+                f"{name}: the mask has {rows.shape[1]} columns, larger than the "
+                f"{width} x {height} bin"
+            )
+        if rows.dtype != bool and (
+            rows.dtype.kind not in "iu" or not np.isin(rows, (0, 1)).all()
+        ):
+            raise ValueError(f"{name}: mask cells must be 0 or 1")
+        arr = rows.astype(np.uint8)
+    if arr.size == 0 or not arr.any():
+        raise ValueError(f"{name}: the mask is empty (no cell is 1)")
+    if not (arr[0].any() and arr[-1].any() and arr[:, 0].any() and arr[:, -1].any()):
+        raise ValueError(f"{name}: the mask has an empty border row or column (crop it)")
+    _, n = ndimage.label(arr, structure=_FOUR_CONNECTED)
+    if n != 1:
+        raise ValueError(f"{name}: the mask is not 4-connected ({n} separate parts)")
+    return arr
+
+
+def mask_cells(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, cols)`` int64 offsets of a mask's cells from its bounding box's top-left."""
+    r, c = np.nonzero(mask)
+    return r.astype(np.int64), c.astype(np.int64)
+
+
+def mask_edges(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The cells just outside the item across each of its boundary unit edges, as offsets from
+    the bounding box's top-left (``-1 .. rows`` / ``-1 .. cols``), one entry per edge (a cell
+    beside two item cells appears twice). ``len`` is the item's perimeter."""
+    m = np.pad(np.asarray(mask, bool), 1)
+    out = []
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        nb = np.roll(np.roll(m, -dr, axis=0), -dc, axis=1)  # nb[i, j] = m[i + dr, j + dc]
+        ii, jj = np.nonzero(m & ~nb)
+        out += [(int(i) - 1 + dr, int(j) - 1 + dc) for i, j in zip(ii, jj, strict=True)]
+    return out
+
+
+def mask_feasible_map(free: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`feasible_map` of an irregular item: ``(H, W)`` bool, ``True`` at ``(r, c)`` when
+    the mask with its bounding box's top-left there lies inside the bin on free cells only."""
+    H, W = free.shape
+    h, w = mask.shape
+    out = np.zeros((H, W), dtype=bool)
+    if w > W or h > H:
+        return out
+    nr, nc = H - h + 1, W - w + 1
+    ok = np.ones((nr, nc), dtype=bool)
+    fb = free.astype(bool, copy=False)
+    for i, j in zip(*mask_cells(mask), strict=True):
+        ok &= fb[i : i + nr, j : j + nc]
+    out[:nr, :nc] = ok
+    return out
+
+
+def mask_fits(free: np.ndarray, mask: np.ndarray, row: int, col: int) -> bool:
+    """Whether the mask placed with its bounding box's top-left at ``(row, col)`` is inside the
+    bin and on free cells only."""
+    H, W = free.shape
+    h, w = mask.shape
+    if row < 0 or col < 0 or row + h > H or col + w > W:
+        return False
+    return not bool((mask.astype(bool) & (free[row : row + h, col : col + w] == 0)).any())
+
+
+def mask_contact_map(free: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`contact_map` of an irregular item: for every top-left cell, how many of the item's
+    boundary unit edges touch occupied cells or walls. ``(H, W)`` int32, meaningful only where
+    :func:`mask_feasible_map` is ``True``; equal to :func:`contact_map` for the all-ones mask."""
+    H, W = free.shape
+    h, w = mask.shape
+    out = np.zeros((H, W), dtype=np.int32)
+    nr, nc = H - h + 1, W - w + 1
+    if nr <= 0 or nc <= 0:
+        return out
+    blocked = np.pad(1 - free.astype(np.int32), 1, constant_values=1)  # (H+2, W+2)
+    acc = np.zeros((nr, nc), dtype=np.int32)
+    for i, j in mask_edges(mask):
+        acc += blocked[i + 1 : i + 1 + nr, j + 1 : j + 1 + nc]
+    out[:nr, :nc] = acc
+    return out
+
+
+def mask_image(mask: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The item channel of an irregular item: ``(H, W)`` uint8, 0 on the mask's cells with its
+    bounding box in the top-left corner, 1 elsewhere."""
+    img = np.ones((height, width), dtype=np.uint8)
+    h, w = mask.shape
+    img[:h, :w] -= np.asarray(mask, np.uint8)
+    return img
+
+
+def mask_from_image(image: np.ndarray) -> np.ndarray | None:
+    """Read a mask back from an item channel (0 = item cells, bounding box top-left aligned):
+    the ``(rows, cols)`` uint8 mask, or ``None`` for an all-ones image (no item).
+
+    Raises:
+        ValueError: the zeros do not start in row 0 and column 0, or are not 4-connected.
+    """
+    cells = np.asarray(image) == 0
+    if not cells.any():
+        return None
+    rows = np.flatnonzero(cells.any(axis=1))
+    cols = np.flatnonzero(cells.any(axis=0))
+    if rows[0] != 0 or cols[0] != 0:
+        raise ValueError("observation's item channel is not aligned to the top-left corner")
+    mask = cells[: rows[-1] + 1, : cols[-1] + 1].astype(np.uint8)
+    _, n = ndimage.label(mask, structure=_FOUR_CONNECTED)
+    if n != 1:
+        raise ValueError(f"observation's item is not 4-connected ({n} separate parts)")
+    return mask
+
+
+def item_feasible_map(free: np.ndarray, item, sat: np.ndarray | None = None) -> np.ndarray:
+    """:func:`feasible_map` of any item (a ``(w, h)`` pair or a :class:`~deeppack.types.Item`,
+    rectangle or mask): the rectangle fast path for rectangles."""
+    if getattr(item, "rectangular", True):
+        return feasible_map(free, int(item[0]), int(item[1]), sat)
+    return mask_feasible_map(free, item.mask)
+
+
+def item_contact_map(free: np.ndarray, item) -> np.ndarray:
+    """:func:`contact_map` of any item (rectangle or mask)."""
+    if getattr(item, "rectangular", True):
+        return contact_map(free, int(item[0]), int(item[1]))
+    return mask_contact_map(free, item.mask)
+
+
+def item_fits(free: np.ndarray, item, row: int, col: int) -> bool:
+    """:func:`fits` of any item (rectangle or mask)."""
+    if getattr(item, "rectangular", True):
+        return fits(free, int(item[0]), int(item[1]), row, col)
+    return mask_fits(free, item.mask, row, col)

@@ -62,12 +62,22 @@ def ids_to_rgb(
 
 
 def item_to_rgb(
-    width: int, height: int, bin_width: int, bin_height: int, cell_px: int = 16
+    width: int,
+    height: int,
+    bin_width: int,
+    bin_height: int,
+    cell_px: int = 16,
+    mask: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Draw the item channel: the item's cells dark in the top-left corner of a bin-sized panel."""
+    """Draw the item channel: the item's cells dark in the top-left corner of a bin-sized panel
+    (only the cells of ``mask``, ``(height, width)`` 0/1, for an irregular item)."""
     ids = np.zeros((bin_height, bin_width), dtype=np.int32)
     img = ids_to_rgb(ids, cell_px)
-    img[: height * cell_px, : width * cell_px] = _ITEM
+    if mask is None:
+        img[: height * cell_px, : width * cell_px] = _ITEM
+        return img
+    for r, c in zip(*np.nonzero(mask), strict=True):
+        img[r * cell_px : (r + 1) * cell_px, c * cell_px : (c + 1) * cell_px] = _ITEM
     return img
 
 

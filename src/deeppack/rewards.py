@@ -64,7 +64,7 @@ class DeepPackReward(Reward):
             return self.invalid_penalty
         if placement is None:
             return 0.0
-        cluster = G.cluster_at(free, placement.row, placement.col)
+        cluster = G.cluster_at(free, *placement.anchor)  # a cell the item covers
         return self.cluster_scale * cluster.size * cluster.compactness
 
     def terminal(self, free: np.ndarray) -> float:
@@ -85,7 +85,7 @@ class AreaReward(Reward):
             return self.invalid_penalty
         if placement is None:
             return 0.0
-        return placement.width * placement.height / free.size
+        return placement.area / free.size  # an irregular item's mask cells
 
 
 REWARDS: dict[str, Callable[[], Reward]] = {

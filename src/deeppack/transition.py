@@ -6,6 +6,9 @@
 - **a feasible placement** (inside the bin, on free cells only): the item's cells become
   occupied (``free = 0``) and carry the item's id (``placed`` after the step); ``placed += 1``;
   with a rotation codec, an action of orientation 1 places the item turned 90° (``(h, w)``);
+  an irregular item (:class:`~deeppack.types.MaskItem`) covers its mask's cells, the mask's
+  bounding box top-left at the action's cell, turned ``o`` counter-clockwise quarter turns by an
+  action of orientation ``o`` (a polyomino codec has four);
 - **an infeasible placement** (outside the bin or overlapping): the grid is unchanged and the
   item is discarded; ``invalid += 1``, ``discarded += item area``.
 
@@ -28,7 +31,8 @@ def step(
 
     Args:
         state: the bin before the action.
-        item: ``(width, height)`` of the item being decided on.
+        item: ``(width, height)`` of the item being decided on, or a
+            :class:`~deeppack.types.MaskItem`.
         action: a flat action of ``codec`` (default: the codec of the state's bin).
         codec: the action encoding.
 
@@ -41,26 +45,42 @@ def step(
     """
     codec = codec or ActionCodec(state.width, state.height)
     pos = codec.decode(action)
-    turned = codec.rotation and codec.orientation(action) == 1
-    w, h = (item[1], item[0]) if turned else (item[0], item[1])
+    o = codec.orientation(action) if codec.rotation else 0
     s = state
+    if getattr(item, "rectangular", True):
+        w, h = (item[1], item[0]) if o % 2 else (item[0], item[1])
+        shape = None
+        area = w * h
+    else:  # an irregular item (deeppack.types.MaskItem): its mask turned o quarter turns
+        placed = item.quarter(o)
+        w, h = placed.width, placed.height
+        shape = placed.mask
+        area = placed.area
     if pos is None:
         nxt = PackState(
-            s.free, s.ids, s.t + 1, s.placed, s.skipped + 1, s.invalid, s.discarded + w * h, s.extra
+            s.free, s.ids, s.t + 1, s.placed, s.skipped + 1, s.invalid, s.discarded + area, s.extra
         )
         return nxt, None, False
     r, c = pos
-    if not G.fits(s.free, w, h, r, c):
+    fits = G.fits(s.free, w, h, r, c) if shape is None else G.mask_fits(s.free, shape, r, c)
+    if not fits:
         nxt = PackState(
-            s.free, s.ids, s.t + 1, s.placed, s.skipped, s.invalid + 1, s.discarded + w * h, s.extra
+            s.free, s.ids, s.t + 1, s.placed, s.skipped, s.invalid + 1, s.discarded + area, s.extra
         )
         return nxt, None, True
     free = s.free.copy()
     ids = s.ids.copy()
-    free[r : r + h, c : c + w] = 0
-    ids[r : r + h, c : c + w] = s.placed + 1
+    if shape is None:
+        free[r : r + h, c : c + w] = 0
+        ids[r : r + h, c : c + w] = s.placed + 1
+        rows = None
+    else:
+        cover = shape.astype(bool)
+        free[r : r + h, c : c + w][cover] = 0
+        ids[r : r + h, c : c + w][cover] = s.placed + 1
+        rows = tuple(tuple(int(v) for v in row) for row in shape)
     nxt = PackState(free, ids, s.t + 1, s.placed + 1, s.skipped, s.invalid, s.discarded, s.extra)
-    return nxt, Placement(r, c, w, h, turned), False
+    return nxt, Placement(r, c, w, h, o != 0, o, rows), False
 
 
 def done(state: PackState, n_items: int) -> bool:

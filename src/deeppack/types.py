@@ -13,8 +13,9 @@ Conventions (fixed here and in :mod:`deeppack.grid`, never flipped elsewhere):
 - An action is one integer in ``Discrete(ActionCodec.n)``: ``a = r * W + c`` places the item's
   top-left cell at ``(r, c)``; ``a = W * H`` (``ActionCodec.skip``) discards the item.
 
-Where a new variant goes: an item mask or an orientation is a new field of :class:`Item` with
-a default (callers that unpack ``w, h = item`` keep working); a rotated placement is a new
+An irregular item is a :class:`MaskItem` (an :class:`Item` with a 0/1 ``mask``; placed with its
+bounding box's top-left at ``(r, c)`` it covers ``(r + i, c + j)`` where ``mask[i, j] == 1``), so
+callers that unpack ``w, h = item`` keep reading its bounding box. Where a new variant goes: a rotated placement is a new
 field of :class:`Placement` and a new block of actions in :class:`ActionCodec`; a lookahead or a
 buffer is a new field of :class:`PackState`. The one rule that moves a state is
 :func:`deeppack.transition.step`.
@@ -27,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .grid import validate_item
+from .grid import validate_item, validate_mask
 
 
 class Item(NamedTuple):
@@ -35,6 +36,10 @@ class Item(NamedTuple):
 
     A ``NamedTuple``, so it equals and unpacks like the plain ``(w, h)`` pair that generators,
     files and user code pass around (``Item(2, 3) == (2, 3)``).
+
+    An irregular item (a polyomino) is a :class:`MaskItem`, made by :meth:`from_mask` (which
+    gives a plain ``Item`` for an all-ones mask: a rectangle is the all-ones mask). Every item
+    has :attr:`mask` and :attr:`rectangular`; ``w, h = item`` unpacks a mask's bounding box.
     """
 
     width: int
@@ -45,19 +50,135 @@ class Item(NamedTuple):
         """Cells covered: ``width * height``."""
         return self.width * self.height
 
+    @property
+    def rectangular(self) -> bool:
+        """``True``: a plain item is a rectangle (``False`` for a :class:`MaskItem`)."""
+        return True
+
+    @property
+    def mask(self) -> np.ndarray:
+        """``(height, width)`` uint8 0/1 mask of the cells covered: all ones for a rectangle."""
+        return np.ones((self.height, self.width), dtype=np.uint8)
+
     def turned(self) -> Item:
         """The item turned 90°: ``(height, width)``."""
         return Item(self.height, self.width)
 
+    def quarter(self, turns: int) -> Item:
+        """The item turned ``turns`` counter-clockwise quarter turns (``np.rot90``); a
+        rectangle turned an odd number of times is :meth:`turned`."""
+        return self.turned() if int(turns) % 2 else self
+
     def oriented(self, orientation: int) -> Item:
-        """The item as placed in ``orientation`` (0: as it arrives, 1: turned 90°)."""
-        return self.turned() if orientation else self
+        """The item as placed in ``orientation``: ``orientation`` counter-clockwise quarter
+        turns (0: as it arrives, 1: turned 90°; 2 and 3 for polyominoes)."""
+        return self.quarter(orientation)
 
     @classmethod
-    def parse(cls, obj: object, bin_width: int, bin_height: int) -> Item:
+    def from_mask(cls, mask: object, bin_width: int | None = None, bin_height: int | None = None,
+                  name: str = "item") -> Item:
+        """An item from a 0/1 mask (rows of 0/1 or a 2-D array): a plain ``Item`` when the mask
+        is all ones, else a :class:`MaskItem`. ``ValueError`` naming ``name`` when the mask is
+        empty, not 0/1, not 4-connected, has an empty border, or is larger than the bin
+        (unbounded when no bin is given)."""
+        from .limits import MAX_BIN_SIDE
+
+        W = MAX_BIN_SIDE if bin_width is None else int(bin_width)
+        H = MAX_BIN_SIDE if bin_height is None else int(bin_height)
+        arr = validate_mask(mask, W, H, name)
+        if arr.all():
+            return Item(int(arr.shape[1]), int(arr.shape[0]))
+        return MaskItem(arr)
+
+    @classmethod
+    def parse(cls, obj: object, bin_width: int, bin_height: int, name: str | None = None) -> Item:
         """``obj`` as an :class:`Item` that fits a ``bin_width x bin_height`` bin, or a
-        ``ValueError`` naming the item (see :func:`deeppack.grid.validate_item`)."""
+        ``ValueError`` naming the item (see :func:`deeppack.grid.validate_item`). ``obj`` is a
+        ``(w, h)`` pair, an :class:`Item`, or a mask: a list of rows of 0/1 (or a 2-D array)."""
+        if isinstance(obj, MaskItem):
+            if obj.width > bin_width or obj.height > bin_height:
+                raise ValueError(
+                    f"{name or 'item'} {obj!r} ({obj.width} x {obj.height}) is larger than the "
+                    f"{bin_width} x {bin_height} bin"
+                )
+            return obj
+        if _is_mask(obj):
+            label = name or "item"
+            return cls.from_mask(obj, bin_width, bin_height, f"{label} {_short(obj)}")
         return cls(*validate_item(obj, bin_width, bin_height))
+
+
+def _is_mask(obj: object) -> bool:
+    """Whether ``obj`` looks like a mask (a 2-D array, or a list whose first entry is a list)
+    rather than a ``(w, h)`` pair."""
+    if isinstance(obj, np.ndarray):
+        return obj.ndim == 2
+    return isinstance(obj, list) and len(obj) > 0 and isinstance(obj[0], (list, tuple))
+
+
+def _short(obj: object, limit: int = 60) -> str:
+    text = repr(obj.tolist() if isinstance(obj, np.ndarray) else obj)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class MaskItem(Item):
+    """An irregular item: a 0/1 mask that is not all ones (a polyomino), 4-connected with no
+    empty border row or column. ``width`` / ``height`` are its bounding box (so ``w, h = item``
+    and ``item[0]`` still read the box, as a rectangle's); :attr:`mask` is the shape.
+
+    It equals another :class:`MaskItem` of the same mask and never a ``(w, h)`` pair. Build one
+    with :meth:`Item.from_mask` (validated) or ``MaskItem(mask)`` from a validated mask.
+    """
+
+    def __new__(cls, mask: object) -> MaskItem:
+        arr = np.array(mask, dtype=np.uint8)
+        self = super().__new__(cls, int(arr.shape[1]), int(arr.shape[0]))
+        arr.setflags(write=False)
+        self.__dict__["_mask"] = arr
+        return self
+
+    @property
+    def mask(self) -> np.ndarray:
+        """``(height, width)`` uint8 0/1 mask, read-only."""
+        return self.__dict__["_mask"]
+
+    @property
+    def rectangular(self) -> bool:
+        return False
+
+    @property
+    def area(self) -> int:
+        """Cells covered (the mask's ones)."""
+        return int(self.mask.sum())
+
+    @property
+    def rows(self) -> list[list[int]]:
+        """The mask as a list of rows of 0/1 (the JSON Lines form)."""
+        return self.mask.tolist()
+
+    def turned(self) -> Item:
+        return self.quarter(1)
+
+    def quarter(self, turns: int) -> Item:
+        k = int(turns) % 4
+        return self if k == 0 else MaskItem(np.rot90(self.mask, k))
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, MaskItem):
+            return self.mask.shape == other.mask.shape and bool((self.mask == other.mask).all())
+        return False
+
+    def __ne__(self, other: object) -> bool:
+        return not self.__eq__(other)
+
+    def __hash__(self) -> int:
+        return hash((self.width, self.height, self.mask.tobytes()))
+
+    def __reduce__(self):
+        return (MaskItem, (self.rows,))
+
+    def __repr__(self) -> str:
+        return f"MaskItem({self.rows})"
 
 
 @dataclass(frozen=True)
@@ -70,18 +191,45 @@ class Placement:
     width: int
     height: int
     rotated: bool = False
+    orientation: int = 0
+    """Counter-clockwise quarter turns from how the item arrived (0 .. 3; 1 when ``rotated``
+    with a rectangle codec)."""
+    shape: tuple[tuple[int, ...], ...] | None = None
+    """An irregular item's mask as placed (rows of 0/1, ``height x width``, its bounding box's
+    top-left at ``(row, col)``); ``None`` for a rectangle."""
 
     @property
     def area(self) -> int:
         """Cells covered."""
+        if self.shape is not None:
+            return sum(map(sum, self.shape))
         return self.width * self.height
 
-    def as_dict(self, rotated: bool = False) -> dict[str, int]:
+    @property
+    def anchor(self) -> tuple[int, int]:
+        """A cell the item covers: ``(row, col)`` for a rectangle, the first cell of the mask's
+        top row for an irregular item (the reward reads the cluster there)."""
+        if self.shape is None:
+            return self.row, self.col
+        return self.row, self.col + self.shape[0].index(1)
+
+    def cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, cols)`` of every bin cell the item covers."""
+        if self.shape is None:
+            rr, cc = np.mgrid[0 : self.height, 0 : self.width]
+            return rr.ravel() + self.row, cc.ravel() + self.col
+        rr, cc = np.nonzero(np.array(self.shape, np.uint8))
+        return rr + self.row, cc + self.col
+
+    def as_dict(self, rotated: bool = False, orientation: bool = False) -> dict[str, int]:
         """``{"row", "col", "width", "height"}`` (the env's ``info["placement"]`` adds
-        ``"placed": True``), and ``"rotated"`` when asked (an env with rotation)."""
+        ``"placed": True``), and ``"rotated"`` when asked (an env with rotation), and
+        ``"orientation"`` when asked (a polyomino env with rotation)."""
         out = {"row": self.row, "col": self.col, "width": self.width, "height": self.height}
         if rotated:
             out["rotated"] = self.rotated
+        if orientation:
+            out["orientation"] = self.orientation
         return out
 
 
@@ -92,19 +240,29 @@ class ActionCodec:
     ``Discrete(n)`` with ``n = W*H + 1``: ``a = r*W + c`` places the top-left cell at ``(r, c)``,
     ``a = skip = W*H`` discards the item. With ``rotation=True``, ``n = 2*W*H + 1`` and
     ``a = o*W*H + r*W + c``: orientation ``o = 0`` places the item as it arrives, ``o = 1`` turned
-    90° (width and height swapped), top-left at ``(r, c)``; ``a = skip = 2*W*H``. The mask has the
-    same layout. Every module that turns a cell into an action (the env, the heuristics, the
+    90° (width and height swapped), top-left at ``(r, c)``; ``a = skip = 2*W*H``. With
+    ``rotation=True, polyomino=True`` (an env created with ``items="polyomino"``) there are four
+    orientations, ``o`` counter-clockwise quarter turns (``np.rot90(mask, o)``), ``n = 4*W*H + 1``,
+    skip ``4*W*H``; ``(r, c)`` is then the top-left of the turned mask's bounding box (a
+    rectangle's ``o = 2, 3`` equal its ``o = 0, 1``). The mask has the same layout. Every module that turns a cell into an action (the env, the heuristics, the
     agents, the trainers, the vision path) uses this class.
     """
 
     width: int
     height: int
     rotation: bool = False
+    polyomino: bool = False
+    """The codec of an env created with ``items="polyomino"``: with ``rotation`` it has four
+    orientation blocks (``o`` in 0..3, counter-clockwise quarter turns, ``n = 4*W*H + 1``);
+    without rotation it is the plain ``W*H + 1`` codec."""
 
     @property
     def orientations(self) -> int:
-        """Orientation blocks of actions: 2 with rotation, else 1."""
-        return 2 if self.rotation else 1
+        """Orientation blocks of actions: 4 with rotation for polyominoes, 2 with rotation, else
+        1."""
+        if not self.rotation:
+            return 1
+        return 4 if self.polyomino else 2
 
     @property
     def cells(self) -> int:
@@ -125,6 +283,10 @@ class ActionCodec:
         """``(row, col)`` (and orientation) to the action ``o * W*H + row * W + col``."""
         if orientation and not self.rotation:
             raise ValueError("orientation 1 (turned) needs a codec with rotation=True")
+        if not 0 <= int(orientation) < self.orientations:
+            raise ValueError(
+                f"orientation {orientation} outside 0 .. {self.orientations - 1} for this codec"
+            )
         return int(orientation) * self.cells + int(row) * self.width + int(col)
 
     def encode_many(
@@ -147,7 +309,8 @@ class ActionCodec:
         return divmod(a % self.cells, self.width)
 
     def orientation(self, action: int) -> int:
-        """0 for a placement as the item arrives (and for skip), 1 for a turned one."""
+        """0 for a placement as the item arrives (and for skip), else its orientation block
+        (1 for a turned one; up to 3 quarter turns for polyominoes)."""
         a = self.check(action)
         return 0 if a == self.skip else a // self.cells
 
@@ -171,10 +334,13 @@ class ActionCodec:
             raise ValueError(f"action {action!r} outside Discrete({self.n})")
         return a
 
-    def mask(self, feasible: np.ndarray | None, turned: np.ndarray | None = None) -> np.ndarray:
+    def mask(
+        self, feasible: np.ndarray | None, turned: np.ndarray | None = None, *more: np.ndarray
+    ) -> np.ndarray:
         """The action mask ``(n,)`` int8 from an ``(H, W)`` bool map of feasible top-left cells
-        (and, with rotation, the map for the turned item); skip (last) is always 1. ``None`` (no
-        item) gives a mask where only skip is allowed."""
+        (and, with rotation, the map for the turned item; for polyominoes also the maps for two
+        and three quarter turns, ``more``); skip (last) is always 1. ``None`` (no item) gives a
+        mask where only skip is allowed."""
         out = np.zeros(self.n, dtype=np.int8)
         out[-1] = 1
         if feasible is not None:
@@ -183,11 +349,16 @@ class ActionCodec:
             if not self.rotation:
                 raise ValueError("a turned item's map needs a codec with rotation=True")
             out[self.cells : 2 * self.cells] = np.asarray(turned).ravel()
+        if more:
+            if len(more) > self.orientations - 2:
+                raise ValueError(f"{2 + len(more)} maps for a codec of {self.orientations}")
+            for k, m in enumerate(more, start=2):
+                out[k * self.cells : (k + 1) * self.cells] = np.asarray(m).ravel()
         return out
 
     def feasible(self, mask: np.ndarray, orientation: int = 0) -> np.ndarray:
         """The ``(H, W)`` bool map of feasible top-left cells in an action mask (of the item as
-        it arrives, or turned with ``orientation=1``)."""
+        it arrives, or turned with ``orientation=1``, or 2 / 3 quarter turns)."""
         lo = orientation * self.cells
         return np.asarray(mask[lo : lo + self.cells], bool).reshape(self.height, self.width)
 
