@@ -26,6 +26,8 @@ from .generators import (
     Item,
     PaperRandom,
     PaperTable1,
+    Polyominoes,
+    PolyominoCut,
     RandomlyTurned,
     Squares,
     StripCut,
@@ -174,6 +176,51 @@ def _builtin() -> dict[str, Benchmark]:
     )
     out.update(_generalist())
     out.update(_rotation())
+    out.update(_polyomino())
+    return out
+
+
+def _polyomino() -> dict[str, Benchmark]:
+    """Irregular items (played with ``items="polyomino"``): the bin cut into random polyominoes
+    of 3..6 cells (perfectly packable, seeds 1006 / 1010), the same cut with every piece turned a
+    random number of quarter turns and rotation allowed (seed 1110), and free tetrominoes and
+    pentominoes (optimum unknown, seeds 1204 / 1205). Tuning and training use seeds >= 12345."""
+    out: dict[str, Benchmark] = {}
+    for side in (6, 10):
+        out[f"poly-cut-{side}x{side}"] = Benchmark(
+            f"poly-cut-{side}x{side}",
+            side,
+            side,
+            partial(PolyominoCut, (3, 6)),
+            1000,
+            seed=1000 + side,
+            description=f"a {side} x {side} bin cut into random polyominoes of 3..6 cells",
+            tags=("polyomino", "cut"),
+        )
+    out["rot:poly-cut-10x10"] = Benchmark(
+        "rot:poly-cut-10x10",
+        10,
+        10,
+        partial(PolyominoCut, (3, 6), turn=True),
+        1000,
+        seed=1110,
+        description="poly-cut-10x10 with each piece turned 0..3 quarter turns; rotation allowed",
+        tags=("polyomino", "cut", "rotation"),
+        rotation=True,
+    )
+    for kind, n, seed in (("tetromino", 4, 1204), ("pentomino", 5, 1205)):
+        out[f"{kind}-10x10"] = Benchmark(
+            f"{kind}-10x10",
+            10,
+            10,
+            partial(Polyominoes, kind),
+            1000,
+            seed=seed,
+            description=f"{2 * 100 // n} free {kind}es on 10 x 10 (twice the bin's area), each "
+            "in a random turn or mirror image",
+            optimum="unknown",
+            tags=("polyomino",),
+        )
     return out
 
 
@@ -263,6 +310,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
     "generalist": tuple(sorted(_generalist())),
     "rotation": tuple(sorted(_rotation())),
+    "polyomino": tuple(_polyomino()),
     "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),
 }
 """Group name -> member benchmark names."""

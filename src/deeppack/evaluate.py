@@ -125,10 +125,11 @@ def _run_chunk(
     chunk: list[tuple[int, list[Item]]],
     name: str | None = None,
     rotation: bool = False,
+    items: str = "rect",
 ) -> list[EpisodeRecord]:
     """Run episodes ``chunk = [(index, items), ...]``; episode ``index`` is reset with that seed."""
     policy = cached_policy(spec)
-    env = DeepPackEnv(width, height, reward="area", rotation=rotation)
+    env = DeepPackEnv(width, height, reward="area", rotation=rotation, items=items)
     name = name or _label(spec)
     out = []
     for i, items in chunk:
@@ -187,6 +188,21 @@ class Job:
     """Policy name in the records (default: the spec)."""
     rotation: bool = False
     """Play in an env that allows 90° turns (``DeepPackEnv(rotation=True)``)."""
+    items: str = "auto"
+    """The env's ``items``: ``"rect"``, ``"polyomino"``, or ``"auto"`` (``"polyomino"`` when any
+    item of the sequences is a mask, else ``"rect"``)."""
+
+    def env_items(self) -> str:
+        """The env's ``items`` for this job (``"auto"`` resolved)."""
+        if self.items != "auto":
+            return self.items
+        irregular = any(not getattr(it, "rectangular", True) for s in self.sequences for it in s)
+        return "polyomino" if irregular else "rect"
+
+
+def _key(item: object) -> object:
+    """A hashable key of an item (a mask item is its own key; a ``[w, h]`` list a tuple)."""
+    return item if hasattr(item, "mask") else tuple(item)  # type: ignore[arg-type]
 
 
 def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
@@ -196,7 +212,7 @@ def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
     seen: dict[tuple, int] = {}
     unique, first = [], []
     for i, s in enumerate(job.sequences):
-        k = tuple(map(tuple, s))
+        k = tuple(map(_key, s))
         if k not in seen:
             seen[k] = i
             unique.append((i, list(s)))
@@ -234,6 +250,7 @@ def evaluate_many(
                 "workers > 1 and Ray need each policy by name, so each process can build it"
             )
     plans = [_plan(job) for job in jobs]
+    kinds = [job.env_items() for job in jobs]
     tasks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
     for j, (unique, _) in enumerate(plans):
         size = max(1, min(250, math.ceil(len(unique) / max(1, workers) / 4)))
@@ -253,6 +270,7 @@ def evaluate_many(
             chunk,
             job.name or _label(job.policy),
             job.rotation,
+            kinds[j],
         )
 
     if backend == "ray":

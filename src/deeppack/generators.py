@@ -57,6 +57,8 @@ class Generator:
         """The next sequence as an ``(n, 2)`` int64 array of ``(w, h)``, drawing from ``rng``
         exactly as :meth:`generate` does (the vector env's fast path; subclasses may skip the
         Python lists)."""
+        if self.shapes != "rect":
+            raise ValueError(f"generator {self.name!r} makes irregular items, not (w, h) pairs")
         return np.array(self(rng, width, height).items, np.int64).reshape(-1, 2)
 
     def item_distribution(

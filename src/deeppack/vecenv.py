@@ -38,12 +38,24 @@ class VecPackEnv:
         width, height: the bin.
         num_envs: bins stepped side by side.
         reward: a reward name or object for :func:`deeppack.rewards.make_reward`.
+        items: ``"rect"`` (default) or ``"polyomino"`` (irregular items, as the env's option;
+            without rotation).
     """
 
-    def __init__(self, width: int, height: int, num_envs: int, reward: str | Reward = "deeppack"):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        num_envs: int,
+        reward: str | Reward = "deeppack",
+        items: str = "rect",
+    ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.width, self.height, self.num_envs = int(width), int(height), int(num_envs)
+        if items not in ("rect", "polyomino"):
+            raise ValueError(f"items must be 'rect' or 'polyomino', got {items!r}")
+        self.items_kind = items
         self.codec = ActionCodec(self.width, self.height)
         self.reward_fn = make_reward(reward)
         H, W, N = self.height, self.width, self.num_envs
@@ -56,6 +68,8 @@ class VecPackEnv:
     def reset(self, i: int, items: Sequence[tuple[int, int]]) -> None:
         """Start bin ``i``'s episode on ``items`` (each checked to fit the bin)."""
         self.items[i] = [Item.parse(it, self.width, self.height) for it in items]
+        if self.items_kind == "rect" and not all(it.rectangular for it in self.items[i]):
+            raise ValueError("an irregular item (a mask) needs VecPackEnv(..., items='polyomino')")
         self.states[i] = PackState.empty(self.width, self.height)
         self.done[i] = transition.done(self.states[i], len(self.items[i]))
         self._observe(i)
@@ -101,6 +115,10 @@ class VecPackEnv:
         self.masks[i, -1] = True
         if self.done[i]:
             return
-        w, h = self.items[i][state.t]
-        self.obs[i, 1, :h, :w] = 0
-        self.masks[i, :-1] = G.feasible_map(state.free, w, h).ravel()
+        item = self.items[i][state.t]
+        w, h = item
+        if item.rectangular:
+            self.obs[i, 1, :h, :w] = 0
+        else:  # an irregular item: 0 on its mask's cells
+            self.obs[i, 1, :h, :w] -= item.mask
+        self.masks[i, :-1] = G.item_feasible_map(state.free, item).ravel()

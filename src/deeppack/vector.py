@@ -89,6 +89,11 @@ class DeepPackVectorEnv(VectorEnv):
         self.width, self.height = int(width), int(height)
         self.codec = ActionCodec(self.width, self.height)
         self.generator = make_generator(generator)
+        if getattr(self.generator, "shapes", "rect") != "rect":
+            raise ValueError(
+                f"the vector env packs rectangles only; generator {self.generator.name!r} makes "
+                "irregular items: use DeepPackEnv(items='polyomino') or vectorization_mode='sync'"
+            )
         self.render_mode = None
         self.single_observation_space = spaces.Box(
             0, 1, (2, self.height, self.width), dtype=np.uint8
@@ -171,9 +176,13 @@ class DeepPackVectorEnv(VectorEnv):
         if items is None:  # a generator's items: checked in bulk
             arr = self._parse(self.generator.item_array(self._rngs[i], self.width, self.height))
         else:  # a user's: every item checked as the env checks it
-            arr = np.array(
-                [Item.parse(it, self.width, self.height) for it in items], np.int64
-            ).reshape(-1, 2)
+            parsed = [Item.parse(it, self.width, self.height) for it in items]
+            if not all(it.rectangular for it in parsed):
+                raise ValueError(
+                    "the vector env packs rectangles only, got an irregular item (a mask): use "
+                    "DeepPackEnv(items='polyomino') or vectorization_mode='sync'"
+                )
+            arr = np.array(parsed, np.int64).reshape(-1, 2)
         if len(arr) > self._seq.shape[1]:  # grow the padded sequence table
             grown = np.zeros((self.num_envs, len(arr), 2), np.int64)
             grown[:, : self._seq.shape[1]] = self._seq

@@ -19,6 +19,7 @@ __all__ = ["Policy", "PolicyProtocol", "get", "available", "register", "reset_po
 _REGISTRY: dict[str, str] = {
     "first-fit": "deeppack.policies.simple:FirstFit",
     "max-contact": "deeppack.policies.simple:MaxContact",
+    "bottom-left-fill": "deeppack.policies.simple:BottomLeftFill",
     "random": "deeppack.policies.simple:RandomPolicy",
     "shelf": "deeppack.policies.shelf:ShelfFirstFit",
     "shelf-next-fit": "deeppack.policies.shelf:ShelfNextFit",

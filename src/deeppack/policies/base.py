@@ -8,7 +8,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .. import grid as G
-from ..types import ActionCodec
+from ..types import ActionCodec, Item
 
 
 @runtime_checkable
@@ -94,16 +94,41 @@ class Policy:
         free = obs[0].astype(np.uint8, copy=False)
         w, h = G.item_from_image(obs[1])
         if w and not (obs[1][:h, :w] == 0).all():
-            raise ValueError("observation's item channel is not a top-left rectangle of zeros")
+            raise ValueError(
+                "observation's item channel is not a top-left rectangle of zeros: an irregular "
+                "item (a mask)? this policy packs rectangles only; use first-fit, max-contact, "
+                "bottom-left-fill, random or a strong agent"
+            )
         return free, w, h
+
+    @classmethod
+    def decode_item(cls, observation: np.ndarray) -> tuple[np.ndarray, Item | None]:
+        """``(free, item)`` from a ``(2, H, W)`` observation, for policies that accept irregular
+        items: ``item`` is an :class:`~deeppack.types.Item` (a :class:`~deeppack.types.MaskItem`
+        when the item channel is not a rectangle), ``None`` when there is no item.
+
+        Raises:
+            ValueError: as :meth:`decode`, or an item channel whose zeros are not a 4-connected
+                shape whose bounding box starts at the top-left corner.
+        """
+        obs = np.asarray(observation)
+        try:
+            free, w, h = cls.decode(obs)
+        except ValueError as exc:
+            if "irregular" not in str(exc):
+                raise
+            return obs[0].astype(np.uint8, copy=False), Item.from_mask(G.mask_from_image(obs[1]))
+        return free, (Item(w, h) if w else None)
 
     @staticmethod
     def codec(free: np.ndarray, action_mask: np.ndarray | None = None) -> ActionCodec:
         """The action encoding of the ``(H, W)`` bin ``free``: with rotation when the env's
         mask has the rotation layout (``2*W*H + 1`` entries)."""
         H, W = free.shape
-        rotation = action_mask is not None and np.asarray(action_mask).shape == (2 * W * H + 1,)
-        return ActionCodec(W, H, rotation)
+        shape = None if action_mask is None else np.asarray(action_mask).shape
+        if shape == (4 * W * H + 1,):  # a polyomino env with rotation
+            return ActionCodec(W, H, True, True)
+        return ActionCodec(W, H, shape == (2 * W * H + 1,))
 
     @staticmethod
     def mask_for(free: np.ndarray, w: int, h: int, action_mask: np.ndarray | None) -> np.ndarray:
@@ -116,9 +141,10 @@ class Policy:
         n = free.shape[0] * free.shape[1] + 1
         if action_mask is not None:
             mask = np.asarray(action_mask)
-            if mask.shape not in ((n,), (2 * n - 1,)):
+            if mask.shape not in ((n,), (2 * n - 1,), (4 * n - 3,)):
                 raise ValueError(
-                    f"action mask must have shape ({n},) (or ({2 * n - 1},) with rotation) for a "
+                    f"action mask must have shape ({n},) (or ({2 * n - 1},) with rotation, "
+                    f"({4 * n - 3},) for polyominoes with rotation) for a "
                     f"{free.shape[1]} x {free.shape[0]} bin, got {mask.shape}"
                 )
             if mask.dtype.kind not in "biuf" or not ((mask == 0) | (mask == 1)).all():
@@ -126,6 +152,18 @@ class Policy:
             return mask
         codec = ActionCodec(free.shape[1], free.shape[0])
         return codec.mask(None if w == 0 else G.feasible_map(free, w, h))
+
+    @classmethod
+    def mask_for_item(
+        cls, free: np.ndarray, item: Item | None, action_mask: np.ndarray | None
+    ) -> np.ndarray:
+        """:meth:`mask_for` for any item (rectangle or mask): the given mask checked, or the
+        mask computed from the grid (without rotation) when none is given."""
+        if action_mask is not None or item is None or item.rectangular:
+            w, h = item or (0, 0)
+            return cls.mask_for(free, w, h, action_mask)
+        codec = ActionCodec(free.shape[1], free.shape[0])
+        return codec.mask(G.mask_feasible_map(free, item.mask))
 
     def __repr__(self) -> str:
         return f"<policy {self.name}>"

@@ -1,9 +1,11 @@
-"""Grid-scan policies: first fit, max contact and uniform random over feasible placements."""
+"""Grid-scan policies: first fit, max contact, bottom-left fill and uniform random over feasible
+placements. All four accept irregular items (masks, an env with ``items="polyomino"``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from .. import grid as G
 from .base import Policy
 
 
@@ -14,9 +16,9 @@ class FirstFit(Policy):
     description = "first feasible cell in action order (row-major from the top-left)"
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
-        free, w, h = self.decode(observation)
-        mask = self.mask_for(free, w, h, action_mask)
-        feasible = np.flatnonzero(mask[:-1])  # both orientations' blocks, as the env orders them
+        free, item = self.decode_item(observation)
+        mask = self.mask_for_item(free, item, action_mask)
+        feasible = np.flatnonzero(mask[:-1])  # every orientation's block, as the env orders them
         return int(feasible[0]) if feasible.size else self.codec(free, mask).skip
 
 
@@ -66,23 +68,28 @@ class MaxContact(Policy):
     description = "feasible placement touching the most occupied cells or walls"
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
-        free, w, h = self.decode(observation)
-        mask = self.mask_for(free, w, h, action_mask)
+        free, item = self.decode_item(observation)
+        mask = self.mask_for_item(free, item, action_mask)
         codec = self.codec(free, mask)
         H, W = free.shape
-        if w == 0:
+        if item is None:
             return codec.skip
         best, action = -1, codec.skip
         for o in range(codec.orientations):  # with rotation, the turned item too
-            iw, ih = (h, w) if o else (w, h)
+            placed = item.quarter(o)
+            iw, ih = placed.width, placed.height
             nr, nc = H - ih + 1, W - iw + 1
             if nr <= 0 or nc <= 0:
                 continue
             feasible = codec.feasible(mask, o)[:nr, :nc]
             if not feasible.any():
                 continue
+            if placed.rectangular:
+                contact = contact_scores(free, iw, ih)
+            else:  # boundary unit edges of the mask touching occupied cells or walls
+                contact = G.mask_contact_map(free, placed.mask)[:nr, :nc]
             # Row-major argmax over (nr, nc) = lowest action index among the best.
-            scores = np.where(feasible, contact_scores(free, iw, ih), -1)
+            scores = np.where(feasible, contact, -1)
             k = int(np.argmax(scores))
             if scores.flat[k] > best:  # ties keep the item as it arrives
                 best, action = int(scores.flat[k]), codec.encode(*divmod(k, nc), o)
@@ -104,7 +111,44 @@ class RandomPolicy(Policy):
             self._rng = np.random.default_rng(seed)
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
-        free, w, h = self.decode(observation)
-        mask = self.mask_for(free, w, h, action_mask)
+        free, item = self.decode_item(observation)
+        mask = self.mask_for_item(free, item, action_mask)
         feasible = np.flatnonzero(mask[:-1])
         return int(self._rng.choice(feasible)) if feasible.size else self.codec(free, mask).skip
+
+
+class BottomLeftFill(Policy):
+    """Bottom-left fill on the grid: the feasible placement (any orientation, holes included)
+    whose cells lie lowest, then leftmost.
+
+    "Lowest" is the item's cells' summed row, smallest first: as in the MaxRects module, the
+    reference's bottom is row 0 here (the frame mirrored top to bottom), so items sink towards
+    row 0 by their cells, not their bounding box (an L-shape sits on its foot); ties go to the
+    smallest summed column, then to the first in action order. For a rectangle without rotation
+    this is first fit; with irregular items and rotation it is not.
+    """
+
+    name = "bottom-left-fill"
+    description = "feasible placement whose cells sit lowest (towards row 0), then leftmost"
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        free, item = self.decode_item(observation)
+        mask = self.mask_for_item(free, item, action_mask)
+        codec = self.codec(free, mask)
+        if item is None:
+            return codec.skip
+        best: tuple[int, int, int] | None = None
+        for o in range(codec.orientations):
+            placed = item.quarter(o)
+            rows, cols = np.nonzero(codec.feasible(mask, o))
+            if rows.size == 0:
+                continue
+            dr, dc = np.nonzero(placed.mask)
+            n = dr.size
+            row_sum = n * rows + int(dr.sum())
+            col_sum = n * cols + int(dc.sum())
+            k = int(np.lexsort((col_sum, row_sum))[0])  # rows are row-major: ties keep order
+            cand = (int(row_sum[k]), int(col_sum[k]), codec.encode(rows[k], cols[k], o))
+            if best is None or cand < best:
+                best = cand
+        return codec.skip if best is None else best[2]
