@@ -282,7 +282,7 @@ def validate_mask(obj: object, width: int, height: int, name: str = "item") -> n
                 f"{width} x {height} bin"
             )
         if rows.dtype != bool and (
-            rows.dtype.kind not in "iu" or not np.isin(rows, (0, 1)).all()
+            rows.dtype.kind not in "iuf" or not np.isin(rows, (0, 1)).all()
         ):
             raise ValueError(f"{name}: mask cells must be 0 or 1")
         arr = rows.astype(np.uint8)
