@@ -24,7 +24,8 @@ def test_benchmark__same_sequences_on_every_call(name):
 def test_benchmark__optimum_one_means_items_fill_the_bin(name):
     b = benchmarks.get(name)
     for s in b.sequences(20):
-        assert sum(w * h for w, h in s) == b.width * b.height
+        area = sum(it.area if hasattr(it, "mask") else it[0] * it[1] for it in s)  # masks too
+        assert area == b.width * b.height
 
 
 @pytest.mark.parametrize("key", list(TABLE1))

@@ -1,5 +1,6 @@
 """Irregular items (issue 14): the mask noun, its encoding, the rule, generators and policies."""
 
+import json
 import pickle
 
 import numpy as np
@@ -374,3 +375,83 @@ def test_vecenv__masks_observed_and_stepped_as_the_env_does():
         obs, re, _, _, info = env.step(a)
         assert rv[0] == pytest.approx(re)
     assert vec.pe(0) == 1.0
+
+
+# ---------------------------------------------------------------------------- offline optimum
+def test_offline_optimum__masks_as_placements_with_per_cell_no_overlap():
+    pytest.importorskip("ortools")
+    from deeppack.solvers.offline import key, solve
+
+    seq = PolyominoCut((3, 6))(np.random.default_rng(4), 5, 5)
+    opt = solve(seq.items, 5, 5, time_limit=20)
+    assert opt.proven and opt.pe == 1.0
+    free = np.ones((5, 5), np.uint8)
+    for it, pos in zip(seq.items, opt.positions, strict=True):
+        assert pos is not None and G.item_fits(free, it, *pos)
+        free[pos[0] : pos[0] + it.height, pos[1] : pos[1] + it.width][it.mask.astype(bool)] = 0
+    # Copies of one L-tromino, never turned, cover at most 6 of a 3 x 3 bin's cells.
+    ell = Item.from_mask(L)
+    opt = solve([ell, ell, ell, ell], 3, 3, time_limit=20)
+    assert opt.proven and opt.area == 6
+    assert key([ell, (2, 2)], 3, 3) != key([(2, 2), (2, 2)], 3, 3)
+
+
+# ---------------------------------------------------------------------------- vision
+def _shape_scene(cells, cell_mm=100.0, off_mm=0.0, height_mm=90.0):
+    from deeppack.vision import Box, Scene
+
+    x0 = y0 = 150.0 + off_mm
+    return Scene(
+        boxes=[
+            Box(x0 + (c + 0.5) * cell_mm, y0 + (r + 0.5) * cell_mm, cell_mm, cell_mm, height_mm)
+            for r, c in cells
+        ]
+    )
+
+
+SHAPES = {
+    "L": ([(0, 0), (1, 0), (1, 1)], [[1, 0], [1, 1]]),
+    "T": ([(0, 0), (0, 1), (0, 2), (1, 1)], [[1, 1, 1], [0, 1, 0]]),
+    "long-L": ([(0, 0), (1, 0), (2, 0), (2, 1)], [[1, 0], [1, 0], [1, 1]]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SHAPES))
+@pytest.mark.parametrize("off_mm", [0.0, 23.0])
+def test_vision__l_and_t_shaped_boxes_come_out_as_their_masks(name, off_mm):
+    from deeppack.vision import Calibration, DepthCamera, Scene, item_shape_from_depth
+
+    cam = DepthCamera(resolution=(320, 240))
+    rng = np.random.default_rng(7)
+    cal = Calibration(cam.render(Scene(), rng), "6x6")
+    cells, rows = SHAPES[name]
+    item = item_shape_from_depth(cam.render(_shape_scene(cells, off_mm=off_mm), rng), cal)
+    assert item == Item.from_mask(rows)
+    box = item_shape_from_depth(cam.render(_shape_scene([(0, 0), (0, 1)], off_mm=off_mm), rng), cal)
+    assert box == (2, 1) and type(box) is Item  # a plain box stays the rectangle
+
+
+def test_cli_pack__packs_an_l_shaped_item_as_its_mask(tmp_path, capsys):
+    from deeppack.cli import main
+    from deeppack.vision import Calibration, DepthCamera, Scene
+
+    cam = DepthCamera(resolution=(320, 240))
+    rng = np.random.default_rng(3)
+    # The bin: one box at cell (0, 1). The L's mask fits at (0, 0) around it; its box does not.
+    bin_scene = _shape_scene([(0, 1)], off_mm=-150.0)
+    np.save(tmp_path / "ref.npy", cam.render(Scene(), rng))
+    np.save(tmp_path / "bin.npy", cam.render(bin_scene, rng))
+    np.save(tmp_path / "item.npy", cam.render(_shape_scene(SHAPES["L"][0]), rng))
+    args = ["pack", "--depth", str(tmp_path / "bin.npy"), "--reference", str(tmp_path / "ref.npy")]
+    args += ["--item", str(tmp_path / "item.npy"), "--no-image", "--json"]
+    assert main([*args, "--policy", "first-fit"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["item_mask"] == [[1, 0], [1, 1]] and res["item_cells"] == [2, 2]
+    assert res["cell"] == {"row": 0, "col": 0}
+    free = np.array(res["grid"], np.uint8)
+    assert free.sum() == 35 and G.mask_fits(free, np.array(L, np.uint8), 0, 0)
+    assert main([*args, "--policy", "first-fit", "--item-box"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["item_mask"] is None and res["cell"] == {"row": 0, "col": 2}  # rounded up: 2 x 2
+    assert main([*args, "--policy", "maxrects-bssf"]) == 2
+    assert "rectangles only" in capsys.readouterr().err

@@ -45,6 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="depth frame(s) of the empty bin, same camera (several: their per-pixel median)",
     )
     g.add_argument("--item", type=Path, help="depth frame of the item alone in the empty bin")
+    g.add_argument(
+        "--item-box",
+        action="store_true",
+        help="with --item: round the item up to its bounding box (default: an L- or T-shaped "
+        "item is packed as its cells, a mask)",
+    )
     g.add_argument("--item-mask", type=Path, help="binary top-view mask of the item (PNG, .npy)")
     g.add_argument(
         "--mm-per-px", type=float, default=None, help="the mask's scale (with --item-mask)"
@@ -156,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
         item_from_depth,
         item_from_mask,
         item_from_mm,
+        item_shape_from_depth,
         observation,
     )
     from ..vision import examples as ex
@@ -209,7 +216,8 @@ def run(args: argparse.Namespace) -> int:
     item_depth = None
     if item_path is not None:
         item_depth = read_depth(item_path, units=args.units)
-        item = item_from_depth(
+        measure = item_from_depth if args.item_box else item_shape_from_depth
+        item = measure(
             item_depth, cal, threshold_mm=args.threshold_mm, name=f"item frame {item_path}"
         )
         item_src = str(item_path)
@@ -243,7 +251,8 @@ def run(args: argparse.Namespace) -> int:
         "cell": None if cell is None else {"row": cell[0], "col": cell[1]},
         "pixel": None,
         "mm": None,
-        "item_cells": list(item),
+        "item_cells": [int(item[0]), int(item[1])],
+        "item_mask": None if getattr(item, "rectangular", True) else item.rows,  # type: ignore[union-attr]
         "item_source": item_src,
         "policy": policy_name,
         "policy_note": note or None,
@@ -281,7 +290,8 @@ def run(args: argparse.Namespace) -> int:
             for c in range(grid[0])
         ]
         print("  " + " ".join(row))
-    print(f"item: {item[0]} x {item[1]} cells ({item_src})")
+    shape = "" if getattr(item, "rectangular", True) else f", irregular: rows {item.rows}"  # type: ignore[union-attr]
+    print(f"item: {item[0]} x {item[1]} cells ({item_src}{shape})")
     print(f"policy: {policy_name}" + (f"  [{note}]" if note else ""))
     if cell is None:
         print("decision: skip (the item fits nowhere)")

@@ -68,9 +68,18 @@ def _cp_model():
 
 
 def key(items: Sequence[Item], width: int, height: int) -> str:
-    """Cache key of a sequence: the bin and the sorted multiset of items, e.g. ``5x5:1x2,3x3``."""
-    sorted_items = sorted((int(w), int(h)) for w, h in items)
-    return f"{width}x{height}:" + ",".join(f"{w}x{h}" for w, h in sorted_items)
+    """Cache key of a sequence: the bin and the sorted multiset of items, e.g. ``5x5:1x2,3x3``;
+    an irregular item is its box and its mask's rows, ``2x2=10/11``."""
+    if all(getattr(it, "rectangular", True) for it in items):
+        sorted_items = sorted((int(w), int(h)) for w, h in items)
+        return f"{width}x{height}:" + ",".join(f"{w}x{h}" for w, h in sorted_items)
+    names = sorted(
+        f"{it[0]}x{it[1]}"
+        if getattr(it, "rectangular", True)
+        else f"{it[0]}x{it[1]}=" + "/".join("".join(map(str, r)) for r in it.rows)  # type: ignore[attr-defined]
+        for it in items
+    )
+    return f"{width}x{height}:" + ",".join(names)
 
 
 def solve(
@@ -93,6 +102,12 @@ def solve(
         :class:`Optimum`; its packing is checked cell by cell before it is returned.
     """
     t0 = time.perf_counter()
+    from ..types import Item as _Item
+    from ..types import _is_mask
+
+    if any(_is_mask(it) or not getattr(it, "rectangular", True) for it in items):
+        parsed = [_Item.parse(it, width, height, f"item {k}") for k, it in enumerate(items)]
+        return solve_masks(parsed, width, height, time_limit, workers, t0)
     items = [G.validate_item(it, width, height) for it in items]
     bin_area = width * height
     total = sum(w * h for w, h in items)
@@ -140,6 +155,86 @@ def solve(
             positions.append(None)
     area = bin_area - int(free.sum())
     proven = status == cp_model.OPTIMAL
+    bound = area if proven else min(int(solver.best_objective_bound), total, bin_area)
+    return Optimum(area, bound, bin_area, proven, tuple(positions), time.perf_counter() - t0)
+
+
+def solve_masks(
+    items: Sequence,
+    width: int,
+    height: int,
+    time_limit: float = 10.0,
+    workers: int = 1,
+    t0: float | None = None,
+) -> Optimum:
+    """The offline optimum of items that may be irregular (:class:`~deeppack.types.MaskItem`),
+    without rotation, by CP-SAT: every placement of every item inside the bin is a Boolean
+    choice, each item takes at most one, each cell is covered by at most one chosen placement
+    (the per-cell no-overlap), and the objective is the summed area of the chosen placements.
+    Identical items are taken in order. :func:`solve` calls it when any item is a mask.
+
+    The model has ``sum_i (W - w_i + 1) (H - h_i + 1)`` Booleans: fine for 6 x 6 and 10 x 10
+    bins of tens of items; past ``time_limit`` the best packing found comes back with
+    ``proven=False``.
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    bin_area = width * height
+    if not items:
+        return Optimum(0, 0, bin_area, True, (), time.perf_counter() - t0)
+    cp_model = _cp_model()
+    model = cp_model.CpModel()
+    cover: list[list] = [[] for _ in range(bin_area)]
+    choices: list[list[tuple[object, int, int]]] = []
+    areas = []
+    total_terms = []
+    for i, it in enumerate(items):
+        mask = it.mask.astype(bool)
+        h, w = mask.shape
+        dr, dc = np.nonzero(mask)
+        area = int(mask.sum())
+        areas.append(area)
+        mine = []
+        for r in range(height - h + 1):
+            for c in range(width - w + 1):
+                x = model.new_bool_var(f"x{i}_{r}_{c}")
+                mine.append((x, r, c))
+                for cell in (r + dr) * width + (c + dc):
+                    cover[int(cell)].append(x)
+        model.add_at_most_one(x for x, _, _ in mine)
+        choices.append(mine)
+        total_terms += [area * x for x, _, _ in mine]
+    for lits in cover:
+        if len(lits) > 1:
+            model.add_at_most_one(lits)
+    for i in range(len(items)):  # identical items are interchangeable: take them in order
+        for j in range(i + 1, len(items)):
+            if items[j] == items[i]:
+                model.add(sum(x for x, _, _ in choices[j]) <= sum(x for x, _, _ in choices[i]))
+                break
+    covered = sum(total_terms)
+    model.maximize(covered)
+    solver = cp_model.CpSolver()
+    solver.parameters.max_time_in_seconds = float(time_limit)
+    solver.parameters.num_workers = int(workers)
+    status = solver.solve(model)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        raise RuntimeError(f"CP-SAT found no packing ({solver.status_name(status)})")
+    positions: list[Position | None] = []
+    free = np.ones((height, width), dtype=np.uint8)
+    for it, mine in zip(items, choices, strict=True):
+        chosen = [(r, c) for x, r, c in mine if solver.boolean_value(x)]
+        if not chosen:
+            positions.append(None)
+            continue
+        r, c = chosen[0]
+        if not G.item_fits(free, it, r, c):  # the solver's packing is checked cell by cell
+            raise RuntimeError(f"CP-SAT packing overlaps at item {it!r}, row {r}, col {c}")
+        m = it.mask.astype(bool)
+        free[r : r + m.shape[0], c : c + m.shape[1]][m] = 0
+        positions.append((r, c))
+    area = bin_area - int(free.sum())
+    proven = status == cp_model.OPTIMAL
+    total = sum(areas)
     bound = area if proven else min(int(solver.best_objective_bound), total, bin_area)
     return Optimum(area, bound, bin_area, proven, tuple(positions), time.perf_counter() - t0)
 

@@ -195,6 +195,11 @@ class Episode:
     """``(T,)`` int64 the flat actions taken (:class:`~deeppack.types.ActionCodec` of the bin)."""
 
 
+def _mask_of(item: object) -> np.ndarray | None:
+    """An irregular item's mask, ``None`` for a rectangle (a ``(w, h)`` pair or ``Item``)."""
+    return None if getattr(item, "rectangular", True) else item.mask  # type: ignore[attr-defined]
+
+
 def play(
     net: ValueNet | None,
     items: list[tuple[int, int]],
@@ -214,18 +219,20 @@ def play(
     codec = ActionCodec(width, height)
     state = PackState.empty(width, height) if start is None else start
     xs, rs, qs, ex, acts = [], [], [], [], []
-    for w, h in items:
-        feas = G.feasible_map(state.free, w, h)
+    for item in items:
+        w, h = item
+        mask = _mask_of(item)
+        feas = G.item_feasible_map(state.free, item)
         explored = False
         q = np.nan
         action = codec.skip
         if not feas.any():
             pass
         elif net is None:
-            score = np.where(feas, G.contact_map(state.free, w, h), -1)
+            score = np.where(feas, G.item_contact_map(state.free, item), -1)
             action = codec.encode(*divmod(int(np.argmax(score)), width))
         else:
-            dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas)
+            dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas, mask)
             best = int(np.argmax(dec.scores))
             q = float(dec.scores[best])
             if rng is not None and eps > 0 and rng.random() < eps:
@@ -233,7 +240,7 @@ def play(
                 explored = True
             if best < dec.rows.size:
                 action = codec.encode(dec.rows[best], dec.cols[best])
-        state, placement, _ = transition.step(state, (w, h), action, codec)
+        state, placement, _ = transition.step(state, item, action, codec)
         rs.append(0.0 if placement is None else placement.area / codec.cells)
         xs.append(afterstate_features(state.free, state.t, state.discarded, history, perimeter))
         qs.append(q)
@@ -271,12 +278,15 @@ def crn_pair(
     codec = ActionCodec(W, H)
     state = PackState.empty(W, H)
     branch = int(rng.integers(len(items)))
-    for w, h in items:
-        feas = G.feasible_map(state.free, w, h)
+    for item in items:
+        w, h = item
+        feas = G.item_feasible_map(state.free, item)
         if not feas.any():
-            state, _, _ = transition.step(state, (w, h), codec.skip, codec)
+            state, _, _ = transition.step(state, item, codec.skip, codec)
             continue
-        dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas)
+        dec = score_placements(
+            net, state.free, w, h, state.t, state.discarded, feas, _mask_of(item)
+        )
         if state.t >= branch and dec.rows.size >= 2:
             a = int(np.argmax(dec.scores[:-1]))
             b = int(rng.integers(dec.rows.size - 1))
@@ -284,7 +294,7 @@ def crn_pair(
             out = []
             for k in (a, b):
                 action = codec.encode(dec.rows[k], dec.cols[k])
-                after, _, _ = transition.step(state, (w, h), action, codec)
+                after, _, _ = transition.step(state, item, action, codec)
                 x = afterstate_features(
                     after.free, after.t, after.discarded, cfg.history, cfg.perimeter
                 )
@@ -303,7 +313,7 @@ def crn_pair(
         action = (
             codec.skip if best == dec.rows.size else codec.encode(dec.rows[best], dec.cols[best])
         )
-        state, _, _ = transition.step(state, (w, h), action, codec)
+        state, _, _ = transition.step(state, item, action, codec)
         if state.full:
             return None
     return None

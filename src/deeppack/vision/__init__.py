@@ -32,7 +32,7 @@ from .depth import (
     parse_region,
 )
 from .errors import VisionError
-from .item import cells_for, item_from_depth, item_from_mask, item_from_mm
+from .item import cells_for, item_from_depth, item_from_mask, item_from_mm, item_shape_from_depth
 from .wrappers import CameraObservation
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "cells_for",
     "detect_region",
     "item_from_depth",
+    "item_shape_from_depth",
     "item_from_mask",
     "item_from_mm",
     "observation",

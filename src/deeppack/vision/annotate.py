@@ -162,7 +162,12 @@ def item_panel(item: tuple[int, int], bin_cells: tuple[int, int], size_px: int =
     ids = np.zeros((H, W), dtype=np.int32)
     img = ids_to_rgb(ids, cell_px=cell).copy()
     w, h = item
-    img[: h * cell, : w * cell] = (60, 60, 60)
+    shape = getattr(item, "mask", None)
+    if shape is None or getattr(item, "rectangular", True):
+        img[: h * cell, : w * cell] = (60, 60, 60)
+        return img
+    for r, c in zip(*np.nonzero(shape), strict=True):  # an irregular item: its cells only
+        img[r * cell : (r + 1) * cell, c * cell : (c + 1) * cell] = (60, 60, 60)
     return img
 
 

@@ -677,7 +677,8 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
 
     Args:
         free: ``(H, W)`` uint8, 1 = free (e.g. :attr:`GridReading.free`).
-        item: ``(width, height)`` in cells.
+        item: ``(width, height)`` in cells, or an irregular
+            :class:`~deeppack.types.MaskItem` (its mask drawn in the item channel).
 
     Returns:
         ``(obs, mask)``: ``(2, H, W)`` uint8 exactly as :class:`~deeppack.env.DeepPackEnv` gives
@@ -694,6 +695,12 @@ def observation(free: object, item: object) -> tuple[np.ndarray, np.ndarray]:
     except (ValueError, TypeError) as exc:
         raise VisionError(str(exc)) from None
     H, W = f.shape
+    if not getattr(item, "rectangular", True):  # an irregular item (a MaskItem) as a mask
+        m = item.mask  # type: ignore[attr-defined]
+        if m.shape[0] > H or m.shape[1] > W:
+            raise VisionError(f"item {item!r} does not fit the {W} x {H} bin")
+        obs = np.stack([f, G.mask_image(m, W, H)])
+        return obs, ActionCodec(W, H).mask(G.mask_feasible_map(f, m))
     try:
         w, h = G.validate_item(item, W, H)
     except ValueError:

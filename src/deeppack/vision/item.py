@@ -124,6 +124,75 @@ def item_from_depth(
     pixels, whichever is larger (the measurement is good to about a pixel: an item up to that
     much over a whole number of cells gets that number).
     """
+    w, h, _u, _v, _ext = _footprint(
+        depth, calibration, threshold_mm, tolerance, units, tolerance_px, name
+    )
+    return w, h
+
+
+DEFAULT_FILL = 0.2
+"""A cell of an irregular item's box is the item's when it holds at least this fraction of a
+full cell's floor points (see :func:`item_shape_from_depth`)."""
+
+
+def item_shape_from_depth(
+    depth: object,
+    calibration: Calibration,
+    threshold_mm: float = DEFAULT_THRESHOLD_MM,
+    tolerance: float = DEFAULT_TOLERANCE,
+    units: str = "mm",
+    name: str = "item frame",
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
+    fill: float = DEFAULT_FILL,
+):
+    """The item in a depth frame of the otherwise empty bin as a grid item: its cells, not only
+    its box. An L- or T-shaped item comes back as a :class:`~deeppack.types.MaskItem`; a box as
+    the plain ``(width, height)`` :class:`~deeppack.types.Item` that :func:`item_from_depth`
+    measures.
+
+    The box is :func:`item_from_depth`'s ``w x h`` cells; the item's floor points (the same
+    parallax-corrected pixels) are binned into those ``w x h`` cells over the measured extent,
+    and a cell is the item's when it holds at least ``fill`` of a full cell's points (the 90th
+    percentile of the non-empty cells' counts). The low default keeps every cell the item
+    reaches into by more than a sliver, so the mask never under-covers the item; the largest
+    4-connected part is kept.
+    """
+    from ..types import Item
+
+    if not 0 < fill < 1:
+        raise VisionError(f"fill must be in (0, 1), got {show(fill)}")
+    w, h, u, v, (ext_u, ext_v) = _footprint(
+        depth, calibration, threshold_mm, tolerance, units, tolerance_px, name
+    )
+    if w * h == 1:
+        return Item(1, 1)
+    col = np.clip(((u - u.min()) / max(ext_u, 1e-9) * w).astype(np.int64), 0, w - 1)
+    row = np.clip(((v - v.min()) / max(ext_v, 1e-9) * h).astype(np.int64), 0, h - 1)
+    counts = np.bincount(row * w + col, minlength=w * h).reshape(h, w)
+    full = float(np.percentile(counts[counts > 0], 90))
+    on = counts >= fill * full
+    from scipy import ndimage
+
+    labels, n = ndimage.label(on, structure=np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool))
+    if n > 1:
+        on = labels == np.bincount(labels[labels > 0]).argmax()
+    rows = np.flatnonzero(on.any(axis=1))
+    cols = np.flatnonzero(on.any(axis=0))
+    mask = on[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    return Item.from_mask(mask, calibration.width, calibration.height, "the item")
+
+
+def _footprint(
+    depth: object,
+    calibration: Calibration,
+    threshold_mm: float,
+    tolerance: float,
+    units: str,
+    tolerance_px: float,
+    name: str = "item frame",
+) -> tuple[int, int, np.ndarray, np.ndarray, tuple[float, float]]:
+    """``(w, h, u, v, (ext_u, ext_v))``: the item's box in cells, its floor points and their
+    extent in cells (see :func:`item_from_depth`)."""
     occ, u, v, t, _valid = calibration.feet_with_mask(depth, threshold_mm, units, name, None)
     if u.size == 0:
         raise VisionError(
@@ -147,9 +216,12 @@ def item_from_depth(
     tol_u = min(max(tolerance, tolerance_px / pw), 0.5)
     tol_v = min(max(tolerance, tolerance_px / ph), 0.5)
     w, h = cells_for(ext_u, tol_u), cells_for(ext_v, tol_v)
-    return _check_fits(
+    _check_fits(
         w, h, (calibration.width, calibration.height), f"the item ({ext_u:.2f} x {ext_v:.2f} cells)"
     )
+    return w, h, u, v, (ext_u, ext_v)
+
+
 
 
 def _largest_blob(calibration: Calibration, occ: np.ndarray) -> np.ndarray:

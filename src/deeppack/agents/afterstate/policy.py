@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...policies.base import Policy
+from ...types import Item
 from .net import Ensemble, ValueNet, check_members
 from .scoring import SYMMETRIES, score_symmetric
 
@@ -82,7 +83,7 @@ class StrongPolicy(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
-        free, w, h = self.decode(observation)
+        free, item = self.decode_item(observation)
         H, W = free.shape
         cfg = self.config
         if (cfg.width, cfg.height) != (W, H):
@@ -92,21 +93,33 @@ class StrongPolicy(Policy):
             )
         codec = self.codec(free, action_mask)  # with rotation when the env's mask says so
         skip = codec.skip
-        if w == 0:
+        if item is None:
             return skip
         free_sum = int(free.sum())
         if free_sum == free.size:  # an empty bin starts a new episode
             self._t, self._discarded = 0, 0
-        mask = self.mask_for(free, w, h, action_mask)
+        mask = self.mask_for_item(free, item, action_mask)
         best, action = -np.inf, skip
         skip_score = -np.inf
-        for o in range(codec.orientations if w != h else 1):  # a square item turns to itself
-            iw, ih = (h, w) if o else (w, h)
+        seen: list[Item] = []
+        for o in range(codec.orientations):
+            placed = item.quarter(o)
+            if placed in seen:  # a square, or a mask that turns to itself: scored already
+                continue
+            seen.append(placed)
             feasible = codec.feasible(mask, o)
             if not feasible.any():
                 continue
             dec = score_symmetric(
-                self._scorer, free, iw, ih, self._t, self._discarded, feasible, self._symmetry
+                self._scorer,
+                free,
+                placed.width,
+                placed.height,
+                self._t,
+                self._discarded,
+                feasible,
+                self._symmetry,
+                None if placed.rectangular else placed.mask,
             )
             k = int(np.argmax(dec.scores[:-1]))
             skip_score = float(dec.scores[-1])  # the same afterstate whichever way it is turned
@@ -115,6 +128,6 @@ class StrongPolicy(Policy):
         if skip_score > best:  # skip only when it scores best (ties go to the placement)
             action = skip
         if action == skip:
-            self._discarded += w * h
+            self._discarded += item.area
         self._t += 1
         return action

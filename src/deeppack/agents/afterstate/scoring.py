@@ -41,6 +41,7 @@ def score_placements(
     t: int,
     discarded: int,
     feasible: np.ndarray | None = None,
+    mask: np.ndarray | None = None,
 ) -> Decision:
     """Score every feasible placement of a ``w x h`` item, and skip.
 
@@ -52,29 +53,36 @@ def score_placements(
         t: items seen before this one in the episode.
         discarded: area discarded before this item.
         feasible: ``(H, W)`` bool where the top-left may go (default: :func:`grid.feasible_map`).
+        mask: an irregular item's ``(h, w)`` 0/1 mask (``None``: the ``w x h`` rectangle); the
+            rows and columns are then its bounding box's top-left, and its area, afterstate,
+            contact and perimeter are the mask's.
     """
     if isinstance(net, (list, tuple)):
         net = Ensemble(list(net)) if len(net) > 1 else net[0]
     cfg = net.config
     HW = cfg.width * cfg.height
+    if mask is not None and mask.all():
+        mask = None
     if feasible is None:
-        feasible = G.feasible_map(free, w, h)
+        feasible = G.feasible_map(free, w, h) if mask is None else G.mask_feasible_map(free, mask)
     rows, cols = np.nonzero(feasible)
     contact = None
     if cfg.perimeter or (cfg.top_k and rows.size > cfg.top_k):
-        contact = G.contact_map(free, w, h)[rows, cols]
+        cmap = G.contact_map(free, w, h) if mask is None else G.mask_contact_map(free, mask)
+        contact = cmap[rows, cols]
     if cfg.top_k and rows.size > cfg.top_k:
         keep = np.argsort(-contact, kind="stable")[: cfg.top_k]
         keep.sort()
         rows, cols, contact = rows[keep], cols[keep], contact[keep]
-    area = w * h
+    area = w * h if mask is None else int(mask.sum())
     ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
     ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
     if cfg.perimeter:
         p0 = free_perimeter(free)
-        per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
+        edges = 2 * (w + h) if mask is None else len(G.mask_edges(mask))
+        per = np.append(p0 + edges - 2 * contact, p0) / HW  # (K+1,)
     base = net.layer1_base(free, ex_place)
-    z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
+    z = base[None, :] - _covered_sums(net, rows, cols, w, h, mask)  # (K, h1)
     z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
     z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
     if cfg.perimeter:
@@ -86,6 +94,29 @@ def score_placements(
         v[:-1] -= cfg.column_bias * (cols + rows / cfg.height) / cfg.width
     v[:-1] += area / HW
     return Decision(rows, cols, v)
+
+
+def _covered_sums(
+    net: ValueNet | Ensemble,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    w: int,
+    h: int,
+    mask: np.ndarray | None,
+) -> np.ndarray:
+    """Sum of layer-1 weight rows over the cells an item covers at each ``(row, col)``:
+    ``(K, h1)``; a mask is summed as its horizontal runs of ones, one rectangle sum each."""
+    if mask is None:
+        return net.rect_sums(rows, cols, w, h)
+    total = None
+    for i in range(mask.shape[0]):
+        line = np.concatenate(([0], mask[i].astype(np.int8), [0]))
+        d = np.diff(line)
+        for j0, j1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+            part = net.rect_sums(rows + i, cols + int(j0), int(j1 - j0), 1)
+            total = part if total is None else total + part
+    assert total is not None
+    return total
 
 
 Frame = tuple[bool, bool, bool]
@@ -113,6 +144,7 @@ def score_symmetric(
     discarded: int,
     feasible: np.ndarray | None = None,
     symmetry: str = "none",
+    mask: np.ndarray | None = None,
 ) -> Decision:
     """:func:`score_placements` averaged over the frames of :data:`SYMMETRIES` ``[symmetry]``.
 
@@ -128,18 +160,21 @@ def score_symmetric(
         raise ValueError(f"unknown symmetry {symmetry!r}; known: {', '.join(SYMMETRIES)}")
     if isinstance(net, (list, tuple)):
         net = Ensemble(list(net)) if len(net) > 1 else net[0]
+    if mask is not None and mask.all():
+        mask = None
     if symmetry == "none":
-        return score_placements(net, free, w, h, t, discarded, feasible)
+        return score_placements(net, free, w, h, t, discarded, feasible, mask)
     H, W = free.shape
     frames = SYMMETRIES[symmetry]
     if H != W and any(f[0] for f in frames):
         raise ValueError(f"symmetry {symmetry!r} turns the bin: it needs a square bin, not {W}x{H}")
     if feasible is None:
-        feasible = G.feasible_map(free, w, h)
+        feasible = G.feasible_map(free, w, h) if mask is None else G.mask_feasible_map(free, mask)
     rows, cols = np.nonzero(feasible)
     k = net.config.top_k
     if k and rows.size > k:
-        contact = G.contact_map(free, w, h)[rows, cols]
+        cmap = G.contact_map(free, w, h) if mask is None else G.mask_contact_map(free, mask)
+        contact = cmap[rows, cols]
         keep = np.sort(np.argsort(-contact, kind="stable")[:k])
         rows, cols = rows[keep], cols[keep]
     total = np.zeros(rows.size + 1, np.float32)
@@ -147,14 +182,18 @@ def score_symmetric(
         f, (wf, hf), (r, c) = (
             (free.T, (h, w), (cols, rows)) if turn else (free, (w, h), (rows, cols))
         )
+        m = None if mask is None else (mask.T if turn else mask)
         if flip_rows:
             f, r = f[::-1], f.shape[0] - r - hf
+            m = None if m is None else m[::-1]
         if flip_cols:
             f, c = f[:, ::-1], f.shape[1] - c - wf
+            m = None if m is None else m[:, ::-1]
         f = np.ascontiguousarray(f)
         only = np.zeros(f.shape, bool)
         only[r, c] = True
-        dec = score_placements(net, f, wf, hf, t, discarded, only)
+        m = None if m is None else np.ascontiguousarray(m)
+        dec = score_placements(net, f, wf, hf, t, discarded, only, m)
         grid = np.zeros(f.shape, np.float32)
         grid[dec.rows, dec.cols] = dec.scores[:-1]
         total[:-1] += grid[r, c]
