@@ -43,7 +43,7 @@ def test_mask_item__bounding_box_area_equality_and_pickle():
     assert (m.width, m.height, m.area) == (2, 2, 3)
     w, h = m  # unpacks the bounding box as a rectangle does
     assert (w, h) == (2, 2)
-    assert m != (2, 2) and (2, 2) != m and Item(2, 2) != m
+    assert m != (2, 2) and (2, 2) != m and Item(2, 2) != m  # noqa: SIM300 (both sides)
     assert m == Item.from_mask([[1, 0], [1, 1]]) and hash(m) == hash(Item.from_mask(L))
     assert pickle.loads(pickle.dumps(m)) == m
     assert not m.mask.flags.writeable
@@ -101,8 +101,8 @@ def test_codec__polyomino_rotation_has_four_blocks_and_skip_last():
 
 
 @pytest.mark.parametrize(
-    "items, rotation, n", [("rect", False, 26), ("rect", True, 51), ("polyomino", False, 26),
-                           ("polyomino", True, 101)]
+    "items, rotation, n",
+    [("rect", False, 26), ("rect", True, 51), ("polyomino", False, 26), ("polyomino", True, 101)],
 )
 def test_env__action_space_of_each_switch(items, rotation, n):
     env = DeepPackEnv(5, 5, items=items, rotation=rotation)
@@ -433,7 +433,7 @@ def test_vision__l_and_t_shaped_boxes_come_out_as_their_masks(name, off_mm):
 
 def test_cli_pack__packs_an_l_shaped_item_as_its_mask(tmp_path, capsys):
     from deeppack.cli import main
-    from deeppack.vision import Calibration, DepthCamera, Scene
+    from deeppack.vision import DepthCamera, Scene
 
     cam = DepthCamera(resolution=(320, 240))
     rng = np.random.default_rng(3)

@@ -269,8 +269,9 @@ def validate_mask(obj: object, width: int, height: int, name: str = "item") -> n
                     f"{width} x {height} bin"
                 )
             if len(row) != len(rows[0]):
-                raise ValueError(f"{name}: mask rows have different lengths ({len(rows[0])}, "
-                                 f"{len(row)})")
+                raise ValueError(
+                    f"{name}: mask rows have different lengths ({len(rows[0])}, {len(row)})"
+                )
             for v in row:
                 if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v not in (0, 1):
                     raise ValueError(f"{name}: mask cells must be 0 or 1, got {v!r}")
@@ -281,9 +282,7 @@ def validate_mask(obj: object, width: int, height: int, name: str = "item") -> n
                 f"{name}: the mask has {rows.shape[1]} columns, larger than the "
                 f"{width} x {height} bin"
             )
-        if rows.dtype != bool and (
-            rows.dtype.kind not in "iuf" or not np.isin(rows, (0, 1)).all()
-        ):
+        if rows.dtype != bool and (rows.dtype.kind not in "iuf" or not np.isin(rows, (0, 1)).all()):
             raise ValueError(f"{name}: mask cells must be 0 or 1")
         arr = rows.astype(np.uint8)
     if arr.size == 0 or not arr.any():

@@ -15,9 +15,9 @@ Conventions (fixed here and in :mod:`deeppack.grid`, never flipped elsewhere):
 
 An irregular item is a :class:`MaskItem` (an :class:`Item` with a 0/1 ``mask``; placed with its
 bounding box's top-left at ``(r, c)`` it covers ``(r + i, c + j)`` where ``mask[i, j] == 1``), so
-callers that unpack ``w, h = item`` keep reading its bounding box. Where a new variant goes: a rotated placement is a new
-field of :class:`Placement` and a new block of actions in :class:`ActionCodec`; a lookahead or a
-buffer is a new field of :class:`PackState`. The one rule that moves a state is
+callers that unpack ``w, h = item`` keep reading its bounding box. Where a new variant goes: a
+rotated placement is a new field of :class:`Placement` and a new block of actions in
+:class:`ActionCodec`; a lookahead or a buffer is a new field of :class:`PackState`. The one rule that moves a state is
 :func:`deeppack.transition.step`.
 """
 
@@ -75,8 +75,13 @@ class Item(NamedTuple):
         return self.quarter(orientation)
 
     @classmethod
-    def from_mask(cls, mask: object, bin_width: int | None = None, bin_height: int | None = None,
-                  name: str = "item") -> Item:
+    def from_mask(
+        cls,
+        mask: object,
+        bin_width: int | None = None,
+        bin_height: int | None = None,
+        name: str = "item",
+    ) -> Item:
         """An item from a 0/1 mask (rows of 0/1 or a 2-D array): a plain ``Item`` when the mask
         is all ones, else a :class:`MaskItem`. ``ValueError`` naming ``name`` when the mask is
         empty, not 0/1, not 4-connected, has an empty border, or is larger than the bin
@@ -244,8 +249,9 @@ class ActionCodec:
     ``rotation=True, polyomino=True`` (an env created with ``items="polyomino"``) there are four
     orientations, ``o`` counter-clockwise quarter turns (``np.rot90(mask, o)``), ``n = 4*W*H + 1``,
     skip ``4*W*H``; ``(r, c)`` is then the top-left of the turned mask's bounding box (a
-    rectangle's ``o = 2, 3`` equal its ``o = 0, 1``). The mask has the same layout. Every module that turns a cell into an action (the env, the heuristics, the
-    agents, the trainers, the vision path) uses this class.
+    rectangle's ``o = 2, 3`` equal its ``o = 0, 1``). The mask has the same layout. Every module
+    that turns a cell into an action (the env, the heuristics, the agents, the trainers, the
+    vision path) uses this class.
     """
 
     width: int

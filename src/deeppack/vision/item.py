@@ -222,8 +222,6 @@ def _footprint(
     return w, h, u, v, (ext_u, ext_v)
 
 
-
-
 def _largest_blob(calibration: Calibration, occ: np.ndarray) -> np.ndarray:
     """Of the occupied region pixels (``occ``, ``(N,)`` bool), which belong to the largest
     8-connected blob in the image after a 3 x 3 opening (which keeps a rectangle whole and
