@@ -17,8 +17,8 @@ An irregular item is a :class:`MaskItem` (an :class:`Item` with a 0/1 ``mask``; 
 bounding box's top-left at ``(r, c)`` it covers ``(r + i, c + j)`` where ``mask[i, j] == 1``), so
 callers that unpack ``w, h = item`` keep reading its bounding box. Where a new variant goes: a
 rotated placement is a new field of :class:`Placement` and a new block of actions in
-:class:`ActionCodec`; a lookahead or a buffer is a new field of :class:`PackState`. The one rule that moves a state is
-:func:`deeppack.transition.step`.
+:class:`ActionCodec`; a lookahead or a buffer is a new field of :class:`PackState`. The one rule
+that moves a state is :func:`deeppack.transition.step`.
 """
 
 from __future__ import annotations
