@@ -455,3 +455,13 @@ def test_cli_pack__packs_an_l_shaped_item_as_its_mask(tmp_path, capsys):
     assert res["item_mask"] is None and res["cell"] == {"row": 0, "col": 2}  # rounded up: 2 x 2
     assert main([*args, "--policy", "maxrects-bssf"]) == 2
     assert "rectangles only" in capsys.readouterr().err
+
+
+def test_generators__rectangle_turners_refuse_polyominoes_and_mixtures_flag_them():
+    with pytest.raises(ValueError, match="rectangles only"):
+        make_generator("rot:poly-cut")
+    with pytest.raises(ValueError, match="rectangles only"):
+        make_generator("turned:tetrominoes")
+    assert make_generator("mix:poly-cut,cut").shapes == "polyomino"
+    with pytest.raises(ValueError, match="irregular items"):
+        make_generator("poly-cut").item_array(np.random.default_rng(0), 5, 5)

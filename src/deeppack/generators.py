@@ -492,6 +492,8 @@ class Mixture(Generator):
             )
         self.parts = [g for g, _ in parts]
         self.weights = (weights / weights.sum()).tolist()
+        if any(getattr(g, "shapes", "rect") != "rect" for g in self.parts):
+            self.shapes = "polyomino"
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
         i = int(rng.choice(len(self.parts), p=self.weights))
@@ -511,6 +513,17 @@ class Mixture(Generator):
         return cls(parts)
 
 
+def _rect_base(gen: Generator, prefix: str) -> Generator:
+    """``gen``, or a ``ValueError`` when it makes irregular items (``prefix:NAME`` swaps
+    ``(w, h)``; a polyomino is turned by ``PolyominoCut(turn=True)``)."""
+    if getattr(gen, "shapes", "rect") != "rect":
+        raise ValueError(
+            f"{prefix}:{gen.name} turns rectangles only; for turned polyominoes use "
+            "PolyominoCut(turn=True) (benchmark rot:poly-cut-10x10)"
+        )
+    return gen
+
+
 class Turned(Generator):
     """Another generator's sequences turned 90°: it draws for the ``H x W`` bin and every item
     ``(w, h)`` becomes ``(h, w)`` (a perfect packing turns with it). ``Turned(StripCut())`` gives
@@ -524,7 +537,7 @@ class Turned(Generator):
 
     def __init__(self, base: Generator | str = "strip") -> None:
         super().__init__()
-        self.base = make_generator(base)
+        self.base = _rect_base(make_generator(base), "turned")
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
         seq = self.base(rng, height, width)
@@ -557,7 +570,7 @@ class RandomlyTurned(Generator):
         super().__init__()
         if not 0.0 <= float(p) <= 1.0:
             raise ValueError(f"p must be in [0, 1], got {p!r}")
-        self.base = make_generator(base)
+        self.base = _rect_base(make_generator(base), "rot")
         self.p = float(p)
 
     def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
