@@ -59,8 +59,10 @@ def main() -> None:
     gen = PolyominoCut((3, 6))
     seqs = [gen(rng, a.side, a.side).items for _ in range(a.episodes)]
     base = np.array([r.pe for r in evaluate(policies.get("max-contact"), a.side, a.side, seqs)])
-    print(f"\n{a.episodes} held-out poly-cut sequences, {a.side} x {a.side}; max contact "
-          f"{100 * base.mean():.2f} %\n")
+    print(
+        f"\n{a.episodes} held-out poly-cut sequences, {a.side} x {a.side}; max contact "
+        f"{100 * base.mean():.2f} %\n"
+    )
     print("| prior | residual scale | mean PE | paired vs max contact (pp) | s |")
     print("| ---: | ---: | ---: | ---: | ---: |")
     trained = load_model(a.model)

@@ -465,3 +465,58 @@ def test_generators__rectangle_turners_refuse_polyominoes_and_mixtures_flag_them
     assert make_generator("mix:poly-cut,cut").shapes == "polyomino"
     with pytest.raises(ValueError, match="irregular items"):
         make_generator("poly-cut").item_array(np.random.default_rng(0), 5, 5)
+
+
+# ---------------------------------------------------------------------------- the strong agent
+def _random_net(side: int, seed: int = 0, **cfg):
+    from deeppack.agents.afterstate import StrongNetConfig, ValueNet
+
+    config = StrongNetConfig(side, side, (16, 8), True, 0, **cfg)
+    rng = np.random.default_rng(seed)
+    sizes = [config.n_features, 16, 8, 1]
+    layers = [
+        (rng.normal(size=(a, b)).astype(np.float32) * 0.3, rng.normal(size=b).astype(np.float32))
+        for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+    ]
+    return ValueNet(config, layers)
+
+
+@pytest.mark.parametrize("symmetry", ["none", "d4"])
+def test_strong_scoring__mask_scores_equal_the_net_on_the_true_afterstate(symmetry):
+    from deeppack.agents.afterstate import afterstate_features, score_symmetric
+
+    net = _random_net(6, perimeter=True, prior=0.25)
+    rng = np.random.default_rng(1)
+    free = (rng.random((6, 6)) < 0.7).astype(np.uint8)
+    state = PackState(free, np.zeros((6, 6), np.int32), t=3, discarded=2)
+    item = Item.from_mask([[1, 0], [1, 1], [0, 1]])
+    dec = score_symmetric(net, free, item.width, item.height, 3, 2, None, symmetry, item.mask)
+    assert dec.rows.size == int(G.mask_feasible_map(free, item.mask).sum()) > 0
+    codec = ActionCodec(6, 6)
+    frames = {"none": [lambda f: f], "d4": None}[symmetry]
+    for k in range(dec.rows.size):
+        after, _, invalid = transition.step(
+            state, item, codec.encode(dec.rows[k], dec.cols[k]), codec
+        )
+        assert not invalid
+        if frames is None:  # d4: the mean over the 8 frames of the bin
+            views = [
+                np.ascontiguousarray(v)
+                for t in (after.free, after.free.T)
+                for v in (t, t[::-1], t[:, ::-1], t[::-1, ::-1])
+            ]
+        else:
+            views = [after.free]
+        want = np.mean(
+            [net.values(afterstate_features(v, 4, 2, True, True)[None])[0] for v in views]
+        )
+        assert dec.scores[k] == pytest.approx(want + item.area / 36, abs=1e-4)
+
+
+def test_strong_agent__packs_polyominoes_with_four_orientations_never_infeasible():
+    from deeppack.agents.afterstate.policy import StrongPolicy
+
+    policy = StrongPolicy(_random_net(6, perimeter=True, prior=0.25))
+    b = benchmarks.get("poly-cut-6x6")
+    recs = evaluate(policy, 6, 6, b.sequences(5), rotation=True)
+    assert all(r.invalid == 0 and r.placed > 0 for r in recs)
