@@ -520,3 +520,18 @@ def test_strong_agent__packs_polyominoes_with_four_orientations_never_infeasible
     b = benchmarks.get("poly-cut-6x6")
     recs = evaluate(policy, 6, 6, b.sequences(5), rotation=True)
     assert all(r.invalid == 0 and r.placed > 0 for r in recs)
+
+
+def test_offline_optimum__out_of_time_returns_a_checked_packing_not_an_error():
+    pytest.importorskip("ortools")
+    from deeppack.solvers.offline import solve
+
+    items = make_generator("tetrominoes")(np.random.default_rng(0), 10, 10).items
+    opt = solve(items, 10, 10, time_limit=0.01)
+    assert not opt.proven and 0 < opt.area <= opt.bound <= 100
+    free = np.ones((10, 10), np.uint8)
+    for it, pos in zip(items, opt.positions, strict=True):
+        if pos is not None:
+            assert G.item_fits(free, it, *pos)
+            free[pos[0] : pos[0] + it.height, pos[1] : pos[1] + it.width][it.mask.astype(bool)] = 0
+    assert 100 - free.sum() == opt.area

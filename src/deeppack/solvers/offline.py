@@ -173,9 +173,10 @@ def solve_masks(
     (the per-cell no-overlap), and the objective is the summed area of the chosen placements.
     Identical items are taken in order. :func:`solve` calls it when any item is a mask.
 
-    The model has ``sum_i (W - w_i + 1) (H - h_i + 1)`` Booleans: fine for 6 x 6 and 10 x 10
-    bins of tens of items; past ``time_limit`` the best packing found comes back with
-    ``proven=False``.
+    The model has ``sum_i (W - w_i + 1) (H - h_i + 1)`` Booleans: 6 x 6 cuts are proven in about
+    a second; on 10 x 10 the limit usually runs out (``benchmarks/poly_optimum.py``), and the
+    best packing found (at worst the first-fit packing the solver is hinted with) comes back
+    with ``proven=False`` and the solver's bound (at worst ``min(total area, bin area)``).
     """
     t0 = time.perf_counter() if t0 is None else t0
     bin_area = width * height
@@ -213,16 +214,32 @@ def solve_masks(
                 break
     covered = sum(total_terms)
     model.maximize(covered)
+    # A first-fit packing, in the given order, is the hint and the fallback: when the solver
+    # stops before it finds a packing (large models spend the limit in presolve) that is the
+    # best packing found.
+    greedy: list[Position | None] = []
+    gfree = np.ones((height, width), dtype=np.uint8)
+    for it, mine in zip(items, choices, strict=True):
+        feas = G.item_feasible_map(gfree, it)
+        pos = divmod(int(np.argmax(feas)), width) if feas.any() else None
+        greedy.append(pos)
+        if pos is not None:
+            m = it.mask.astype(bool)
+            gfree[pos[0] : pos[0] + m.shape[0], pos[1] : pos[1] + m.shape[1]][m] = 0
+        for x, r, c in mine:
+            model.add_hint(x, pos == (r, c))
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = float(time_limit)
     solver.parameters.num_workers = int(workers)
     status = solver.solve(model)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise RuntimeError(f"CP-SAT found no packing ({solver.status_name(status)})")
+    found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
     positions: list[Position | None] = []
     free = np.ones((height, width), dtype=np.uint8)
-    for it, mine in zip(items, choices, strict=True):
-        chosen = [(r, c) for x, r, c in mine if solver.boolean_value(x)]
+    for it, mine, fallback in zip(items, choices, greedy, strict=True):
+        if found:
+            chosen = [(r, c) for x, r, c in mine if solver.boolean_value(x)]
+        else:
+            chosen = [] if fallback is None else [fallback]
         if not chosen:
             positions.append(None)
             continue
@@ -235,7 +252,12 @@ def solve_masks(
     area = bin_area - int(free.sum())
     proven = status == cp_model.OPTIMAL
     total = sum(areas)
-    bound = area if proven else min(int(solver.best_objective_bound), total, bin_area)
+    if proven:
+        bound = area
+    elif found:
+        bound = min(int(solver.best_objective_bound), total, bin_area)
+    else:
+        bound = min(total, bin_area)
     return Optimum(area, bound, bin_area, proven, tuple(positions), time.perf_counter() - t0)
 
 
