@@ -42,6 +42,8 @@ def agents(side: int) -> dict[str, object]:
             out[f"agent:{name}"] = deeppack.load(name)
         except (FileNotFoundError, ValueError):
             continue
+        if name.startswith("poly-cut"):  # d4 averaging was chosen on held-out seeds
+            out[f"agent:{name} d4"] = deeppack.load(name, symmetry="d4")
     return out
 
 
