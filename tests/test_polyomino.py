@@ -35,6 +35,8 @@ def test_item__rectangle_stays_the_plain_pair_and_all_ones_mask_is_a_rectangle()
     assert r.mask.shape == (3, 2) and r.mask.all()
     assert Item.from_mask(np.ones((3, 2))) == (2, 3)
     assert type(Item.from_mask([[1, 1]])) is Item
+    assert Item.parse(((1, 0), (1, 1)), 3, 3) == Item.from_mask([[1, 0], [1, 1]])
+    assert Item.parse((2, 1), 3, 3) == (2, 1) and Item.parse([2, 1], 3, 3) == (2, 1)
 
 
 def test_mask_item__bounding_box_area_equality_and_pickle():

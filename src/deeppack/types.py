@@ -118,7 +118,7 @@ def _is_mask(obj: object) -> bool:
     rather than a ``(w, h)`` pair."""
     if isinstance(obj, np.ndarray):
         return obj.ndim == 2
-    return isinstance(obj, list) and len(obj) > 0 and isinstance(obj[0], (list, tuple))
+    return isinstance(obj, (list, tuple)) and len(obj) > 0 and isinstance(obj[0], (list, tuple))
 
 
 def _short(obj: object, limit: int = 60) -> str:
