@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "train": "train",
     "pack": "pack",
     "demo": "demo",
+    "sweep": "sweep",
 }
 
 

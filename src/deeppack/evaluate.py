@@ -11,15 +11,13 @@ final grid does), and it spares the Deep-Pack reward's cluster labelling on ever
 from __future__ import annotations
 
 import math
-import os
-import sys
 import time
 from collections.abc import Callable, Hashable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from . import tasks
 from .env import DeepPackEnv
 from .generators import Item
 from .policies import PolicyProtocol, reset_policy
@@ -138,38 +136,6 @@ def _run_chunk(
     return out
 
 
-def _init_worker() -> None:
-    """Worker processes use one thread each for torch (agents), so workers do not oversubscribe."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
-
-
-def _run_on_ray(tasks: list[tuple[int, tuple]], workers: int, address: str | None):
-    """Yield ``(job index, records)`` of every chunk, run as Ray tasks."""
-    import ray
-
-    started = not ray.is_initialized()
-    if started:
-        kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
-        if address is None:
-            kwargs["num_cpus"] = workers
-        ray.init(address=address, **kwargs)
-    try:
-        remote = ray.remote(num_cpus=1)(_ray_chunk)
-        refs = [(j, remote.remote(*a)) for j, a in tasks]
-        for j, ref in refs:
-            yield j, ray.get(ref)
-    finally:
-        if started:
-            ray.shutdown()
-
-
-def _ray_chunk(*args: object) -> list[EpisodeRecord]:
-    _init_worker()
-    return _run_chunk(*args)  # type: ignore[arg-type]
-
-
 @dataclass
 class Job:
     """One policy on one list of sequences, for :func:`evaluate_many`."""
@@ -204,7 +170,7 @@ def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
     return unique, first
 
 
-BACKENDS = ("local", "ray")
+BACKENDS = tasks.BACKENDS
 """Where :func:`evaluate_many` runs episodes: this machine's processes, or a Ray cluster."""
 
 
@@ -224,23 +190,20 @@ def evaluate_many(
     Ray with ``workers`` CPUs started here; the records are the same as the local pool's, since
     episode ``i`` is always reset with seed ``i``.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    if address is not None and backend != "ray":
-        raise ValueError("an address needs backend='ray'")
+    tasks.check_backend(backend, address)
     for job in jobs:
         if (workers > 1 or backend == "ray") and not isinstance(job.policy, str):
             raise ValueError(
                 "workers > 1 and Ray need each policy by name, so each process can build it"
             )
     plans = [_plan(job) for job in jobs]
-    tasks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
+    chunks: list[tuple[int, list[tuple[int, list[Item]]]]] = []
     for j, (unique, _) in enumerate(plans):
         size = max(1, min(250, math.ceil(len(unique) / max(1, workers) / 4)))
-        tasks += [(j, unique[k : k + size]) for k in range(0, len(unique), size)]
+        chunks += [(j, unique[k : k + size]) for k in range(0, len(unique), size)]
     from tqdm.auto import tqdm
 
-    total = sum(len(c) for _, c in tasks)
+    total = sum(len(c) for _, c in chunks)
     bar = tqdm(total=total, desc=desc, disable=not progress, leave=False)
     done: dict[int, list[EpisodeRecord]] = {j: [] for j in range(len(jobs))}
 
@@ -255,21 +218,11 @@ def evaluate_many(
             job.rotation,
         )
 
-    if backend == "ray":
-        for j, recs in _run_on_ray([(j, args(j, chunk)) for j, chunk in tasks], workers, address):
+    with tasks.TaskPool(workers, backend, address) as pool:
+        results = pool.imap(_run_chunk, [args(j, chunk) for j, chunk in chunks])
+        for (j, _), recs in zip(chunks, results, strict=True):
             done[j] += recs
             bar.update(len(recs))
-    elif workers <= 1:
-        for j, chunk in tasks:
-            done[j] += _run_chunk(*args(j, chunk))
-            bar.update(len(chunk))
-    else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
-            futures = [(j, pool.submit(_run_chunk, *args(j, chunk))) for j, chunk in tasks]
-            for j, fut in futures:
-                recs = fut.result()
-                done[j] += recs
-                bar.update(len(recs))
     bar.close()
     out: dict[Hashable, list[EpisodeRecord]] = {}
     for j, job in enumerate(jobs):

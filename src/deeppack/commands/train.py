@@ -54,6 +54,10 @@ DQN_ONLY = {
 trainers run on the CPU, validate every round (or every ``val_every`` rounds), keep the best
 validated model instead of checkpoints, and do not resume."""
 
+ROLLOUT_ONLY = {"workers": "--workers", "backend": "--backend", "address": "--address"}
+"""Flags (argparse dest -> flag) of the afterstate trainer alone: where its episodes are played
+(:class:`deeppack.tasks.TaskPool`)."""
+
 STRONG_DP_CELLS = 25
 """``--preset strong`` on independent items uses the staged-DP trainer up to this many cells."""
 
@@ -115,6 +119,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override any field of the preset's config by its dotted path, e.g. paper: --set "
         "dqn.batch_size=32; strong: --set warm_episodes=100 --set net.hidden=[128,64]",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="afterstate: play each round's episodes on N processes (<= cores unless --force); "
+        "every episode then has its own seed, so the run is the same for any N and backend",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default=None,
+        help="afterstate: local processes (default) or Ray tasks (deeppack[ray]; a local Ray "
+        "with --workers CPUs unless --address names a cluster)",
+    )
+    parser.add_argument(
+        "--address", default=None, help="afterstate: Ray cluster address (ray://HOST:10001, auto)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
@@ -152,6 +173,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("training needs torch: pip install 'deeppack[train]'") from None
 
     torch.set_num_threads(max(1, args.threads or 1))
+    if args.address is not None and args.backend != "ray":
+        raise ValueError("--address needs --backend ray")
+    if args.workers is not None:
+        from ..limits import check_workers
+
+        check_workers(args.workers, args.force)
+    if args.preset in ("paper", "deeppack"):
+        _refuse(args, ROLLOUT_ONLY, "the afterstate trainer's flag (--preset strong/afterstate)")
     if args.preset == "paper":
         return _run_dqn(args, bin_given)
     if args.preset == "deeppack":
@@ -178,8 +207,15 @@ def run(args: argparse.Namespace) -> int:
             if make_generator(args.generator).independent(W, H):
                 trainer = "expected"
     if trainer == "expected":
+        _refuse(args, ROLLOUT_ONLY, "the afterstate trainer's flag, not the staged-DP trainer's")
         return _run_expected(args, W, H)
     return _run_afterstate(args, W, H)
+
+
+def _refuse(args: argparse.Namespace, flags: dict[str, str], why: str) -> None:
+    for dest, flag in flags.items():
+        if getattr(args, dest) is not None:
+            raise ValueError(f"{flag} does not apply to --preset {args.preset}: {why}")
 
 
 def _budget_and_seed(cfg, args: argparse.Namespace):
@@ -208,7 +244,10 @@ def _run_afterstate(args: argparse.Namespace, W: int, H: int) -> int:
     from ..training import afterstate
     from ..training.common import new_run_dir, run_lock
 
-    cfg = _budget_and_seed(afterstate.preset(W, H, args.generator), args)
+    cfg = afterstate.preset(W, H, args.generator)
+    if args.workers is not None or args.backend is not None:
+        cfg = dataclasses.replace(cfg, seeded_rollouts=True)
+    cfg = _budget_and_seed(cfg, args)
     env = f"{cfg.generator}-{W}x{H}"
     out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
     with run_lock(out):
@@ -218,6 +257,9 @@ def _run_afterstate(args: argparse.Namespace, W: int, H: int) -> int:
             verbose=not args.no_progress,
             run_dir=out,
             progress=not args.no_progress,
+            workers=args.workers or 1,
+            backend=args.backend or "local",
+            address=args.address,
         )
     return _report(res, out, "iteration")
 

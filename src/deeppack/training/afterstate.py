@@ -25,6 +25,10 @@ env step), warm start included; a round is cut short at the episode that reaches
 validated, and the run ends there. ``iterations`` sets the schedule's length (exploration,
 learning rate and ``kappa`` reach their end values at round ``iterations``); with a budget the
 rounds go on at the end values until it is spent.
+
+Workers: with ``seeded_rollouts`` the episodes of a round, the CRN pairs and the validation
+episodes are played on a :class:`deeppack.tasks.TaskPool` (this process, local processes or Ray
+tasks, ``train(workers=, backend=, address=)``) and come back in order; the fit stays here.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ from ..agents.afterstate import (
     torch_mlp,
 )
 from ..generators import make_generator
+from ..tasks import TaskPool
 from ..types import ActionCodec, PackState, parse_size
 from .common import RunLog, SigintFlag, progress_bar
 
@@ -134,6 +139,11 @@ class StrongTrainConfig:
     decisions, warm start included, after fitting and validating that round; the rounds go on
     past ``iterations`` until it is spent (0 = no budget: ``iterations`` rounds)."""
     snapshot_dir: str = ""
+    seeded_rollouts: bool = False
+    """Draw every episode (and CRN pair) from its own seed ``(seed, round, index)`` instead of
+    the run's one random stream, so the episodes of a round can be played on several workers
+    (``train(workers=...)``, ``deeppack train --workers N [--backend ray]``) with the same result
+    for any number of workers and either backend. ``False`` is the one-process stream."""
     """Also write every validated model to ``DIR/round{N}`` (for snapshot ensembles)."""
 
     def to_dict(self) -> dict:
@@ -329,10 +339,50 @@ def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
     return y
 
 
-def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
-    """Mean PE of the greedy policy on ``sequences``."""
+def validate(
+    net: ValueNet, sequences: list[list[tuple[int, int]]], pool: TaskPool | None = None
+) -> float:
+    """Mean PE of the greedy policy on ``sequences`` (played on ``pool``'s workers if given)."""
+    if pool is None or pool.workers == 1:
+        return float(np.mean(_greedy_pes(net, sequences)))
+    size = max(1, math.ceil(len(sequences) / (4 * pool.workers)))
+    chunks = [(net, sequences[k : k + size]) for k in range(0, len(sequences), size)]
+    return float(np.mean([pe for pes in pool.map(_greedy_pes, chunks) for pe in pes]))
+
+
+def _greedy_pes(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> list[float]:
     cfg = net.config
-    return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
+    return [play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]
+
+
+def episode_rng(seed: int, round_: int, index: int, kind: int = 0) -> np.random.Generator:
+    """The random stream of episode ``index`` of round ``round_`` in a seeded-rollout run
+    (``kind`` 0: an episode, 1: a CRN pair)."""
+    return np.random.default_rng([seed, round_, kind, index])
+
+
+def _seeded_episode(
+    net: ValueNet | None,
+    generator: str,
+    seed: int,
+    round_: int,
+    index: int,
+    eps: float,
+    history: bool,
+    perimeter: bool,
+    width: int,
+    height: int,
+) -> Episode:
+    """One episode of a seeded-rollout run: items and exploration from its own stream."""
+    rng = episode_rng(seed, round_, index)
+    items = make_generator(generator)(rng, width, height).items
+    return play(net, items, width, height, history, eps=eps, rng=rng, perimeter=perimeter)
+
+
+def _seeded_crn_pair(net: ValueNet, generator: str, seed: int, round_: int, index: int):
+    rng = episode_rng(seed, round_, index, kind=1)
+    items = make_generator(generator)(rng, net.config.width, net.config.height).items
+    return crn_pair(net, items, rng)
 
 
 # ---------------------------------------------------------------------- the loop
@@ -343,6 +393,9 @@ def train(
     verbose: bool = True,
     run_dir: str | Path | None = None,
     progress: bool = False,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict:
     """Train ``V`` and write the best validated model to ``out`` (``.json`` + ``.safetensors``).
 
@@ -354,6 +407,9 @@ def train(
         run_dir: write ``metrics.csv``, ``eval.csv``, ``curves.png`` and TensorBoard scalars
             (``tb/``) here, as the DQN trainer does.
         progress: show a progress bar with ETA (decisions against ``max_steps``, else rounds).
+        workers, backend, address: where the episodes are played (a
+            :class:`~deeppack.tasks.TaskPool`); more than one worker or Ray needs
+            ``cfg.seeded_rollouts``, and then the run is the same on any of them.
 
     Ctrl-C (SIGINT) ends the round at the current episode; it is fitted and validated and the
     run returns with ``interrupted=True``.
@@ -363,6 +419,12 @@ def train(
     """
     import torch
 
+    if (workers > 1 or backend != "local") and not cfg.seeded_rollouts:
+        raise ValueError(
+            "several workers or Ray need seeded_rollouts=True (--set seeded_rollouts=true), so "
+            "that every episode has its own seed"
+        )
+    pool = TaskPool(workers, backend, address)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     W, H, hist, per = cfg.net.width, cfg.net.height, cfg.net.history, cfg.net.perimeter
@@ -419,6 +481,46 @@ def train(
             bar.total = max(bar.total, steps)  # the last episode may end past the budget
             bar.update(len(ep.r))
 
+    def rollouts(net: ValueNet | None, round_: int, n: int, eps: float, pes: list[float]):
+        """Play up to ``n`` episodes of a round; each one's afterstates and targets go in the
+        replay (warm start: Monte Carlo returns). Seeded: in batches on the pool, in order, up
+        to the episode that spends the budget, so the batch size never changes the run."""
+        lam = 1.0 if net is None else cfg.lam
+        if not cfg.seeded_rollouts:
+            for _ in range(n):
+                if spent():
+                    return
+                ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
+                replay.add(ep.x, lambda_targets(ep, lam))
+                played(ep, pes)
+            return
+        batch = max(1, 4 * pool.workers)
+        for start in range(0, n, batch):
+            args = [
+                (net, cfg.generator, cfg.seed, round_, i, eps, hist, per, W, H)
+                for i in range(start, min(n, start + batch))
+            ]
+            for ep in pool.imap(_seeded_episode, args):
+                if spent():
+                    return
+                replay.add(ep.x, lambda_targets(ep, lam))
+                played(ep, pes)
+
+    def crn_round(net: ValueNet, round_: int) -> None:
+        if spent():
+            return
+        if cfg.seeded_rollouts:
+            args = [(net, cfg.generator, cfg.seed, round_, i) for i in range(cfg.crn_pairs)]
+            pairs = pool.map(_seeded_crn_pair, args)
+        else:
+            pairs = [crn_pair(net, draw(), rng) for _ in range(cfg.crn_pairs)]
+        for pair in pairs:
+            if pair is not None:
+                xa, xb, ga, gb = pair
+                pairs_a.add(xa[None], np.array([ga], np.float32))
+                pairs_b.add(xb[None], np.array([gb], np.float32))
+                replay.add(np.stack([xa, xb]), np.array([ga, gb], np.float32))
+
     def value(xt):
         pred = model(xt)[:, 0]
         if cfg.net.prior:
@@ -448,7 +550,7 @@ def train(
         """Validate the current weights; keep them when they are the best so far."""
         nonlocal best
         net = export_net(model, cfg.net, kappa)
-        val = validate(net, val_seqs)
+        val = validate(net, val_seqs, pool)
         row = {
             "iteration": it,
             "seconds": round(time.time() - t0, 1),
@@ -508,16 +610,11 @@ def train(
         if not cfg.max_steps:
             bar.update(1)
 
-    with stop:
+    with stop, pool:
         # 1. warm start on max-contact returns
         if cfg.warm_episodes and not cfg.init and not cfg.net.prior:
             pes: list[float] = []
-            for _ in range(cfg.warm_episodes):
-                if spent():
-                    break
-                ep = play(None, draw(), W, H, hist, perimeter=per)
-                replay.add(ep.x, lambda_targets(ep, 1.0))
-                played(ep, pes)
+            rollouts(None, 0, cfg.warm_episodes, 0.0, pes)
             loss = fit(cfg.warm_updates, cfg.lr) if replay.n else math.nan
             train_pe = float(np.mean(pes)) if pes else math.nan
             record(0, train_pe, loss)
@@ -535,19 +632,8 @@ def train(
             kappa = cfg.kappa_start + frac * (cfg.kappa_end - cfg.kappa_start)
             net = export_net(model, cfg.net, kappa)
             pes = []
-            for _ in range(cfg.episodes_per_iter):
-                if spent():
-                    break
-                ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
-                replay.add(ep.x, lambda_targets(ep, cfg.lam))
-                played(ep, pes)
-            for _ in range(cfg.crn_pairs if not spent() else 0):
-                pair = crn_pair(net, draw(), rng)
-                if pair is not None:
-                    xa, xb, ga, gb = pair
-                    pairs_a.add(xa[None], np.array([ga], np.float32))
-                    pairs_b.add(xb[None], np.array([gb], np.float32))
-                    replay.add(np.stack([xa, xb]), np.array([ga, gb], np.float32))
+            rollouts(net, it, cfg.episodes_per_iter, eps, pes)
+            crn_round(net, it)
             loss = fit(cfg.updates_per_iter, lr)
             validated = it % cfg.val_every == 0 or it == cfg.iterations
             if validated:
