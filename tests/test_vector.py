@@ -16,6 +16,7 @@ CASES = [
     pytest.param("strip", 10, 10, "deeppack", {}, id="strip-10x10"),
     pytest.param("table1", 5, 5, "area", {"generator": "table1"}, id="table1-5x5-area"),
     pytest.param("paper-random", 8, 5, "area", {}, id="paper-random-8x5-area"),
+    pytest.param("cut", 70, 3, "deeppack", {}, id="cut-70x3-wider-than-64"),
 ]
 
 
@@ -114,3 +115,16 @@ def test_env__action_masks_is_the_info_mask_as_bool():
     vec = DeepPackVectorEnv(2, 3, 3, generator="cut")
     _, vinfo = vec.reset(seed=0)
     assert (vec.action_masks() == vinfo["action_mask"]).all()
+
+
+@pytest.mark.parametrize("W, H", [(1, 1), (1, 7), (7, 1), (5, 5), (10, 10), (13, 6), (64, 3)])
+def test_vector_masks__bit_rows_equal_the_summed_area_tables(W, H):
+    """The bit-row fast path (bins up to 64 wide) gives the summed-area tables' masks, on random
+    grids and items, including no item (0, 0) and items that reach past the edge."""
+    rng = np.random.default_rng(W * 100 + H)
+    env = DeepPackVectorEnv(64, W, H)
+    for _ in range(5):
+        env._free[:] = rng.random((64, H, W)) < rng.uniform(0.3, 1.0)
+        w = rng.integers(0, W + 1, 64)
+        h = np.where(w == 0, 0, rng.integers(1, H + 1, 64))
+        np.testing.assert_array_equal(env._masks_bits(w, h), env._masks_table(w, h))

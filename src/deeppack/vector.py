@@ -150,8 +150,8 @@ class DeepPackVectorEnv(VectorEnv):
         a = a.astype(np.int64)
         rewards = np.zeros(self.num_envs, np.float64)
         reset_now = np.flatnonzero(self._autoreset)
-        for i in reset_now:
-            self._start(int(i), None)
+        if reset_now.size:
+            self._restart(reset_now)
         live = np.flatnonzero(~self._autoreset)
         placement = self._no_placement()
         if live.size:
@@ -185,6 +185,34 @@ class DeepPackVectorEnv(VectorEnv):
         self._t[i] = 0
         self._counts[i] = 0
         self._done[i] = len(arr) == 0
+
+    def _restart(self, idx: np.ndarray) -> None:
+        """:meth:`_start` bins ``idx`` on their generators' next sequences, in bulk."""
+        W, H = self.width, self.height
+        drawn = [self.generator.item_array(self._rngs[i], W, H) for i in idx]
+        arrs = [np.asarray(a) for a in drawn]
+        if all(a.ndim == 2 and a.shape[1] == 2 and len(a) for a in arrs):
+            cat = np.concatenate(arrs)
+            ok = np.issubdtype(cat.dtype, np.integer) and bool(
+                ((cat[:, 0] >= 1) & (cat[:, 0] <= W) & (cat[:, 1] >= 1) & (cat[:, 1] <= H)).all()
+            )
+        else:
+            ok = False
+        if not ok:  # something unexpected: bin by bin, through the env's own item check
+            arrs = [self._parse(a) for a in drawn]
+        lens = np.array([len(a) for a in arrs], np.int64)
+        if lens.max(initial=0) > self._seq.shape[1]:
+            grown = np.zeros((self.num_envs, int(lens.max()), 2), np.int64)
+            grown[:, : self._seq.shape[1]] = self._seq
+            self._seq = grown
+        for i, arr in zip(idx, arrs, strict=True):
+            self._seq[i, : len(arr)] = arr
+        self._n[idx] = lens
+        self._free[idx] = 1
+        self._ids[idx] = 0
+        self._t[idx] = 0
+        self._counts[idx] = 0
+        self._done[idx] = lens == 0
 
     def _parse(self, items: np.ndarray) -> np.ndarray:
         """``(n, 2)`` int64 items from a generator; anything unexpected goes through the env's
@@ -252,6 +280,10 @@ class DeepPackVectorEnv(VectorEnv):
 
     def _masks(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
         """``(N, W*H + 1)`` int8 action masks for items ``(w, h)`` (skip always 1)."""
+        return self._masks_bits(w, h) if self.width <= 64 else self._masks_table(w, h)
+
+    def _masks_table(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """:meth:`_masks` for any width, from each bin's summed-area table."""
         N, H, W = self.num_envs, self.height, self.width
         occ = 1 - self._free.astype(np.int32)
         sat = np.zeros((N, H + 1, W + 1), np.int32)
@@ -266,6 +298,47 @@ class DeepPackVectorEnv(VectorEnv):
         ok = (window == 0) & (r + hh <= H) & (c + ww <= W) & (ww > 0)
         mask = np.ones((N, self.codec.n), np.int8)
         mask[:, :-1] = ok.reshape(N, -1)
+        return mask
+
+    def _masks_bits(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """:meth:`_masks` for bins at most 64 wide, on one ``uint64`` bit row per grid row.
+
+        Bit ``c`` of row ``i`` is cell ``(i, c)`` free. ``w`` cells free from ``c`` on is the AND
+        of the row shifted by ``0 .. w-1``, built from ANDs of doubling spans (``w`` in binary,
+        its own per bin); ``h`` such rows from ``r`` on is the same over rows. Bits past the
+        bin's edge are 0, so a window that leaves the bin is never feasible."""
+        N, H, W = self.num_envs, self.height, self.width
+        packed = np.zeros((N, H, 8), np.uint8)
+        packed[:, :, : (W + 7) // 8] = np.packbits(self._free, axis=2, bitorder="little")
+        rows = packed.view(np.uint64)[:, :, 0]  # (N, H)
+        wu, hu = w.astype(np.uint64)[:, None], h.astype(np.int64)
+        fit = np.full((N, H), np.uint64(0xFFFFFFFFFFFFFFFF))
+        span, shift = rows, np.zeros((N, 1), np.uint64)
+        for j in range(W.bit_length()):
+            if j:  # span: 2**j free cells from each bit on
+                span = span & (span >> np.uint64(1 << (j - 1)))
+            take = ((wu >> np.uint64(j)) & np.uint64(1)).astype(bool)
+            fit = np.where(take, fit & (span >> shift), fit)
+            shift = shift + take.astype(np.uint64) * np.uint64(1 << j)
+        # the same over rows: rows past the bin are 0 (nothing fits there)
+        stack = np.zeros((N, 2 * H + 1), np.uint64)
+        stack[:, :H] = fit
+        out = np.full((N, H), np.uint64(0xFFFFFFFFFFFFFFFF))
+        offset = np.zeros(N, np.int64)
+        idx = np.arange(H)[None, :]
+        span = stack
+        for j in range(H.bit_length()):
+            if j:
+                k = 1 << (j - 1)
+                span = span & np.concatenate([span[:, k:], np.zeros((N, k), np.uint64)], axis=1)
+            take = ((hu >> j) & 1).astype(bool)
+            got = np.take_along_axis(span, np.minimum(idx + offset[:, None], 2 * H), axis=1)
+            out = np.where(take[:, None], out & got, out)
+            offset = offset + take * (1 << j)
+        out &= np.where(w > 0, np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64(0))[:, None]
+        bits = (out[:, :, None] >> np.arange(W, dtype=np.uint64)) & np.uint64(1)
+        mask = np.ones((N, self.codec.n), np.int8)
+        mask[:, :-1] = bits.reshape(N, -1)
         return mask
 
     def _obs(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
