@@ -51,7 +51,7 @@ METRIC_FIELDS = (
     "eval_pe",
 )
 """The columns of ``metrics.csv``."""
-EVAL_FIELDS = ("step", "seconds", "pe", "ci95", "invalid", "perfect")
+EVAL_FIELDS = ("step", "seconds", "pe", "ci95", "invalid", "perfect", "skipped")
 """The columns of ``eval.csv``."""
 
 
@@ -223,6 +223,7 @@ def train(
                 "ci95": summary.ci95,
                 "invalid": summary.mean_invalid,
                 "perfect": summary.perfect,
+                "skipped": summary.mean_skipped,
             }
         )
 

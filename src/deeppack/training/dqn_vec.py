@@ -111,7 +111,9 @@ def train(
     best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
 
     def validate() -> None:
-        pe, invalid = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions)
+        pe, invalid, skipped = greedy_pe(
+            online, W, H, val_sequences, allowed, explore.mask_actions
+        )
         row = {
             "step": step,
             "seconds": round(time.perf_counter() - t_start, 3),
@@ -119,6 +121,7 @@ def train(
             "ci95": float(1.96 * pe.std(ddof=1) / math.sqrt(len(pe))) if len(pe) > 1 else 0.0,
             "invalid": float(invalid.mean()),
             "perfect": float((pe >= 1.0 - 1e-9).mean()),
+            "skipped": float(skipped.mean()),
         }
         log.evaluation(row)
         if row["pe"] > best["pe"]:
@@ -254,8 +257,9 @@ def greedy_pe(
     sequences: list[list[tuple[int, int]]],
     allowed: Any,
     masked: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Play every sequence at once, greedily: ``(pe, invalid)``, each ``(len(sequences),)``.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Play every sequence at once, greedily: ``(pe, invalid, skipped)``, each
+    ``(len(sequences),)``.
 
     ``allowed(masks) -> masks`` is the agent's action rule (the env's mask, or it with skip
     removed where a placement fits); ``masked=False`` takes the argmax over all actions.
@@ -274,4 +278,5 @@ def greedy_pe(
     net.train(was_training)
     pe = np.array([envs.pe(i) for i in range(envs.num_envs)])
     invalid = np.array([envs.states[i].invalid for i in range(envs.num_envs)], dtype=float)
-    return pe, invalid
+    skipped = np.array([envs.states[i].skipped for i in range(envs.num_envs)], dtype=float)
+    return pe, invalid, skipped
