@@ -74,6 +74,8 @@ def test_train_cli__steps_honoured_by_paper_preset(tmp_path, capsys) -> None:
                   "--set", "network.upscale=1", "--set", "dqn.learning_starts=50",
                   "--set", "schedule.eval_episodes=5") == 0  # fmt: skip
     assert "done: 104 steps" in capsys.readouterr().out  # 8 envs: within one vector step
+    evals = _rows(out / "eval.csv")  # the final validation at least
+    assert evals and all(0 <= float(row["skipped"]) <= 9 for row in evals)  # items per episode
 
 
 @pytest.mark.parametrize("preset", ["strong", "afterstate", "expected"])
