@@ -17,25 +17,23 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...policies.base import Policy
+from .config import StrongNetConfig
 from .net import Ensemble, ValueNet, check_members
-from .scoring import SYMMETRIES, score_symmetric
+from .scoring import SYMMETRIES, Decision, score_symmetric
 
 
-class StrongPolicy(Policy):
-    """The strong agent as a policy: afterstate-value lookahead over every feasible placement.
+class AfterstatePolicy(Policy):
+    """The afterstate lookahead's acting rule, whatever computes ``V``: the episode counters,
+    the orientations to try, the choice among the scored placements and skip.
 
-    Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
-    and so does an empty bin, so an item skipped on an empty bin is not counted. The trainer's
-    simulator (:func:`deeppack.training.afterstate.play`) clears them only at the episode start;
-    the two rules differ only after such a skip (``tests/test_simulators.py`` pins both), and the
-    shipped figures were measured with this one
-    (dropping the empty-bin reset changes 42 of 1000 random-5x5 episodes for ``agent:random-5x5``,
-    18 of 1000 strip-20x20 and 78 of 1000 strip-40x40 episodes).
+    A subclass gives :meth:`score`; :class:`StrongPolicy` scores with the numpy net, and
+    :class:`deeppack.agents.onnx_policy.OnnxStrongPolicy` with an exported ONNX graph, so both
+    decide by this one rule.
 
     Args:
-        net: one value net, or several with one config (an ensemble: ``V`` is their mean).
+        config: the value net's shape (bin, inputs, pruning, biases).
         name: the policy's name in tables.
-        meta: the model file's metadata (figures, how it was made), kept for inspection.
+        meta: metadata kept for inspection.
         symmetry: average ``V`` over these frames of the bin (:data:`~.scoring.SYMMETRIES`).
     """
 
@@ -43,17 +41,14 @@ class StrongPolicy(Policy):
 
     def __init__(
         self,
-        net: ValueNet | Sequence[ValueNet],
+        config: StrongNetConfig,
         name: str = "strong",
         meta: dict | None = None,
         symmetry: str = "none",
     ) -> None:
-        self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
-        self.net = self.nets[0]
-        self._scorer = Ensemble(self.nets) if len(self.nets) > 1 else self.net
+        self.config = config
         self.name = name
         self.meta = meta or {}
-        self.config = self.net.config
         self.symmetry = symmetry
         self._t = 0
         self._discarded = 0
@@ -80,6 +75,20 @@ class StrongPolicy(Policy):
         self._t = 0
         self._discarded = 0
 
+    def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
+        """Score each orientation's placements and skip with the current counters.
+
+        Args:
+            free: ``(H, W)`` uint8, 1 = free.
+            items: ``[(w, h, feasible), ...]``: the item as turned, and the ``(H, W)`` bool cells
+                where its top-left may go (at least one).
+
+        Returns:
+            One :class:`~.scoring.Decision` per entry of ``items``, as
+            :func:`~.scoring.score_symmetric` gives.
+        """
+        raise NotImplementedError
+
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
         free, w, h = self.decode(observation)
@@ -98,16 +107,15 @@ class StrongPolicy(Policy):
         if free_sum == free.size:  # an empty bin starts a new episode
             self._t, self._discarded = 0, 0
         mask = self.mask_for(free, w, h, action_mask)
+        turns = []
+        for o in range(codec.orientations if w != h else 1):  # a square item turns to itself
+            feasible = codec.feasible(mask, o)
+            if feasible.any():
+                turns.append((o, *((h, w) if o else (w, h)), feasible))
+        decisions = self.score(free, [(iw, ih, f) for _, iw, ih, f in turns]) if turns else []
         best, action = -np.inf, skip
         skip_score = -np.inf
-        for o in range(codec.orientations if w != h else 1):  # a square item turns to itself
-            iw, ih = (h, w) if o else (w, h)
-            feasible = codec.feasible(mask, o)
-            if not feasible.any():
-                continue
-            dec = score_symmetric(
-                self._scorer, free, iw, ih, self._t, self._discarded, feasible, self._symmetry
-            )
+        for (o, *_), dec in zip(turns, decisions, strict=True):
             k = int(np.argmax(dec.scores[:-1]))
             skip_score = float(dec.scores[-1])  # the same afterstate whichever way it is turned
             if dec.scores[k] > best:
@@ -118,3 +126,44 @@ class StrongPolicy(Policy):
             self._discarded += w * h
         self._t += 1
         return action
+
+
+class StrongPolicy(AfterstatePolicy):
+    """The strong agent as a policy: afterstate-value lookahead over every feasible placement,
+    ``V`` from the numpy net (:class:`~.net.ValueNet`, or an :class:`~.net.Ensemble`).
+
+    Keeps two counters across the episode (items seen, area discarded); :meth:`reset` clears them,
+    and so does an empty bin, so an item skipped on an empty bin is not counted. The trainer's
+    simulator (:func:`deeppack.training.afterstate.play`) clears them only at the episode start;
+    the two rules differ only after such a skip (``tests/test_simulators.py`` pins both), and the
+    shipped figures were measured with this one
+    (dropping the empty-bin reset changes 42 of 1000 random-5x5 episodes for ``agent:random-5x5``,
+    18 of 1000 strip-20x20 and 78 of 1000 strip-40x40 episodes).
+
+    Args:
+        net: one value net, or several with one config (an ensemble: ``V`` is their mean).
+        name: the policy's name in tables.
+        meta: the model file's metadata (figures, how it was made), kept for inspection.
+        symmetry: average ``V`` over these frames of the bin (:data:`~.scoring.SYMMETRIES`).
+    """
+
+    def __init__(
+        self,
+        net: ValueNet | Sequence[ValueNet],
+        name: str = "strong",
+        meta: dict | None = None,
+        symmetry: str = "none",
+    ) -> None:
+        self.nets = check_members(list(net) if isinstance(net, (list, tuple)) else [net])
+        self.net = self.nets[0]
+        self._scorer = Ensemble(self.nets) if len(self.nets) > 1 else self.net
+        super().__init__(self.net.config, name=name, meta=meta, symmetry=symmetry)
+
+    def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
+        """:func:`~.scoring.score_symmetric` with the numpy net, one orientation at a time."""
+        return [
+            score_symmetric(
+                self._scorer, free, w, h, self._t, self._discarded, feasible, self._symmetry
+            )
+            for w, h, feasible in items
+        ]

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import grid as G
+from .config import StrongNetConfig
 from .net import Ensemble, ValueNet
 
 
@@ -59,20 +60,12 @@ def score_placements(
     HW = cfg.width * cfg.height
     if feasible is None:
         feasible = G.feasible_map(free, w, h)
-    rows, cols = np.nonzero(feasible)
-    contact = None
-    if cfg.perimeter or (cfg.top_k and rows.size > cfg.top_k):
-        contact = G.contact_map(free, w, h)[rows, cols]
-    if cfg.top_k and rows.size > cfg.top_k:
-        keep = np.argsort(-contact, kind="stable")[: cfg.top_k]
-        keep.sort()
-        rows, cols, contact = rows[keep], cols[keep], contact[keep]
+    rows, cols, contact = select_candidates(free, w, h, feasible, cfg.top_k, cfg.perimeter)
     area = w * h
     ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
     ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
     if cfg.perimeter:
-        p0 = free_perimeter(free)
-        per = np.append(p0 + 2 * (w + h) - 2 * contact, p0) / HW  # (K+1,)
+        per = candidate_perimeters(free, w, h, contact)  # (K+1,)
     base = net.layer1_base(free, ex_place)
     z = base[None, :] - net.rect_sums(rows, cols, w, h)  # (K, h1)
     z_skip = net.layer1_base(free, ex_skip) if cfg.history else base
@@ -82,9 +75,7 @@ def score_placements(
     v = net.head(z)  # (K+1,)
     if cfg.prior:
         v -= cfg.prior * per
-    if cfg.column_bias:
-        v[:-1] -= cfg.column_bias * (cols + rows / cfg.height) / cfg.width
-    v[:-1] += area / HW
+    finish_scores(cfg, v, rows, cols, area)
     return Decision(rows, cols, v)
 
 
@@ -130,19 +121,141 @@ def score_symmetric(
         net = Ensemble(list(net)) if len(net) > 1 else net[0]
     if symmetry == "none":
         return score_placements(net, free, w, h, t, discarded, feasible)
+    if feasible is None:
+        feasible = G.feasible_map(free, w, h)
+    rows, cols, _ = select_candidates(free, w, h, feasible, net.config.top_k, False)
+    views = frame_views(free, w, h, rows, cols, symmetry)
+    total = np.zeros(rows.size + 1, np.float32)
+    for f, wf, hf, r, c in views:
+        only = np.zeros(f.shape, bool)
+        only[r, c] = True
+        dec = score_placements(net, f, wf, hf, t, discarded, only)
+        grid = np.zeros(f.shape, np.float32)
+        grid[dec.rows, dec.cols] = dec.scores[:-1]
+        total[:-1] += grid[r, c]
+        total[-1] += dec.scores[-1]
+    return Decision(rows, cols, total / len(views))
+
+
+def select_candidates(
+    free: np.ndarray, w: int, h: int, feasible: np.ndarray, top_k: int, need_contact: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The placements the agent scores: every ``True`` cell of ``feasible`` in row-major order,
+    or (``top_k > 0`` and more of them) the ``top_k`` with the most contact, kept in row-major
+    order (ties to the earlier cell).
+
+    Args:
+        free: ``(H, W)`` uint8, 1 = free.
+        w, h: the item.
+        feasible: ``(H, W)`` bool where the top-left may go.
+        top_k: how many to keep (0 = all).
+        need_contact: return the contact of the kept placements even when nothing is pruned.
+
+    Returns:
+        ``(rows, cols, contact)``: ``(K,)`` ints, and ``(K,)`` contact or ``None`` when it was
+        neither needed nor computed.
+    """
+    rows, cols = np.nonzero(feasible)
+    contact = None
+    if need_contact or (top_k and rows.size > top_k):
+        contact = G.contact_map(free, w, h)[rows, cols]
+    if top_k and rows.size > top_k:
+        keep = np.argsort(-contact, kind="stable")[:top_k]
+        keep.sort()
+        rows, cols, contact = rows[keep], cols[keep], contact[keep]
+    return rows, cols, contact
+
+
+def candidate_perimeters(free: np.ndarray, w: int, h: int, contact: np.ndarray) -> np.ndarray:
+    """``(K+1,)`` float64 normalized free perimeters (over ``W*H``) of the afterstates of
+    placements with ``contact`` ``(K,)``, then of skip (the bin as it is)."""
+    p0 = free_perimeter(free)
+    return np.append(p0 + 2 * (w + h) - 2 * contact, p0) / free.size
+
+
+def candidate_features(
+    free: np.ndarray,
+    w: int,
+    h: int,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    contact: np.ndarray | None,
+    t: int,
+    discarded: int,
+    history: bool,
+    perimeter: bool,
+) -> np.ndarray:
+    """The inputs of ``V`` for each placement's afterstate, then skip's: what
+    :func:`score_placements` scores with the prefix-sum trick, written out
+    (:func:`afterstate_features` per row, without rebuilding each bin's perimeter).
+
+    Args:
+        free: ``(H, W)`` uint8 bin before the item, 1 = free.
+        w, h: the item.
+        rows, cols: ``(K,)`` top-left cells (from :func:`select_candidates`).
+        contact: ``(K,)`` their contact (needed with ``perimeter``).
+        t: items seen before this one; discarded: area discarded before it.
+        history, perimeter: the extras of the net's input (:class:`StrongNetConfig`).
+
+    Returns:
+        ``(K+1, F)`` float32.
+    """
+    H, W = free.shape
+    HW = H * W
+    K = rows.size
+    r = np.arange(H)[None, :, None]
+    c = np.arange(W)[None, None, :]
+    covered = (
+        (r >= rows[:, None, None])
+        & (r < rows[:, None, None] + h)
+        & (c >= cols[:, None, None])
+        & (c < cols[:, None, None] + w)
+    )  # (K, H, W)
+    cells = np.empty((K + 1, HW), np.float32)
+    cells[:K] = (free[None] & ~covered).reshape(K, HW)
+    cells[K] = free.ravel()
+    parts = [cells]
+    if history:
+        extra = np.empty((K + 1, 2), np.float32)
+        extra[:, 0] = (t + 1) / HW
+        extra[:K, 1] = discarded / HW
+        extra[K, 1] = (discarded + w * h) / HW
+        parts.append(extra)
+    if perimeter:
+        parts.append(candidate_perimeters(free, w, h, contact)[:, None].astype(np.float32))
+    return np.concatenate(parts, axis=1) if len(parts) > 1 else cells
+
+
+def finish_scores(
+    cfg: StrongNetConfig, v: np.ndarray, rows: np.ndarray, cols: np.ndarray, area: int
+) -> np.ndarray:
+    """Turn values ``V`` ``(K+1,)`` (placements, then skip) into the agent's scores, in place:
+    the column bias, then ``area / (W*H)`` added to each placement. Returns ``v``."""
+    if cfg.column_bias:
+        v[:-1] -= cfg.column_bias * (cols + rows / cfg.height) / cfg.width
+    v[:-1] += area / (cfg.width * cfg.height)
+    return v
+
+
+def frame_views(
+    free: np.ndarray, w: int, h: int, rows: np.ndarray, cols: np.ndarray, symmetry: str
+) -> list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]]:
+    """The bin, the item and the candidates in each frame of :data:`SYMMETRIES` ``[symmetry]``.
+
+    Returns:
+        ``[(free_f, w_f, h_f, rows_f, cols_f), ...]``: the ``(H_f, W_f)`` contiguous bin, the
+        item and the ``(K,)`` candidates (in the order given) as that frame sees them.
+
+    Raises:
+        ValueError: an unknown symmetry, or one that turns a bin that is not square.
+    """
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"unknown symmetry {symmetry!r}; known: {', '.join(SYMMETRIES)}")
     H, W = free.shape
     frames = SYMMETRIES[symmetry]
     if H != W and any(f[0] for f in frames):
         raise ValueError(f"symmetry {symmetry!r} turns the bin: it needs a square bin, not {W}x{H}")
-    if feasible is None:
-        feasible = G.feasible_map(free, w, h)
-    rows, cols = np.nonzero(feasible)
-    k = net.config.top_k
-    if k and rows.size > k:
-        contact = G.contact_map(free, w, h)[rows, cols]
-        keep = np.sort(np.argsort(-contact, kind="stable")[:k])
-        rows, cols = rows[keep], cols[keep]
-    total = np.zeros(rows.size + 1, np.float32)
+    out = []
     for turn, flip_rows, flip_cols in frames:
         f, (wf, hf), (r, c) = (
             (free.T, (h, w), (cols, rows)) if turn else (free, (w, h), (rows, cols))
@@ -151,15 +264,8 @@ def score_symmetric(
             f, r = f[::-1], f.shape[0] - r - hf
         if flip_cols:
             f, c = f[:, ::-1], f.shape[1] - c - wf
-        f = np.ascontiguousarray(f)
-        only = np.zeros(f.shape, bool)
-        only[r, c] = True
-        dec = score_placements(net, f, wf, hf, t, discarded, only)
-        grid = np.zeros(f.shape, np.float32)
-        grid[dec.rows, dec.cols] = dec.scores[:-1]
-        total[:-1] += grid[r, c]
-        total[-1] += dec.scores[-1]
-    return Decision(rows, cols, total / len(frames))
+        out.append((np.ascontiguousarray(f), wf, hf, r, c))
+    return out
 
 
 def free_perimeter(free: np.ndarray) -> int:
