@@ -14,7 +14,7 @@ torch = pytest.importorskip("torch")
 from deeppack import benchmarks, cli  # noqa: E402
 from deeppack.agents import load  # noqa: E402
 from deeppack.agents.dqn.config import make_config  # noqa: E402
-from deeppack.agents.dqn.update import skip_only_when_stuck  # noqa: E402
+from deeppack.agents.dqn.masks import skip_only_when_stuck  # noqa: E402
 from deeppack.evaluate import evaluate, summarize  # noqa: E402
 from deeppack.training.dqn_vec import train  # noqa: E402
 

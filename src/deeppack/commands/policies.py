@@ -19,4 +19,5 @@ def run(args: argparse.Namespace) -> int:
     for name, desc in entries.items():
         print(f"{name:<{width}}  {desc}")
     print(f"{'agent:MODEL':<{width}}  a trained agent, e.g. agent:paper-5x5 or agent:PATH")
+    print(f"{'onnx:PATH':<{width}}  an agent exported by deeppack export MODEL --onnx PATH")
     return 0

@@ -45,6 +45,8 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
 
     - a registered name (``available()`` lists them), e.g. ``"max-contact"``;
     - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``);
+    - ``onnx:PATH`` runs a model exported by ``deeppack export MODEL --onnx PATH`` with
+      onnxruntime (:func:`deeppack.agents.onnx_policy.load_onnx`);
     - ``module:Class`` or ``path/to/file.py:Class`` builds a user's policy class (any class with
       ``act(observation, action_mask)`` and ``reset(seed=None)``), with ``kwargs``.
     """
@@ -52,11 +54,16 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
         from .. import load
 
         return load(name[len("agent:") :], **kwargs)
+    if name.startswith("onnx:"):
+        from ..agents.onnx_policy import load_onnx
+
+        return load_onnx(name[len("onnx:") :], name=name, **kwargs)
     if ":" in name and name not in _REGISTRY:
         return _outside(name, **kwargs)
     if name not in _REGISTRY:
         raise ValueError(
-            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL"
+            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, "
+            "or agent:MODEL, onnx:PATH"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
 

@@ -34,6 +34,7 @@ from torch import nn
 
 from ..agents.dqn import checkpoint as ckpt
 from ..agents.dqn.config import TrainConfig
+from ..agents.dqn.masks import skip_only_when_stuck
 from ..agents.dqn.network import build_network
 from ..agents.dqn.policy import AgentPolicy
 from ..agents.dqn.replay import NStepAccumulator, ReplayBuffer
@@ -42,7 +43,6 @@ from ..agents.dqn.update import (
     epsilon_greedy,
     gradient_steps,
     masked_argmax,
-    skip_only_when_stuck,
     update_target,
 )
 from ..generators import make_generator

@@ -19,8 +19,9 @@ from torch import nn
 from ...types import ActionCodec
 from .checkpoint import check_compatible, model_files, read_tensors
 from .config import TrainConfig
+from .masks import allowed_actions
 from .network import build_network
-from .update import masked_argmax, skip_only_when_stuck
+from .update import masked_argmax
 
 
 class AgentPolicy:
@@ -114,9 +115,7 @@ class AgentPolicy:
 
     def _allowed(self, masks: np.ndarray) -> np.ndarray:
         """``(B, A)`` bool: the actions the greedy argmax may take, given the env's masks."""
-        if self.skip_only_when_stuck:
-            return skip_only_when_stuck(masks)
-        return masks != 0
+        return allowed_actions(masks, self.skip_only_when_stuck)
 
     def act_batch(
         self, observations: np.ndarray, action_masks: np.ndarray | None = None

@@ -31,20 +31,6 @@ def masked_argmax(q: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Te
     return q.masked_fill(~mask, float("-inf")).argmax(dim=1)
 
 
-def skip_only_when_stuck(masks: np.ndarray) -> np.ndarray:
-    """Action masks with skip allowed only where no placement is feasible.
-
-    Args:
-        masks: ``(B, A)`` bool (or 0/1) feasible actions, skip last.
-
-    Returns:
-        ``(B, A)`` bool, a new array: each row's skip set to ``not any(row[:-1])``.
-    """
-    out = np.asarray(masks).astype(bool)  # a copy
-    out[:, -1] = ~out[:, :-1].any(axis=1)
-    return out
-
-
 def double_dqn_target(
     rewards: torch.Tensor,
     dones: torch.Tensor,
