@@ -57,7 +57,9 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
     if name.startswith("onnx:"):
         from ..agents.onnx_policy import load_onnx
 
-        return load_onnx(name[len("onnx:") :], name=name, **kwargs)
+        if kwargs:
+            raise ValueError(f"{name}: an exported model takes no options, got {sorted(kwargs)}")
+        return load_onnx(name[len("onnx:") :], name=name)
     if ":" in name and name not in _REGISTRY:
         return _outside(name, **kwargs)
     if name not in _REGISTRY:
