@@ -398,10 +398,14 @@ class OnnxStrongPolicy(AfterstatePolicy):
     def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
         """The decisions of :func:`~deeppack.agents.afterstate.scoring.score_symmetric` for each
         orientation, every frame's candidates scored in one batch."""
+        if not items:
+            return []
         cfg = self.config
         t, d = self._t, self._discarded
-        plans = []  # per orientation: (rows, cols, area, [(rows_f, cols_f, r, c, shape)])
-        blocks = []
+        # per orientation: (rows, cols, area, views); a view is one frame's
+        # (bin, w, h, rows, cols, contact, its candidates in the bin's frame or None for "none")
+        plans = []
+        blocks = []  # the frames' (K_f + 1, F) features, in order
         for w, h, feasible in items:
             if self._symmetry == "none":
                 rows, cols, contact = select_candidates(
