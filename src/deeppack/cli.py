@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "pack": "pack",
     "demo": "demo",
     "sweep": "sweep",
+    "export": "export",
 }
 
 
@@ -65,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             "PIL": "vision",
             "matplotlib": "vision",
             "ray": "ray",
+            "onnx": "onnx",
+            "onnxruntime": "onnx",
         }
         hint = extra.get((exc.name or "").split(".")[0])
         msg = f"missing optional dependency {exc.name!r}"
