@@ -172,6 +172,16 @@ def _builtin() -> dict[str, Benchmark]:
         description="guillotine cuts of a rectangular 8 x 5 bin",
         tags=("rect",),
     )
+    out["cut-6x6"] = Benchmark(
+        "cut-6x6",
+        6,
+        6,
+        GuillotineCut,
+        2000,
+        seed=706,
+        description="guillotine cuts of a 6 x 6 bin, sides <= 3: the paper's Table II protocol "
+        "at its camera experiment's grid",
+    )
     out.update(_generalist())
     out.update(_rotation())
     return out
