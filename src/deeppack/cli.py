@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "train": "train",
     "pack": "pack",
     "demo": "demo",
+    "serve": "serve",
 }
 
 
@@ -64,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
             "PIL": "vision",
             "matplotlib": "vision",
             "ray": "ray",
+            "fastapi": "serve",
+            "uvicorn": "serve",
         }
         hint = extra.get((exc.name or "").split(".")[0])
         msg = f"missing optional dependency {exc.name!r}"

@@ -1,0 +1,527 @@
+"""The HTTP API v1 of ``deeppack serve`` (FastAPI), its middleware and the web view.
+
+Every answer is JSON; every refusal is ``{"error": "..."}`` with a 4xx status (422 for a body
+or form that does not validate, 404 for an unknown bin, 401 without the token, 409 for a reused
+Idempotency-Key, 413 for a body over the limit). A placement is committed to the database before
+its answer is sent (:mod:`deeppack.serve.store`); requests for one bin are applied one at a time,
+in the order they arrive (a FIFO lock per bin).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import logging
+import secrets
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import FastAPI, File, Form, Header, Request, UploadFile
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ConfigDict, StrictBool, StrictInt
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from .. import __version__
+from ..limits import check_bin
+from . import frames as F
+from .bins import (
+    MAX_BINS,
+    MAX_FRAMES_BODY,
+    MAX_JSON_BODY,
+    MAX_KEY_CHARS,
+    Bin,
+    BinError,
+    PolicyCache,
+    check_item,
+    check_policy_name,
+    default_policy,
+    known_policies,
+    request_hash,
+)
+from .store import Store
+
+log = logging.getLogger("deeppack.serve")
+STATIC = Path(__file__).parent / "static"
+JSON = "application/json"
+
+
+def _error(status: int, message: str, headers: dict | None = None) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status, headers=headers)
+
+
+def _raw(body: str | bytes, status: int = 200, headers: dict | None = None) -> Response:
+    return Response(body, status_code=status, media_type=JSON, headers=headers)
+
+
+# ---------------------------------------------------------------------- request bodies
+class BinIn(BaseModel):
+    """A new bin: ``width x height`` cells, the policy (default: the shipped agent for the size,
+    else max-contact) and whether items may be turned 90°."""
+
+    model_config = ConfigDict(extra="forbid")
+    width: StrictInt
+    height: StrictInt
+    policy: str | None = None
+    rotation: StrictBool = False
+
+
+class ItemIn(BaseModel):
+    """An item of ``width x height`` cells arriving at the bin."""
+
+    model_config = ConfigDict(extra="forbid")
+    width: StrictInt
+    height: StrictInt
+
+
+class BinOut(BaseModel):
+    id: str
+    width: int
+    height: int
+    policy: str
+    rotation: bool
+    policy_note: str | None = None
+
+
+class AnswerOut(BaseModel):
+    """One decision: where the item went (``row``, ``col``: its top-left cell; ``width``,
+    ``height``: as placed), or ``skip``; the bin after it (``grid``, 1 = free) and its PE."""
+
+    step: int
+    item: list[int]
+    skip: bool
+    invalid: bool
+    row: int | None
+    col: int | None
+    width: int | None
+    height: int | None
+    rotated: bool
+    action: int
+    pe: float
+    grid: list[list[int]]
+    frame: dict | None = None
+
+
+# ---------------------------------------------------------------------- middleware
+class Guard:
+    """Pure ASGI middleware: the bearer token on ``/v1/*`` (all but ``/v1/health``) and the
+    request body limits (:data:`~.bins.MAX_JSON_BODY`, :data:`~.bins.MAX_FRAMES_BODY` for
+    ``/frames``), checked before the body is read."""
+
+    def __init__(self, app: Any, token: str | None) -> None:
+        self.app = app
+        self.token = None if token is None else token.encode()
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path: str = scope["path"]
+        if self.token is not None and path.startswith("/v1/") and path != "/v1/health":
+            got = b""
+            for k, v in scope["headers"]:
+                if k == b"authorization":
+                    got = v
+                    break
+            scheme, _, value = got.partition(b" ")
+            if scheme.lower() != b"bearer" or not hmac.compare_digest(value.strip(), self.token):
+                why = "missing" if not got else "wrong"
+                resp = _error(
+                    401,
+                    f"{why} token: send 'Authorization: Bearer <token>'",
+                    {"WWW-Authenticate": "Bearer"},
+                )
+                await resp(scope, receive, send)
+                return
+        limit = MAX_FRAMES_BODY if path.endswith("/frames") else MAX_JSON_BODY
+        length = None
+        for k, v in scope["headers"]:
+            if k == b"content-length":
+                try:
+                    length = int(v)
+                except ValueError:
+                    length = -1
+                break
+        if length is not None and (length < 0 or length > limit):
+            msg = (
+                "bad Content-Length"
+                if length < 0
+                else f"request body of {length} bytes is over the limit of {limit} bytes"
+            )
+            await _error(400 if length < 0 else 413, msg)(scope, receive, send)
+            return
+        if length is None and scope["method"] in ("POST", "PUT", "PATCH"):
+            # A chunked body: read it here, up to the limit, and hand it on.
+            chunks, size = [], 0
+            while True:
+                msg = await receive()
+                if msg["type"] != "http.request":
+                    break
+                size += len(msg.get("body", b""))
+                if size > limit:
+                    await _error(413, f"request body is over the limit of {limit} bytes")(
+                        scope, receive, send
+                    )
+                    return
+                chunks.append(msg.get("body", b""))
+                if not msg.get("more_body"):
+                    break
+            body = b"".join(chunks)
+            sent = False
+
+            async def replay() -> dict:
+                nonlocal sent
+                if not sent:
+                    sent = True
+                    return {"type": "http.request", "body": body, "more_body": False}
+                return await receive()
+
+            await self.app(scope, replay, send)
+            return
+        await self.app(scope, receive, send)
+
+
+# ---------------------------------------------------------------------- the service
+class Service:
+    """The open bins (in memory, rebuilt from the database at start-up) and the policies."""
+
+    def __init__(self, db: str | Path) -> None:
+        self.store = Store(db)
+        self.cache = PolicyCache()
+        self.bins: dict[str, Bin] = {}
+        self.started = time.time()
+        for row, steps in self.store.load():
+            b = Bin(
+                row["id"],
+                row["width"],
+                row["height"],
+                row["policy"],
+                bool(row["rotation"]),
+                row["created"],
+            )
+            if row["calibration"] is not None:
+                b.calibration_doc = {
+                    "fields": json.loads(row["calibration"]),
+                    "reference": row["reference"],
+                }
+            for ans, key, digest in steps:
+                b.replay(ans)
+                if key is not None:
+                    b.keys[key] = (digest or "", len(b.history) - 1)
+            b.lock = asyncio.Lock()
+            self.bins[b.id] = b
+
+    def get(self, bin_id: str) -> Bin:
+        b = self.bins.get(bin_id)
+        if b is None or b.deleted:
+            raise BinError(f"no bin {bin_id!r:.80}", 404)
+        return b
+
+    async def write(self, statements: list) -> None:
+        try:
+            await asyncio.wrap_future(self.store.submit(statements))
+        except Exception as exc:  # the disk, not the request: say so, place nothing
+            log.error("database write failed: %s", exc)
+            raise BinError(f"database write failed ({type(exc).__name__}); nothing placed", 503)
+
+    @staticmethod
+    def step_row(b: Bin, ans: dict, body: str, key: str | None, digest: str | None) -> tuple:
+        return (
+            "INSERT INTO steps (bin_id, step, answer, idem_key, req_hash) VALUES (?, ?, ?, ?, ?)",
+            (b.id, len(b.history) + 1, body, key, digest),
+        )
+
+
+def _check_key(key: str | None) -> str | None:
+    if key is None:
+        return None
+    if not 1 <= len(key) <= MAX_KEY_CHARS or not key.isprintable():
+        raise BinError(f"Idempotency-Key must be 1 to {MAX_KEY_CHARS} printable characters")
+    return key
+
+
+def _retry(b: Bin, key: str | None, digest: str) -> Response | None:
+    """The first answer for a retried Idempotency-Key; 409 when the key came with another
+    request."""
+    if key is None or key not in b.keys:
+        return None
+    first, index = b.keys[key]
+    if first != digest:
+        raise BinError(f"Idempotency-Key {key!r:.60} was used for a different request", 409)
+    return _raw(json.dumps(b.history[index]), headers={"Idempotent-Replayed": "true"})
+
+
+def _validation_message(exc: RequestValidationError) -> str:
+    errs = exc.errors()
+    if not errs:
+        return "invalid request"
+    e = errs[0]
+    if e.get("type") == "json_invalid":
+        ctx = e.get("ctx", {}).get("error", "")
+        return f"malformed JSON body{': ' + str(ctx) if ctx else ''}"
+    loc = [str(x) for x in e.get("loc", ()) if x not in ("body",)]
+    where = ".".join(loc) or "body"
+    msg = str(e.get("msg", "invalid"))
+    if e.get("type") == "extra_forbidden":
+        msg = "unknown field"
+    if e.get("type") == "missing":
+        msg = "required"
+    if e.get("type") in ("model_attributes_type", "dict_type"):
+        msg = "the body must be a JSON object"
+    return f"{where}: {msg}"
+
+
+def create_app(db: str | Path, token: str | None) -> Any:
+    """The ASGI app over the database ``db``; ``token=None`` serves without auth."""
+    service = Service(db)
+    app = FastAPI(
+        title="deeppack serve",
+        version=__version__,
+        description=(
+            "Online 2D bin packing as a service: one bin per robot cell, one decision per "
+            "item. Every /v1 path but /v1/health needs `Authorization: Bearer <token>`."
+        ),
+    )
+    app.state.service = service
+
+    @app.exception_handler(BinError)
+    async def _bin_error(request: Request, exc: BinError) -> JSONResponse:
+        return _error(exc.status, str(exc))
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return _error(422, _validation_message(exc))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return _error(exc.status_code, str(exc.detail), getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _crash(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("internal error on %s %s", request.method, request.url.path)
+        return _error(500, f"internal error ({type(exc).__name__}); see the server log")
+
+    # ------------------------------------------------------------------ API v1
+    @app.get("/v1/health", tags=["service"])
+    async def health() -> dict:
+        """Liveness (no token needed)."""
+        return {
+            "status": "ok",
+            "version": __version__,
+            "bins": sum(not b.deleted for b in service.bins.values()),
+            "uptime_s": round(time.time() - service.started, 3),
+        }
+
+    @app.get("/v1/policies", tags=["service"])
+    async def list_policies() -> dict:
+        """The policies a bin may use, the default rule, and those loaded so far."""
+        return {
+            "policies": [{"name": k, "description": v} for k, v in known_policies().items()],
+            "default": "agent:WxH when that model is shipped, else max-contact",
+            "loaded": service.cache.loaded(),
+        }
+
+    @app.post("/v1/bins", status_code=201, response_model=BinOut, tags=["bins"])
+    async def create_bin(body: BinIn) -> Response:
+        """Open a bin."""
+        try:
+            W, H = check_bin(body.width, body.height)
+        except ValueError as exc:
+            raise BinError(str(exc)) from None
+        note = ""
+        if body.policy is None:
+            name, note = default_policy(W, H)
+        else:
+            name = check_policy_name(body.policy, W, H)
+        if sum(not b.deleted for b in service.bins.values()) >= MAX_BINS:
+            raise BinError(f"too many open bins (at most {MAX_BINS}); DELETE some", 409)
+        try:
+            await run_in_threadpool(service.cache.get, name)
+        except (ValueError, FileNotFoundError) as exc:
+            raise BinError(f"policy {name}: {exc}") from None
+        b = Bin(secrets.token_hex(8), W, H, name, bool(body.rotation), time.time())
+        b.lock = asyncio.Lock()
+        await service.write(
+            [
+                (
+                    "INSERT INTO bins (id, width, height, policy, rotation, created) "
+                    "VALUES (?, ?, ?, ?, ?, ?)",
+                    (b.id, W, H, name, int(b.rotation), b.created),
+                )
+            ]
+        )
+        service.bins[b.id] = b
+        out = {"id": b.id, "width": W, "height": H, "policy": name, "rotation": b.rotation}
+        if note:
+            out["policy_note"] = note
+        return _raw(json.dumps(out), 201, {"Location": f"/v1/bins/{b.id}"})
+
+    @app.get("/v1/bins", tags=["bins"])
+    async def list_bins() -> dict:
+        """Every open bin, oldest first (no history: GET the bin for it)."""
+        return {"bins": [b.summary() for b in service.bins.values() if not b.deleted]}
+
+    @app.get("/v1/bins/{bin_id}", tags=["bins"])
+    async def get_bin(bin_id: str, since: int = 0) -> Response:
+        """The bin: its grid, PE and every answer so far in order (``since=N``: from the N-th
+        on, for polling)."""
+        b = service.get(bin_id)
+        if since < 0:
+            raise BinError("since must be >= 0")
+        return _raw(json.dumps(b.document(since)))
+
+    @app.get("/v1/bins/{bin_id}/frame.png", tags=["bins"])
+    async def frame_png(bin_id: str) -> Response:
+        """The latest depth frame of a frame-fed bin as an 8-bit picture (for the web view)."""
+        b = service.get(bin_id)
+        if b.frame is None:
+            raise BinError(f"bin {bin_id} has no frame yet", 404)
+        return Response(b.frame["png"], media_type="image/png")
+
+    @app.delete("/v1/bins/{bin_id}", tags=["bins"])
+    async def delete_bin(bin_id: str) -> dict:
+        """Close a bin and forget it (its steps are deleted from the database)."""
+        b = service.get(bin_id)
+        async with b.lock:
+            service.get(bin_id)
+            await service.write(
+                [
+                    ("DELETE FROM steps WHERE bin_id = ?", (b.id,)),
+                    ("DELETE FROM bins WHERE id = ?", (b.id,)),
+                ]
+            )
+            b.deleted = True
+            service.bins.pop(b.id, None)
+        return {"id": b.id, "deleted": True}
+
+    @app.post("/v1/bins/{bin_id}/items", response_model=AnswerOut, tags=["bins"])
+    async def place_item(
+        bin_id: str,
+        body: ItemIn,
+        idempotency_key: Annotated[str | None, Header()] = None,
+    ) -> Response:
+        """Decide where the next item goes, commit it, answer. A retry with the same
+        ``Idempotency-Key`` returns the first answer and places nothing."""
+        key = _check_key(idempotency_key)
+        b = service.get(bin_id)
+        item = check_item(body.width, body.height, b.width, b.height)
+        digest = request_hash({"width": item.width, "height": item.height})
+        async with b.lock:
+            b = service.get(bin_id)
+            if (again := _retry(b, key, digest)) is not None:
+                return again
+            ans, nxt = b.decide(service.cache, item)
+            text = json.dumps(ans)
+            await service.write([service.step_row(b, ans, text, key, digest)])
+            b.commit(ans, nxt, key, digest)
+        return _raw(text)
+
+    @app.post("/v1/bins/{bin_id}/frames", response_model=AnswerOut, tags=["bins"])
+    async def place_frame(
+        bin_id: str,
+        depth: Annotated[UploadFile, File(description="depth frame of the bin (PNG mm / .npy)")],
+        item: Annotated[UploadFile | None, File(description="depth frame of the item")] = None,
+        reference: Annotated[
+            UploadFile | None, File(description="the empty bin's frame (the first time)")
+        ] = None,
+        item_cells: Annotated[str | None, Form(description="the item in cells, WxH")] = None,
+        item_mm: Annotated[str | None, Form(description="the item in mm, WxH")] = None,
+        region: Annotated[str | None, Form(description="x0,y0,x1,y1 or 8 corners")] = None,
+        bin_mm: Annotated[str | None, Form(description="the floor in mm, WxH")] = None,
+        focal_px: Annotated[float | None, Form()] = None,
+        threshold_mm: Annotated[float | None, Form()] = None,
+        occupied_fraction: Annotated[float | None, Form()] = None,
+        min_valid: Annotated[float | None, Form()] = None,
+        flying_mm: Annotated[float | None, Form()] = None,
+        units: Annotated[str, Form(description="auto, mm or m")] = "auto",
+        idempotency_key: Annotated[str | None, Header()] = None,
+    ) -> Response:
+        """Read the bin's grid from a depth frame (as ``deeppack pack`` does), decide where the
+        item goes, commit, answer with the grid read from the frame."""
+        key = _check_key(idempotency_key)
+        b = service.get(bin_id)
+        if units not in ("auto", "mm", "m"):
+            raise BinError(f"units must be auto, mm or m, got {units!r:.20}")
+        cal_fields = {"region": region, "bin_mm": bin_mm, "focal_px": focal_px}
+        fields = {
+            "item_cells": item_cells,
+            "item_mm": item_mm,
+            "threshold_mm": threshold_mm,
+            "occupied_fraction": occupied_fraction,
+            "min_valid": min_valid,
+            "flying_mm": flying_mm,
+        }
+        uploads = {"depth": await depth.read()}
+        for name, up in (("item", item), ("reference", reference)):
+            if up is not None:
+                uploads[name] = await up.read()
+        digest = request_hash(
+            json.dumps([cal_fields, fields, units]).encode()
+            + b"".join(request_hash(uploads[k]).encode() for k in sorted(uploads))
+        )
+        async with b.lock:
+            b = service.get(bin_id)
+            if (again := _retry(b, key, digest)) is not None:
+                return again
+            if reference is None and any(v is not None for v in cal_fields.values()):
+                raise BinError("calibration fields (region, bin_mm, focal_px) need a reference")
+
+            def perceive() -> tuple:
+                arrays = {k: F.read_upload(v, k, units) for k, v in uploads.items()}
+                cal = b.calibration
+                if "reference" in arrays:
+                    cal = F.calibrate(arrays["reference"], b.width, b.height, cal_fields)
+                elif cal is None and b.calibration_doc is not None:
+                    doc = b.calibration_doc
+                    ref = F.read_upload(doc["reference"], "reference", doc["fields"]["units"])
+                    cal = F.calibrate(ref, b.width, b.height, doc["fields"])
+                if cal is None:
+                    raise BinError("the bin's first frame needs a 'reference' (the empty bin)")
+                reading = F.read_grid(cal, arrays["depth"], fields)
+                (w, h), src = F.item_cells(cal, fields, arrays.get("item"))
+                return arrays, cal, reading, check_item(w, h, b.width, b.height), src
+
+            arrays, cal, reading, it, src = await run_in_threadpool(perceive)
+            ans, nxt = b.decide(service.cache, it, reading.free)
+            cell = None if ans["row"] is None else (ans["row"], ans["col"])
+            view = await run_in_threadpool(F.frame_view, cal, arrays["depth"], reading, cell)
+            ans["frame"] = {
+                "grid": reading.free.tolist(),
+                "unknown_cells": view["meta"]["unknown_cells"],
+                "item_source": src,
+                "region": np.asarray(cal.corners).round(2).tolist(),
+                **F.decision_position(cal, cell),
+            }
+            text = json.dumps(ans)
+            statements = [service.step_row(b, ans, text, key, digest)]
+            doc = None
+            if "reference" in uploads:
+                doc = {"fields": {**cal_fields, "units": units}, "reference": uploads["reference"]}
+                statements.append(
+                    (
+                        "UPDATE bins SET calibration = ?, reference = ? WHERE id = ?",
+                        (json.dumps(doc["fields"]), doc["reference"], b.id),
+                    )
+                )
+            await service.write(statements)
+            b.commit(ans, nxt, key, digest)
+            b.calibration = cal
+            if doc is not None:
+                b.calibration_doc = doc
+            view["meta"]["step"] = ans["step"]
+            b.frame = view
+        return _raw(text)
+
+    # ------------------------------------------------------------------ the web view
+    @app.get("/", include_in_schema=False)
+    async def index() -> FileResponse:
+        return FileResponse(STATIC / "index.html")
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(Guard, token=token)
+    return app

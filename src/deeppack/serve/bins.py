@@ -1,0 +1,319 @@
+"""One bin of the service: its :class:`~deeppack.types.PackState`, history and policy.
+
+The state moves only by :func:`deeppack.transition.step` on the env's observation and mask, so a
+bin behaves exactly like one :class:`~deeppack.env.DeepPackEnv` episode fed the same items.
+
+Policies are loaded once per name (:class:`PolicyCache`) and each bin gets its own light copy
+(:func:`fork`: an agent's networks are shared, its per-episode counters are not; a heuristic's
+free lists are copied whole). A bin's policy is a function of the observations it was shown, so
+after a restart the bin replays its history through a fresh copy (:meth:`Bin.policy_for`) and the
+next decision is the one the server would have made had it never stopped.
+
+No web framework here: :mod:`deeppack.serve.app` wraps these in HTTP.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import grid as G
+from .. import transition
+from ..types import ActionCodec, Item, PackState
+
+MAX_JSON_BODY = 64 * 1024
+"""Largest JSON request body, in bytes (413 beyond)."""
+MAX_FRAMES_BODY = 16 * 1024 * 1024
+"""Largest ``/frames`` request (multipart, all frames together), in bytes (413 beyond)."""
+MAX_KEY_CHARS = 200
+"""Longest ``Idempotency-Key``."""
+MAX_BINS = 10_000
+"""Most open bins one server keeps."""
+FALLBACK_POLICY = "max-contact"
+
+
+class BinError(ValueError):
+    """A request the bin refuses; ``status`` is the HTTP status (4xx)."""
+
+    def __init__(self, message: str, status: int = 422) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+# ---------------------------------------------------------------------- policies
+def shipped_agents() -> list[str]:
+    """``agent:NAME`` of every shipped model."""
+    from ..agents import shipped_models
+
+    return [f"agent:{m}" for m in shipped_models()]
+
+
+def known_policies() -> dict[str, str]:
+    """``{name: description}`` of every policy a client may name: the registered heuristics and
+    the shipped agents (never a path or ``module:Class``: a client must not make the server
+    import code or read files of its choosing)."""
+    from .. import policies
+
+    out = dict(policies.available())
+    for a in shipped_agents():
+        out[a] = "shipped trained model " + a[len("agent:") :]
+    return out
+
+
+def default_policy(width: int, height: int) -> tuple[str, str]:
+    """``(name, note)``: ``agent:WxH`` when that model is shipped, else max-contact, saying why
+    (the rule of ``deeppack pack``)."""
+    name = f"agent:{width}x{height}"
+    if name in shipped_agents():
+        return name, ""
+    return FALLBACK_POLICY, f"no trained model for a {width} x {height} bin; using {FALLBACK_POLICY}"
+
+
+def check_policy_name(name: object, width: int, height: int) -> str:
+    """``name`` when a client may use it for a ``width x height`` bin, else a :class:`BinError`."""
+    if not isinstance(name, str):
+        raise BinError(f"policy must be a string, got {name!r:.60}")
+    known = known_policies()
+    if name not in known:
+        raise BinError(
+            f"unknown policy {name!r:.80}; GET /v1/policies lists them "
+            f"({', '.join(sorted(known))})"
+        )
+    if name.startswith("agent:"):
+        meta = _model_bin(name[len("agent:") :])
+        if meta is not None and meta != (width, height):
+            raise BinError(
+                f"policy {name} is a model for a {meta[0]} x {meta[1]} bin, "
+                f"not {width} x {height}"
+            )
+    return name
+
+
+def _model_bin(model: str) -> tuple[int, int] | None:
+    from ..agents.afterstate.io import MODELS_DIR, read_model_json
+
+    doc = read_model_json(MODELS_DIR / f"{model}.json")
+    b = doc.get("bin")
+    if isinstance(b, list) and len(b) == 2:
+        return int(b[0]), int(b[1])
+    return None
+
+
+class PolicyCache:
+    """Policies by name, each loaded once and shared (thread-safe)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._cache: dict[str, Any] = {}
+
+    def get(self, name: str) -> Any:
+        with self._lock:
+            p = self._cache.get(name)
+            if p is None:
+                from .. import policies
+
+                p = self._cache[name] = policies.get(name)
+            return p
+
+    def loaded(self) -> list[str]:
+        with self._lock:
+            return sorted(self._cache)
+
+
+def fork(prototype: Any, seed: int) -> Any:
+    """A bin's own copy of a loaded policy, reset for a new episode with ``seed``.
+
+    A learned agent (``deeppack.agents``) is copied shallowly: its networks are shared, and the
+    per-episode counters it keeps (the strong agent's items seen and area discarded) are plain
+    attributes that ``reset`` rebinds. Anything else (a heuristic's free lists, a random
+    policy's generator) is copied whole."""
+    from ..policies import reset_policy
+
+    module = type(prototype).__module__
+    p = copy.copy(prototype) if module.startswith("deeppack.agents") else copy.deepcopy(prototype)
+    reset_policy(p, seed)
+    return p
+
+
+# ---------------------------------------------------------------------- observation
+def observe(state: PackState, item: Item, codec: ActionCodec) -> tuple[np.ndarray, np.ndarray]:
+    """The env's stacked ``(2, H, W)`` observation and action mask for ``item`` in ``state``
+    (as :class:`~deeppack.env.DeepPackEnv` builds them, both orientations with rotation)."""
+    free = state.free
+    H, W = free.shape
+    w, h = item
+    obs = np.empty((2, H, W), dtype=np.uint8)
+    obs[0] = free
+    obs[1] = G.item_image(w, h, W, H)
+    feasible = G.feasible_map(free, w, h)
+    if not codec.rotation:
+        return obs, codec.mask(feasible)
+    turned = feasible if w == h else G.feasible_map(free, h, w)
+    return obs, codec.mask(feasible, turned)
+
+
+def seen_state(state: PackState, free: np.ndarray) -> PackState:
+    """``state`` with its grid replaced by one a camera read: cells seen occupied that no answer
+    placed keep id 0 (drawn as "seen"), cells seen free lose their id."""
+    free = np.asarray(free, dtype=np.uint8)
+    ids = np.where(free == 0, state.ids, 0).astype(np.int32)
+    s = state
+    return PackState(free.copy(), ids, s.t, s.placed, s.skipped, s.invalid, s.discarded, s.extra)
+
+
+def check_item(width: object, height: object, bin_w: int, bin_h: int) -> Item:
+    """The item as an :class:`~deeppack.types.Item` that fits the bin, or a :class:`BinError`."""
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise BinError(f"item {name} must be an integer, got {v!r:.40}")
+        if v < 1:
+            raise BinError(f"item {name} must be a positive integer, got {v}")
+    if width > bin_w or height > bin_h:
+        raise BinError(f"item {width} x {height} is larger than the {bin_w} x {bin_h} bin")
+    return Item(int(width), int(height))
+
+
+def request_hash(obj: object) -> str:
+    """A stable digest of a request (to tell an idempotent retry from a reused key)."""
+    if isinstance(obj, bytes):
+        return hashlib.sha256(obj).hexdigest()
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------- the bin
+@dataclass
+class Bin:
+    """One bin: what the database holds of it, rebuilt in memory."""
+
+    id: str
+    width: int
+    height: int
+    policy_name: str
+    rotation: bool = False
+    created: float = 0.0
+    state: PackState = None  # type: ignore[assignment]
+    history: list[dict] = field(default_factory=list)
+    keys: dict[str, tuple[str, int]] = field(default_factory=dict)
+    """Idempotency-Key -> (request hash, index into ``history``)."""
+    policy: Any = None
+    """This bin's own policy copy; ``None`` until the next decision needs it (then the history
+    is replayed through a fresh copy)."""
+    calibration: Any = None
+    calibration_doc: dict | None = None
+    """How to rebuild the calibration after a restart: the reference upload and the fields."""
+    frame: dict | None = None
+    """The latest frame's picture (PNG bytes) and grid geometry, for the web view."""
+    deleted: bool = False
+    lock: Any = None  # an asyncio.Lock, made by the app
+    mismatches: int = 0
+    """Replayed decisions that differed from the recorded ones (0 for a deterministic policy)."""
+
+    def __post_init__(self) -> None:
+        if self.state is None:
+            self.state = PackState.empty(self.width, self.height)
+
+    @property
+    def codec(self) -> ActionCodec:
+        return ActionCodec(self.width, self.height, self.rotation)
+
+    @property
+    def seed(self) -> int:
+        """The seed a randomized policy gets for this bin (from its id)."""
+        return int(hashlib.sha256(self.id.encode()).hexdigest()[:8], 16)
+
+    def summary(self) -> dict:
+        return {
+            "id": self.id,
+            "width": self.width,
+            "height": self.height,
+            "policy": self.policy_name,
+            "rotation": self.rotation,
+            "steps": len(self.history),
+            "pe": self.state.pe,
+            "frames": self.calibration_doc is not None,
+        }
+
+    def document(self, since: int = 0) -> dict:
+        return {
+            "id": self.id,
+            "width": self.width,
+            "height": self.height,
+            "policy": self.policy_name,
+            "rotation": self.rotation,
+            "grid": self.state.free.tolist(),
+            "pe": self.state.pe,
+            "steps": len(self.history),
+            "since": since,
+            "history": self.history[since:],
+            "frame": None if self.frame is None else self.frame["meta"],
+        }
+
+    # -------------------------------------------------------------- deciding
+    def policy_for(self, cache: PolicyCache) -> Any:
+        """This bin's policy, replaying the history through a fresh copy when there is none
+        (after a restart): the copy is then in the state the uninterrupted one would be."""
+        if self.policy is not None:
+            return self.policy
+        policy = fork(cache.get(self.policy_name), self.seed)
+        codec = self.codec
+        state = PackState.empty(self.width, self.height)
+        for ans in self.history:
+            state = self._before(state, ans)
+            obs, mask = observe(state, Item(*ans["item"]), codec)
+            if int(policy.act(obs, mask)) != ans["action"]:
+                self.mismatches += 1
+            state, _, _ = transition.step(state, Item(*ans["item"]), ans["action"], codec)
+        self.policy = policy
+        return policy
+
+    @staticmethod
+    def _before(state: PackState, ans: dict) -> PackState:
+        frame = ans.get("frame")
+        return state if frame is None else seen_state(state, np.asarray(frame["grid"]))
+
+    def decide(self, cache: PolicyCache, item: Item, seen: np.ndarray | None = None) -> tuple:
+        """``(answer, next_state)`` for ``item`` (on the camera's grid ``seen`` when given);
+        nothing is changed: :meth:`commit` applies it once it is stored."""
+        policy = self.policy_for(cache)
+        codec = self.codec
+        state = self.state if seen is None else seen_state(self.state, seen)
+        obs, mask = observe(state, item, codec)
+        action = int(policy.act(obs, mask))
+        nxt, placement, invalid = transition.step(state, item, action, codec)
+        ans: dict[str, Any] = {
+            "step": nxt.t,
+            "item": [item.width, item.height],
+            "skip": action == codec.skip,
+            "invalid": bool(invalid),
+            "row": None if placement is None else placement.row,
+            "col": None if placement is None else placement.col,
+            "width": None if placement is None else placement.width,
+            "height": None if placement is None else placement.height,
+            "rotated": bool(placement is not None and placement.rotated),
+            "action": action,
+            "pe": nxt.pe,
+            "grid": nxt.free.tolist(),
+        }
+        return ans, nxt
+
+    def commit(self, ans: dict, nxt: PackState, key: str | None, digest: str | None) -> None:
+        self.state = nxt
+        self.history.append(ans)
+        if key is not None:
+            self.keys[key] = (digest or "", len(self.history) - 1)
+
+    def replay(self, ans: dict) -> None:
+        """Apply a stored answer (loading the database): the state moves by the recorded action;
+        a grid that differs from the stored one is an error."""
+        state = self._before(self.state, ans)
+        nxt, _, _ = transition.step(state, Item(*ans["item"]), ans["action"], self.codec)
+        if nxt.free.tolist() != ans["grid"]:
+            raise ValueError(f"bin {self.id} step {ans['step']}: the stored grid does not replay")
+        self.state = nxt
+        self.history.append(ans)

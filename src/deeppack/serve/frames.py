@@ -1,0 +1,161 @@
+"""Frame-fed bins: uploaded depth frames read exactly as ``deeppack pack`` reads its files.
+
+The uploads are written to a private temporary file and read with
+:func:`deeppack.vision.io.read_depth`, so the formats, units and limits are those of the CLI;
+calibration is :class:`deeppack.vision.Calibration` with the CLI's flags as form fields.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from typing import Any
+
+import numpy as np
+
+from .bins import BinError
+
+_PNG = b"\x89PNG\r\n\x1a\n"
+_NPY = b"\x93NUMPY"
+
+CALIBRATION_FIELDS = ("region", "bin_mm", "focal_px")
+"""Form fields that calibrate (taken with a ``reference`` frame), as ``deeppack pack`` flags."""
+READ_FIELDS = ("threshold_mm", "occupied_fraction", "min_valid", "flying_mm")
+"""Form fields of each reading, as ``deeppack pack`` flags (their defaults too)."""
+
+
+def read_upload(data: bytes, name: str, units: str = "auto") -> np.ndarray:
+    """An uploaded depth frame (16-bit PNG in mm, or ``.npy``) as float32 mm."""
+    from ..vision import VisionError
+    from ..vision.io import read_depth
+
+    if not data:
+        raise BinError(f"{name}: empty upload")
+    suffix = ".png" if data[:8] == _PNG else ".npy" if data[:6] == _NPY else ""
+    if not suffix:
+        raise BinError(f"{name}: neither a PNG nor a .npy depth image")
+    tmpdir = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+    fd, path = tempfile.mkstemp(suffix=suffix, prefix="deeppack-", dir=tmpdir)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return read_depth(path, units=units)
+    except VisionError as exc:
+        raise BinError(f"{name}: {str(exc).replace(path, 'the upload')}") from None
+    finally:
+        os.unlink(path)
+
+
+def parse_numbers(text: str, name: str, counts: tuple[int, ...]) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(";", ",").replace("x", ",").split(",")]
+    except ValueError:
+        raise BinError(f"{name} must be comma-separated numbers, got {text!r:.60}") from None
+    if len(vals) not in counts or not all(np.isfinite(vals)):
+        raise BinError(f"{name} must be {' or '.join(map(str, counts))} finite numbers")
+    return vals
+
+
+def calibrate(reference: np.ndarray, width: int, height: int, fields: dict[str, Any]) -> Any:
+    """The bin's :class:`~deeppack.vision.Calibration` from the empty-bin frame."""
+    from ..vision import Calibration, VisionError
+
+    region = fields.get("region")
+    if region is not None:
+        vals = parse_numbers(region, "region", (4, 8))
+        region = vals if len(vals) == 4 else np.reshape(vals, (4, 2))
+    bin_mm = fields.get("bin_mm")
+    if bin_mm is not None:
+        bin_mm = parse_numbers(bin_mm, "bin_mm", (2,))
+    try:
+        return Calibration(
+            reference,
+            grid=(width, height),
+            region=region,
+            bin_mm=bin_mm,
+            focal_px=fields.get("focal_px"),
+        )
+    except VisionError as exc:
+        raise BinError(f"reference: {exc}") from None
+
+
+def read_grid(cal: Any, depth: np.ndarray, fields: dict[str, Any]) -> Any:
+    from ..vision import VisionError
+    from ..vision.depth import DEFAULT_MIN_VALID, DEFAULT_OCCUPIED_FRACTION, DEFAULT_THRESHOLD_MM
+
+    kw = {
+        "threshold_mm": DEFAULT_THRESHOLD_MM,
+        "occupied_fraction": DEFAULT_OCCUPIED_FRACTION,
+        "min_valid": DEFAULT_MIN_VALID,
+    }
+    kw.update({k: v for k, v in fields.items() if k in READ_FIELDS and v is not None})
+    try:
+        return cal.read(depth, **kw)
+    except VisionError as exc:
+        raise BinError(f"depth: {exc}") from None
+
+
+def item_cells(cal: Any, fields: dict[str, Any], item_depth: np.ndarray | None) -> tuple:
+    """``((w, h), source)``: the item from its frame, its size in mm or in cells (exactly one)."""
+    from ..vision import VisionError, item_from_depth, item_from_mm
+
+    given = [k for k in ("item", "item_mm", "item_cells") if fields.get(k) is not None]
+    if item_depth is not None:
+        given.insert(0, "item")
+    given = list(dict.fromkeys(given))
+    if len(given) != 1:
+        raise BinError("give the item once: an 'item' frame, 'item_mm' WxH or 'item_cells' WxH")
+    grid = (cal.width, cal.height)
+    try:
+        if item_depth is not None:
+            thr = fields.get("threshold_mm")
+            kw = {} if thr is None else {"threshold_mm": thr}
+            return item_from_depth(item_depth, cal, name="item frame", **kw), "item frame"
+        if fields.get("item_mm") is not None:
+            if cal.cell_mm is None:
+                raise BinError("item_mm needs the bin's size: give bin_mm with the reference")
+            mm = parse_numbers(fields["item_mm"], "item_mm", (2,))
+            return item_from_mm(mm, cal.cell_mm, grid), f"{mm[0]:g} x {mm[1]:g} mm"
+    except VisionError as exc:
+        raise BinError(f"item: {exc}") from None
+    w, h = parse_numbers(fields["item_cells"], "item_cells", (2,))
+    if w != int(w) or h != int(h) or w < 1 or h < 1:
+        raise BinError("item_cells takes whole positive cells, like 2x2")
+    return (int(w), int(h)), "given in cells"
+
+
+def frame_view(cal: Any, depth: np.ndarray, reading: Any, cell: tuple | None) -> dict:
+    """The web view's picture of a frame (an 8-bit PNG, near = bright) and where the grid's
+    cell corners fall in it, with the decision's pixel and mm when placed."""
+    from PIL import Image
+
+    d = np.asarray(depth, np.float32)
+    finite = np.isfinite(d)
+    img = np.zeros(d.shape, np.uint8)
+    if finite.any():
+        lo, hi = np.percentile(d[finite], [1, 99])
+        span = max(float(hi - lo), 1e-6)
+        img[finite] = np.clip(255 * (hi - d[finite]) / span, 0, 255).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    W, H = cal.width, cal.height
+    corners = [[list(map(lambda v: round(v, 1), cal.cell_to_pixel(r, c))) for c in range(W + 1)]
+               for r in range(H + 1)]
+    meta = {
+        "image": [int(d.shape[1]), int(d.shape[0])],
+        "corners": corners,
+        "unknown_cells": np.argwhere(reading.unknown).tolist(),
+    }
+    return {"png": buf.getvalue(), "meta": meta}
+
+
+def decision_position(cal: Any, cell: tuple[int, int] | None) -> dict:
+    if cell is None:
+        return {"pixel": None, "mm": None}
+    x, y = cal.cell_to_pixel(*cell)
+    mm = cal.cell_to_mm(*cell)
+    return {
+        "pixel": [round(x, 1), round(y, 1)],
+        "mm": None if mm is None else [round(mm[0], 1), round(mm[1], 1)],
+    }

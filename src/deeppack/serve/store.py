@@ -1,0 +1,147 @@
+"""The service's durable log: SQLite in WAL mode, ``synchronous=FULL``.
+
+One writer thread owns the writing connection. Requests hand it their statements
+(:meth:`Store.submit`) and wait for the returned future; the thread takes every request waiting
+at that moment, runs them in one transaction and commits it (an fsync of the WAL) before it
+resolves any of their futures. So an answer is sent only after its placement is on disk, and
+concurrent requests share one fsync (group commit). A statement that fails rolls the group back
+and the group is retried one request at a time, so one bad request fails alone.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import queue
+import sqlite3
+import threading
+from pathlib import Path
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS bins (
+    id TEXT PRIMARY KEY,
+    width INTEGER NOT NULL,
+    height INTEGER NOT NULL,
+    policy TEXT NOT NULL,
+    rotation INTEGER NOT NULL,
+    created REAL NOT NULL,
+    calibration TEXT,
+    reference BLOB
+);
+CREATE TABLE IF NOT EXISTS steps (
+    bin_id TEXT NOT NULL,
+    step INTEGER NOT NULL,
+    answer TEXT NOT NULL,
+    idem_key TEXT,
+    req_hash TEXT,
+    PRIMARY KEY (bin_id, step)
+);
+CREATE UNIQUE INDEX IF NOT EXISTS steps_key ON steps (bin_id, idem_key)
+    WHERE idem_key IS NOT NULL;
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+"""
+VERSION = "1"
+
+Statement = tuple[str, tuple]
+
+
+def connect(path: str | Path) -> sqlite3.Connection:
+    """A connection in WAL mode with synchronous commits (autocommit; transactions explicit)."""
+    conn = sqlite3.connect(str(path), isolation_level=None, check_same_thread=False, timeout=30)
+    conn.execute("PRAGMA journal_mode=WAL")
+    conn.execute("PRAGMA synchronous=FULL")
+    return conn
+
+
+class Store:
+    """The log of one ``--db``: bins, their steps (every answer) and idempotency keys."""
+
+    def __init__(self, path: str | Path, max_group: int = 256) -> None:
+        self.path = Path(path)
+        try:
+            self.conn = connect(self.path)
+            self.conn.executescript(SCHEMA)
+            row = self.conn.execute("SELECT value FROM meta WHERE key='version'").fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise ValueError(f"--db {path}: not a deeppack serve database ({exc})") from None
+        if row is None:
+            self.conn.execute("INSERT INTO meta VALUES ('version', ?)", (VERSION,))
+        elif row[0] != VERSION:
+            raise ValueError(f"--db {path}: database version {row[0]}, this server reads {VERSION}")
+        self.max_group = max_group
+        self.commits = 0
+        """Transactions committed (fewer than requests when they were grouped)."""
+        self._q: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._writer, name="deeppack-db", daemon=True)
+        self._thread.start()
+
+    # -------------------------------------------------------------- reading (at start-up)
+    def load(self) -> list[tuple[dict, list[tuple[dict, str | None, str | None]]]]:
+        """Every bin as ``(row, [(answer, key, hash), ...])`` in creation and step order."""
+        bins = []
+        cur = self.conn.execute(
+            "SELECT id, width, height, policy, rotation, created, calibration, reference "
+            "FROM bins ORDER BY created, id"
+        )
+        cols = [d[0] for d in cur.description]
+        rows = [dict(zip(cols, r, strict=True)) for r in cur.fetchall()]
+        steps: dict[str, list] = {r["id"]: [] for r in rows}
+        for bin_id, answer, key, digest in self.conn.execute(
+            "SELECT bin_id, answer, idem_key, req_hash FROM steps ORDER BY bin_id, step"
+        ):
+            if bin_id in steps:
+                steps[bin_id].append((json.loads(answer), key, digest))
+        for r in rows:
+            bins.append((r, steps[r["id"]]))
+        return bins
+
+    # -------------------------------------------------------------- writing
+    def submit(self, statements: list[Statement]) -> cf.Future:
+        """Queue ``statements`` as one unit; the future resolves once they are committed."""
+        fut: cf.Future = cf.Future()
+        self._q.put((statements, fut))
+        return fut
+
+    def close(self) -> None:
+        self._q.put(None)
+        self._thread.join(timeout=10)
+        self.conn.close()
+
+    def _writer(self) -> None:
+        while True:
+            first = self._q.get()
+            if first is None:
+                return
+            group = [first]
+            while len(group) < self.max_group:
+                try:
+                    nxt = self._q.get_nowait()
+                except queue.Empty:
+                    break
+                if nxt is None:
+                    self._q.put(None)
+                    break
+                group.append(nxt)
+            try:
+                self._run(group)
+            except sqlite3.Error:
+                for one in group:  # find the one that failed; the others still commit
+                    try:
+                        self._run([one])
+                    except sqlite3.Error as exc:
+                        one[1].set_exception(exc)
+
+    def _run(self, group: list) -> None:
+        c = self.conn
+        c.execute("BEGIN IMMEDIATE")
+        try:
+            for statements, _ in group:
+                for sql, params in statements:
+                    c.execute(sql, params)
+            c.execute("COMMIT")
+        except sqlite3.Error:
+            c.execute("ROLLBACK")
+            raise
+        self.commits += 1
+        for _, fut in group:
+            fut.set_result(None)
