@@ -42,6 +42,7 @@ from .bins import (
     check_policy_name,
     default_policy,
     known_policies,
+    probe,
     request_hash,
 )
 from .store import Store
@@ -341,9 +342,10 @@ def create_app(db: str | Path, token: str | None) -> Any:
         if sum(not b.deleted for b in service.bins.values()) >= MAX_BINS:
             raise BinError(f"too many open bins (at most {MAX_BINS}); DELETE some", 409)
         try:
-            await run_in_threadpool(service.cache.get, name)
+            policy = await run_in_threadpool(service.cache.get, name)
         except (ValueError, FileNotFoundError) as exc:
             raise BinError(f"policy {name}: {exc}") from None
+        await run_in_threadpool(probe, policy, W, H, bool(body.rotation))
         b = Bin(secrets.token_hex(8), W, H, name, bool(body.rotation), time.time())
         b.lock = asyncio.Lock()
         await service.write(

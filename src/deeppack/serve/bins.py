@@ -72,7 +72,10 @@ def default_policy(width: int, height: int) -> tuple[str, str]:
     name = f"agent:{width}x{height}"
     if name in shipped_agents():
         return name, ""
-    return FALLBACK_POLICY, f"no trained model for a {width} x {height} bin; using {FALLBACK_POLICY}"
+    return (
+        FALLBACK_POLICY,
+        f"no trained model for a {width} x {height} bin; using {FALLBACK_POLICY}",
+    )
 
 
 def check_policy_name(name: object, width: int, height: int) -> str:
@@ -82,27 +85,24 @@ def check_policy_name(name: object, width: int, height: int) -> str:
     known = known_policies()
     if name not in known:
         raise BinError(
-            f"unknown policy {name!r:.80}; GET /v1/policies lists them "
-            f"({', '.join(sorted(known))})"
+            f"unknown policy {name!r:.80}; GET /v1/policies lists them ({', '.join(sorted(known))})"
         )
-    if name.startswith("agent:"):
-        meta = _model_bin(name[len("agent:") :])
-        if meta is not None and meta != (width, height):
-            raise BinError(
-                f"policy {name} is a model for a {meta[0]} x {meta[1]} bin, "
-                f"not {width} x {height}"
-            )
     return name
 
 
-def _model_bin(model: str) -> tuple[int, int] | None:
-    from ..agents.afterstate.io import MODELS_DIR, read_model_json
-
-    doc = read_model_json(MODELS_DIR / f"{model}.json")
-    b = doc.get("bin")
-    if isinstance(b, list) and len(b) == 2:
-        return int(b[0]), int(b[1])
-    return None
+def probe(policy: Any, width: int, height: int, rotation: bool) -> None:
+    """A :class:`BinError` when ``policy`` cannot decide for a ``width x height`` bin (a model
+    trained for another size): one decision on a copy, for a 1 x 1 item in the empty bin."""
+    codec = ActionCodec(width, height, rotation)
+    obs, mask = observe(PackState.empty(width, height), Item(1, 1), codec)
+    try:
+        action = fork(policy, 0).act(obs, mask)
+        codec.check(int(action))
+    except Exception as exc:
+        why = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise BinError(
+            f"policy {getattr(policy, 'name', '?')} cannot decide for a {width} x {height} bin: {why}"
+        ) from None
 
 
 class PolicyCache:

@@ -140,8 +140,10 @@ def frame_view(cal: Any, depth: np.ndarray, reading: Any, cell: tuple | None) ->
     buf = io.BytesIO()
     Image.fromarray(img).save(buf, format="PNG")
     W, H = cal.width, cal.height
-    corners = [[list(map(lambda v: round(v, 1), cal.cell_to_pixel(r, c))) for c in range(W + 1)]
-               for r in range(H + 1)]
+    corners = [
+        [list(map(lambda v: round(v, 1), cal.cell_to_pixel(r, c))) for c in range(W + 1)]
+        for r in range(H + 1)
+    ]
     meta = {
         "image": [int(d.shape[1]), int(d.shape[0])],
         "corners": corners,

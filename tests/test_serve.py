@@ -1,0 +1,510 @@
+"""``deeppack serve`` end to end: the real server as a subprocess on a free loopback port.
+
+Pins: every endpoint of API v1; 401 without (or with a wrong) token on every /v1 path but
+health; an Idempotency-Key retry returns the first answer and places nothing; bad input is a 4xx
+``{"error": ...}`` naming the problem (never a 500); the answers are those of the env fed the
+same items (decisions of a fresh policy, grids of ``transition.step``); frames are read as
+``deeppack pack`` reads them; concurrent requests for one bin apply in order; after ``kill -9``
+and a restart on the same database every answered placement is there and the next decisions
+are the ones an uninterrupted server makes.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+httpx = pytest.importorskip("httpx")
+pytest.importorskip("fastapi")
+pytest.importorskip("multipart")
+
+from deeppack import transition  # noqa: E402
+from deeppack.env import DeepPackEnv  # noqa: E402
+from deeppack.policies import get as get_policy  # noqa: E402
+from deeppack.serve.bins import Bin, PolicyCache, check_item  # noqa: E402
+from deeppack.serve.process import ServerProcess  # noqa: E402
+from deeppack.types import ActionCodec, PackState  # noqa: E402
+from deeppack.vision import examples as ex  # noqa: E402
+
+DATA = ex.data_dir()
+ITEMS = [(3, 2), (2, 2), (1, 4), (5, 1), (2, 3), (4, 4), (1, 1), (3, 3), (2, 5), (6, 2)] * 2
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    srv = ServerProcess(tmp_path_factory.mktemp("serve") / "bins.db").start()
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def client(server):
+    with httpx.Client(base_url=server.url, headers=server.headers, timeout=30) as c:
+        yield c
+
+
+def new_bin(client, **body) -> str:
+    r = client.post("/v1/bins", json={"width": 10, "height": 10, **body})
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def place(client, bin_id: str, w: int, h: int, **headers) -> dict:
+    r = client.post(f"/v1/bins/{bin_id}/items", json={"width": w, "height": h}, headers=headers)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+# ---------------------------------------------------------------------- auth
+def test_health__answers_without_a_token(server):
+    r = httpx.get(server.url + "/v1/health")
+    assert r.status_code == 200 and r.json()["status"] == "ok"
+
+
+@pytest.mark.parametrize(
+    "method, path",
+    [
+        ("GET", "/v1/bins"),
+        ("POST", "/v1/bins"),
+        ("GET", "/v1/bins/x"),
+        ("DELETE", "/v1/bins/x"),
+        ("POST", "/v1/bins/x/items"),
+        ("POST", "/v1/bins/x/frames"),
+        ("GET", "/v1/bins/x/frame.png"),
+        ("GET", "/v1/policies"),
+    ],
+)
+@pytest.mark.parametrize("auth", [None, "Bearer wrong-token", "Basic dGVzdA==", "Bearer"])
+def test_every_v1_path_but_health__401_without_the_token(server, method, path, auth):
+    headers = {} if auth is None else {"Authorization": auth}
+    r = httpx.request(method, server.url + path, headers=headers, json={"width": 1, "height": 1})
+    assert r.status_code == 401
+    assert "token" in r.json()["error"]
+    assert r.headers["www-authenticate"] == "Bearer"
+
+
+# ---------------------------------------------------------------------- every endpoint
+def test_bins__create_place_get_list_delete(client):
+    r = client.post("/v1/bins", json={"width": 10, "height": 10})
+    assert r.status_code == 201
+    made = r.json()
+    assert made == {
+        "id": made["id"],
+        "width": 10,
+        "height": 10,
+        "policy": "agent:10x10",
+        "rotation": False,
+    }
+    bin_id = made["id"]
+    answers = [place(client, bin_id, w, h) for w, h in ITEMS[:5]]
+    assert [a["step"] for a in answers] == [1, 2, 3, 4, 5]
+    assert set(answers[0]) >= {"step", "skip", "row", "col", "rotated", "action", "pe", "grid"}
+    doc = client.get(f"/v1/bins/{bin_id}").json()
+    assert doc["history"] == answers
+    assert doc["grid"] == answers[-1]["grid"] and doc["pe"] == answers[-1]["pe"]
+    assert {k: doc[k] for k in ("id", "width", "height", "policy")} == {
+        "id": bin_id,
+        "width": 10,
+        "height": 10,
+        "policy": "agent:10x10",
+    }
+    assert client.get(f"/v1/bins/{bin_id}", params={"since": 3}).json()["history"] == answers[3:]
+    listed = {b["id"]: b for b in client.get("/v1/bins").json()["bins"]}
+    assert listed[bin_id]["steps"] == 5
+    r = client.delete(f"/v1/bins/{bin_id}")
+    assert r.status_code == 200 and r.json() == {"id": bin_id, "deleted": True}
+    assert client.get(f"/v1/bins/{bin_id}").status_code == 404
+    assert bin_id not in {b["id"] for b in client.get("/v1/bins").json()["bins"]}
+
+
+def test_policies__lists_heuristics_and_shipped_agents(client):
+    doc = client.get("/v1/policies").json()
+    names = {p["name"] for p in doc["policies"]}
+    assert {"max-contact", "first-fit", "agent:10x10", "agent:6x6"} <= names
+    assert "agent:10x10" in doc["loaded"]
+
+
+def test_bins__default_policy_without_a_shipped_model_is_max_contact_saying_why(client):
+    r = client.post("/v1/bins", json={"width": 7, "height": 3})
+    assert r.json()["policy"] == "max-contact"
+    assert "no trained model for a 7 x 3 bin" in r.json()["policy_note"]
+
+
+def test_docs__openapi_lists_the_v1_paths(server):
+    assert httpx.get(server.url + "/docs").status_code == 200
+    paths = httpx.get(server.url + "/openapi.json").json()["paths"]
+    assert {"/v1/bins", "/v1/bins/{bin_id}", "/v1/bins/{bin_id}/items"} <= set(paths)
+    assert {"/v1/bins/{bin_id}/frames", "/v1/policies", "/v1/health"} <= set(paths)
+
+
+@pytest.mark.parametrize("policy", ["agent:10x10", "max-contact", "maxrects-bssf", "random"])
+def test_items__answers_are_the_env_episode_of_the_same_items(client, policy):
+    """Decisions of a fresh policy playing the env on the same items; grids of the rule."""
+    bin_id = new_bin(client, policy=policy)
+    answers = [place(client, bin_id, w, h) for w, h in ITEMS]
+    env = DeepPackEnv(10, 10)
+    obs, info = env.reset(options={"items": ITEMS})
+    ref = get_policy(policy)
+    ref.reset(Bin(bin_id, 10, 10, policy).seed)
+    for ans, item in zip(answers, ITEMS, strict=True):
+        if env.current_item is None:  # the env ends once the bin is full; the bin skips on
+            assert ans["skip"] or ans["invalid"]
+            continue
+        a = int(ref.act(obs, info["action_mask"]))
+        obs, _, _, _, info = env.step(a)
+        assert ans["action"] == a, (policy, ans["step"])
+        assert ans["grid"] == env.free.tolist()
+        assert ans["item"] == list(item) and ans["pe"] == pytest.approx(env.pe)
+
+
+def test_items__rotation_bin_may_turn_items(client):
+    bin_id = new_bin(client, width=4, height=2, policy="first-fit", rotation=True)
+    first = place(client, bin_id, 2, 2)
+    turned = place(client, bin_id, 1, 2)  # first-fit places it as it arrives
+    assert first["rotated"] is False and turned["col"] == 2
+    doc = client.get(f"/v1/bins/{bin_id}").json()
+    assert doc["rotation"] is True and len(doc["history"]) == 2
+
+
+# ---------------------------------------------------------------------- idempotency
+def test_idempotency_key__retry_returns_the_first_answer_and_places_nothing(client):
+    bin_id = new_bin(client)
+    first = place(client, bin_id, 3, 2, **{"Idempotency-Key": "robot-1-item-1"})
+    r = client.post(
+        f"/v1/bins/{bin_id}/items",
+        json={"width": 3, "height": 2},
+        headers={"Idempotency-Key": "robot-1-item-1"},
+    )
+    assert r.status_code == 200 and r.json() == first
+    assert r.headers["idempotent-replayed"] == "true"
+    second = place(client, bin_id, 3, 2, **{"Idempotency-Key": "robot-1-item-2"})
+    assert second["step"] == 2
+    assert len(client.get(f"/v1/bins/{bin_id}").json()["history"]) == 2
+    r = client.post(
+        f"/v1/bins/{bin_id}/items",
+        json={"width": 1, "height": 1},
+        headers={"Idempotency-Key": "robot-1-item-1"},
+    )
+    assert r.status_code == 409 and "different request" in r.json()["error"]
+
+
+def test_idempotency_key__frames_retry_returns_the_first_answer(client):
+    bin_id = new_bin(client, width=6, height=6)
+    files = {
+        "depth": (DATA / "bin.png").read_bytes(),
+        "reference": (DATA / "empty.png").read_bytes(),
+    }
+    data = {"item_cells": "1x1"}
+    hdr = {"Idempotency-Key": "frame-1"}
+    a = client.post(f"/v1/bins/{bin_id}/frames", files=files, data=data, headers=hdr)
+    b = client.post(f"/v1/bins/{bin_id}/frames", files=files, data=data, headers=hdr)
+    assert a.status_code == b.status_code == 200 and a.json() == b.json()
+    assert len(client.get(f"/v1/bins/{bin_id}").json()["history"]) == 1
+
+
+# ---------------------------------------------------------------------- frames
+def test_frames__decision_and_grid_are_those_of_deeppack_pack(client, capsys):
+    from deeppack.cli import main
+
+    assert main(["pack", "--example", "--json", "--no-image"]) == 0
+    cli = json.loads(capsys.readouterr().out)
+    bin_id = new_bin(client, width=6, height=6)
+    files = {
+        "depth": (DATA / "bin.png").read_bytes(),
+        "reference": (DATA / "empty.png").read_bytes(),
+        "item": (DATA / "item.png").read_bytes(),
+    }
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, data={"bin_mm": "600x600"})
+    assert r.status_code == 200, r.text
+    ans = r.json()
+    assert ans["action"] == cli["action"] and ans["frame"]["grid"] == cli["grid"]
+    assert [ans["row"], ans["col"]] == [cli["cell"]["row"], cli["cell"]["col"]]
+    assert ans["frame"]["pixel"] == cli["pixel"] and ans["frame"]["mm"] == cli["mm"]
+    # The next frame reuses the calibration; the item may be given in cells.
+    r = client.post(
+        f"/v1/bins/{bin_id}/frames", files={"depth": files["depth"]}, data={"item_cells": "1x2"}
+    )
+    assert r.status_code == 200 and r.json()["item"] == [1, 2] and r.json()["step"] == 2
+    png = client.get(f"/v1/bins/{bin_id}/frame.png")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    doc = client.get(f"/v1/bins/{bin_id}").json()
+    assert doc["frame"]["image"] == [320, 240] and len(doc["frame"]["corners"]) == 7
+
+
+# ---------------------------------------------------------------------- bad input
+def _post(client, path, content, ctype="application/json"):
+    return client.post(path, content=content, headers={"Content-Type": ctype})
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        (b'{"width": 3,', "malformed JSON"),
+        (b"[3, 2]", "JSON object"),
+        (b'{"width": -3, "height": 2}', "positive"),
+        (b'{"width": 0, "height": 2}', "positive"),
+        (b'{"width": 10000000000000000000000, "height": 2}', "larger than the 10 x 10 bin"),
+        (b'{"width": 11, "height": 2}', "larger than the 10 x 10 bin"),
+        (b'{"width": 2.5, "height": 2}', "width"),
+        (b'{"width": "3", "height": 2}', "width"),
+        (b'{"width": true, "height": 2}', "width"),
+        (b'{"width": 3}', "height: required"),
+        (b'{"width": 3, "height": 2, "depth": 1}', "depth: unknown field"),
+        (b"\xff\xfe", "malformed JSON"),
+    ],
+)
+def test_items__bad_body_is_422_naming_the_problem(client, body, words):
+    bin_id = new_bin(client)
+    r = _post(client, f"/v1/bins/{bin_id}/items", body)
+    assert r.status_code == 422, r.text
+    assert words in r.json()["error"]
+    assert client.get(f"/v1/bins/{bin_id}").json()["history"] == []
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ({"width": -1, "height": 5}, "positive integer"),
+        ({"width": 100000, "height": 5}, "too large"),
+        ({"width": 300, "height": 300}, "too large"),
+        ({"width": 5, "height": 5, "policy": "os:system"}, "unknown policy"),
+        ({"width": 5, "height": 5, "policy": "agent:/etc/passwd"}, "unknown policy"),
+        ({"width": 5, "height": 5, "policy": "agent:10x10"}, "strong model is for a 10 x 10 bin"),
+        ({"width": 5, "height": 5, "rotation": "yes"}, "rotation"),
+        ({"height": 5}, "width: required"),
+    ],
+)
+def test_bins__bad_body_is_422_naming_the_problem(client, body, words):
+    r = client.post("/v1/bins", json=body)
+    assert r.status_code == 422, r.text
+    assert words in r.json()["error"]
+
+
+def test_unknown_bin__404_on_every_bin_path(client):
+    for method, path in [
+        ("GET", "/v1/bins/nope"),
+        ("DELETE", "/v1/bins/nope"),
+        ("POST", "/v1/bins/nope/items"),
+        ("GET", "/v1/bins/nope/frame.png"),
+    ]:
+        r = client.request(method, path, json={"width": 1, "height": 1})
+        assert r.status_code == 404 and "no bin 'nope'" in r.json()["error"], (method, path)
+    r = client.post("/v1/bins/nope/frames", files={"depth": b"x"}, data={"item_cells": "1x1"})
+    assert r.status_code == 404
+
+
+@pytest.mark.parametrize(
+    "depth, data, words",
+    [
+        (b"\x89PNG\r\n\x1a\n" + b"\0" * 50, {"item_cells": "1x1"}, "cannot read the upload"),
+        ("truncated", {"item_cells": "1x1"}, "cannot read the upload"),
+        (b"hello", {"item_cells": "1x1"}, "neither a PNG nor a .npy"),
+        (b"", {"item_cells": "1x1"}, "empty upload"),
+        ("ok", {"item_cells": "9x1"}, "larger than the 6 x 6 bin"),
+        ("ok", {"item_cells": "1.5x1"}, "whole positive cells"),
+        ("ok", {}, "give the item once"),
+        ("ok", {"item_cells": "1x1", "threshold_mm": "abc"}, "threshold_mm"),
+        ("ok", {"item_cells": "1x1", "region": "1,2,3"}, "region"),
+        ("ok", {"item_cells": "1x1", "units": "feet"}, "units"),
+    ],
+)
+def test_frames__bad_upload_is_422_naming_the_problem(client, depth, data, words):
+    bin_id = new_bin(client, width=6, height=6)
+    good = (DATA / "bin.png").read_bytes()
+    if depth == "ok":
+        depth = good
+    elif depth == "truncated":
+        depth = good[:300]
+    files = {"depth": depth, "reference": (DATA / "empty.png").read_bytes()}
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, data=data)
+    assert r.status_code == 422, r.text
+    assert words in r.json()["error"]
+    assert client.get(f"/v1/bins/{bin_id}").json()["history"] == []
+
+
+def test_frames__first_frame_without_reference_is_422(client):
+    bin_id = new_bin(client, width=6, height=6)
+    files = {"depth": (DATA / "bin.png").read_bytes()}
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, data={"item_cells": "1x1"})
+    assert r.status_code == 422 and "needs a 'reference'" in r.json()["error"]
+
+
+def test_body_limit__413_beyond_it(client):
+    bin_id = new_bin(client)
+    r = _post(client, f"/v1/bins/{bin_id}/items", b" " * (65 * 1024))
+    assert r.status_code == 413 and "over the limit" in r.json()["error"]
+    chunks = iter([b"{" + b" " * 40000] * 3)
+    r = client.post(
+        f"/v1/bins/{bin_id}/items", content=chunks, headers={"Content-Type": "application/json"}
+    )
+    assert r.status_code == 413
+    big = b"\x89PNG\r\n\x1a\n" + b"\0" * (17 * 1024 * 1024)
+    r = client.post(f"/v1/bins/{bin_id}/frames", files={"depth": big})
+    assert r.status_code == 413
+
+
+def test_bad_idempotency_key__422(client):
+    bin_id = new_bin(client)
+    r = client.post(
+        f"/v1/bins/{bin_id}/items",
+        json={"width": 1, "height": 1},
+        headers={"Idempotency-Key": "k" * 201},
+    )
+    assert r.status_code == 422 and "Idempotency-Key" in r.json()["error"]
+
+
+# ---------------------------------------------------------------------- ordering
+def test_concurrent_requests_for_one_bin__applied_one_at_a_time_in_order(server):
+    with httpx.Client(base_url=server.url, headers=server.headers, timeout=60) as c:
+        bin_id = new_bin(c, policy="first-fit")
+    results: list[dict] = []
+
+    def worker(k: int) -> None:
+        with httpx.Client(base_url=server.url, headers=server.headers, timeout=60) as c:
+            for _ in range(4):
+                results.append(place(c, bin_id, 1, 1))
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    steps = sorted(a["step"] for a in results)
+    assert steps == list(range(1, 25))
+    with httpx.Client(base_url=server.url, headers=server.headers) as c:
+        hist = c.get(f"/v1/bins/{bin_id}").json()["history"]
+    state = PackState.empty(10, 10)
+    for a in hist:  # each answer is the rule applied to the one before
+        state, _, _ = transition.step(state, tuple(a["item"]), a["action"], ActionCodec(10, 10))
+        assert a["grid"] == state.free.tolist()
+    assert [a["action"] for a in hist] == list(range(24))  # first-fit: row-major cells
+
+
+# ---------------------------------------------------------------------- durability
+def _reference_answers(bin_id: str, policy: str, items: list, w: int = 10, h: int = 10) -> list:
+    """What an uninterrupted server answers: the same Bin code in this process."""
+    b = Bin(bin_id, w, h, policy)
+    out = []
+    for it in items:
+        ans, nxt = b.decide(PolicyCache(), check_item(*it, w, h))
+        b.commit(ans, nxt, None, None)
+        out.append(ans)
+    return out
+
+
+def test_kill9_and_restart__every_answer_kept_and_the_bins_continue(tmp_path):
+    policies = ["agent:10x10", "maxrects-bssf", "random", "skyline"]
+    srv = ServerProcess(tmp_path / "bins.db").start()
+    try:
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            bins = {p: new_bin(c, policy=p) for p in policies}
+            frame_bin = new_bin(c, width=6, height=6)
+            files = {
+                "depth": (DATA / "bin.png").read_bytes(),
+                "reference": (DATA / "empty.png").read_bytes(),
+            }
+            r = c.post(f"/v1/bins/{frame_bin}/frames", files=files, data={"item_cells": "2x1"})
+            frame_first = r.json()
+            answered = {p: [place(c, b, *it) for it in ITEMS[:7]] for p, b in bins.items()}
+            keyed = place(c, bins["random"], 2, 2, **{"Idempotency-Key": "last"})
+        srv.kill()
+        srv.start()
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            for p, b in bins.items():
+                hist = c.get(f"/v1/bins/{b}").json()["history"]
+                expect = answered[p] + ([keyed] if p == "random" else [])
+                assert hist == expect, p
+            again = c.post(
+                f"/v1/bins/{bins['random']}/items",
+                json={"width": 2, "height": 2},
+                headers={"Idempotency-Key": "last"},
+            )
+            assert again.json() == keyed
+            later = {p: [place(c, b, *it) for it in ITEMS[7:14]] for p, b in bins.items()}
+            r = c.post(
+                f"/v1/bins/{frame_bin}/frames",
+                files={"depth": files["depth"]},
+                data={"item_cells": "1x1"},
+            )
+            assert r.status_code == 200, r.text
+            assert r.json()["step"] == 2
+            assert c.get(f"/v1/bins/{frame_bin}").json()["history"][0] == frame_first
+        for p, b in bins.items():
+            items = ITEMS[:7] + ([(2, 2)] if p == "random" else []) + ITEMS[7:14]
+            ref = _reference_answers(b, p, items)
+            got = answered[p] + ([keyed] if p == "random" else []) + later[p]
+            assert [a["action"] for a in got] == [a["action"] for a in ref], p
+    finally:
+        srv.stop()
+
+
+# ---------------------------------------------------------------------- the CLI
+def _serve(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    import os
+
+    e = {k: v for k, v in os.environ.items() if k != "DEEPPACK_TOKEN"}
+    e.update(env or {})
+    e["PYTHONPATH"] = str(Path(__file__).parents[1] / "src")
+    return subprocess.run(
+        [sys.executable, "-m", "deeppack", "serve", *args],
+        capture_output=True,
+        text=True,
+        env=e,
+        timeout=60,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        ([], "no token"),
+        (["--no-auth", "--host", "0.0.0.0"], "only allowed on a loopback"),
+        (["--token-file", "/nonexistent/token"], "cannot read --token-file"),
+        (["--port", "70000", "--no-auth"], "--port must be in"),
+    ],
+)
+def test_cli__refuses_without_a_token_or_off_loopback_no_auth(args, words):
+    r = _serve(*args)
+    assert r.returncode == 2, r.stderr
+    assert words in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli__corrupt_database_is_one_line(tmp_path):
+    db = tmp_path / "x.db"
+    db.write_bytes(b"not a database" * 100)
+    r = _serve("--db", str(db), env={"DEEPPACK_TOKEN": "abc"})
+    assert r.returncode == 2 and "not a deeppack serve database" in r.stderr
+
+
+def test_the_rest_of_deeppack_never_imports_fastapi():
+    code = (
+        "import sys, deeppack, deeppack.cli, deeppack.serve.bins, deeppack.serve.store;"
+        "deeppack.cli.build_parser();"
+        "bad = [m for m in ('fastapi', 'starlette', 'uvicorn', 'pydantic') if m in sys.modules];"
+        "assert not bad, bad"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_replayed_policy__matches_an_uninterrupted_one():
+    """After a restart a bin's policy is rebuilt by replaying its history: same next action."""
+    items = ITEMS[:12]
+    for policy in ("maxrects-bssf", "random", "agent:10x10", "guillotine-bssf-sas"):
+        full = _reference_answers("abcd", policy, items)
+        b = Bin("abcd", 10, 10, policy)
+        for ans in full[:6]:
+            b.replay(ans)
+        cache = PolicyCache()
+        for ans, it in zip(full[6:], items[6:], strict=True):
+            got, nxt = b.decide(cache, check_item(*it, 10, 10))
+            b.commit(got, nxt, None, None)
+            assert got == ans, policy
+        assert b.mismatches == 0
+        assert np.array_equal(np.array(b.state.free), np.array(full[-1]["grid"]))
