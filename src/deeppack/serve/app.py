@@ -228,7 +228,9 @@ class Service:
             await asyncio.wrap_future(self.store.submit(statements))
         except Exception as exc:  # the disk, not the request: say so, place nothing
             log.error("database write failed: %s", exc)
-            raise BinError(f"database write failed ({type(exc).__name__}); nothing placed", 503)
+            raise BinError(
+                f"database write failed ({type(exc).__name__}); nothing placed", 503
+            ) from None
 
     @staticmethod
     def step_row(b: Bin, ans: dict, body: str, key: str | None, digest: str | None) -> tuple:

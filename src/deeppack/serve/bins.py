@@ -101,7 +101,8 @@ def probe(policy: Any, width: int, height: int, rotation: bool) -> None:
     except Exception as exc:
         why = " ".join(str(exc).split())[:200] or type(exc).__name__
         raise BinError(
-            f"policy {getattr(policy, 'name', '?')} cannot decide for a {width} x {height} bin: {why}"
+            f"policy {getattr(policy, 'name', '?')} cannot decide for a {width} x {height} "
+            f"bin: {why}"
         ) from None
 
 
