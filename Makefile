@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test setup lint format clean
+.PHONY: demo test setup lint format clean chromium
 
 $(BIN)/deeppack: requirements.txt pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -20,7 +20,15 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint
+# The web view's browser test drives Debian's chromium (Playwright cannot download a browser
+# here); installed when missing and we are root, else that one test is skipped with the reason.
+chromium:
+	@if ! command -v chromium >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing chromium for tests/test_serve_browser.py"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	fi
+
+test: lint chromium
 	$(BIN)/pytest -n 2 -q
 
 format: setup

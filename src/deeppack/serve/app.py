@@ -110,25 +110,32 @@ class AnswerOut(BaseModel):
 
 # ---------------------------------------------------------------------- middleware
 class Guard:
-    """Pure ASGI middleware: the bearer token on ``/v1/*`` (all but ``/v1/health``) and the
-    request body limits (:data:`~.bins.MAX_JSON_BODY`, :data:`~.bins.MAX_FRAMES_BODY` for
-    ``/frames``), checked before the body is read."""
+    """Pure ASGI middleware in front of FastAPI.
 
-    def __init__(self, app: Any, token: str | None) -> None:
+    - the bearer token on ``/v1/*`` (all but ``/v1/health``): 401 without it;
+    - the request body limits (:data:`~.bins.MAX_JSON_BODY`, :data:`~.bins.MAX_FRAMES_BODY`
+      for ``/frames``): 413, checked before the body is read (a chunked body is read here up
+      to the limit);
+    - the hot path: a well-formed ``POST /v1/bins/{id}/items`` (a JSON object of exactly two
+      integers ``width`` and ``height``) goes straight to :meth:`Service.place`, the same code
+      the FastAPI route calls, without FastAPI's per-request parsing; anything else (malformed,
+      unusual, an error to word) takes the FastAPI route, so every answer and refusal is the
+      same either way.
+    """
+
+    def __init__(self, app: Any, token: str | None, service: Service | None = None) -> None:
         self.app = app
         self.token = None if token is None else token.encode()
+        self.service = service
 
     async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         path: str = scope["path"]
+        headers = dict(scope["headers"])  # the last of repeated names; these are single-valued
         if self.token is not None and path.startswith("/v1/") and path != "/v1/health":
-            got = b""
-            for k, v in scope["headers"]:
-                if k == b"authorization":
-                    got = v
-                    break
+            got = headers.get(b"authorization", b"")
             scheme, _, value = got.partition(b" ")
             if scheme.lower() != b"bearer" or not hmac.compare_digest(value.strip(), self.token):
                 why = "missing" if not got else "wrong"
@@ -141,13 +148,11 @@ class Guard:
                 return
         limit = MAX_FRAMES_BODY if path.endswith("/frames") else MAX_JSON_BODY
         length = None
-        for k, v in scope["headers"]:
-            if k == b"content-length":
-                try:
-                    length = int(v)
-                except ValueError:
-                    length = -1
-                break
+        if b"content-length" in headers:
+            try:
+                length = int(headers[b"content-length"])
+            except ValueError:
+                length = -1
         if length is not None and (length < 0 or length > limit):
             msg = (
                 "bad Content-Length"
@@ -156,35 +161,87 @@ class Guard:
             )
             await _error(400 if length < 0 else 413, msg)(scope, receive, send)
             return
-        if length is None and scope["method"] in ("POST", "PUT", "PATCH"):
-            # A chunked body: read it here, up to the limit, and hand it on.
-            chunks, size = [], 0
-            while True:
-                msg = await receive()
-                if msg["type"] != "http.request":
-                    break
-                size += len(msg.get("body", b""))
-                if size > limit:
-                    await _error(413, f"request body is over the limit of {limit} bytes")(
-                        scope, receive, send
-                    )
-                    return
-                chunks.append(msg.get("body", b""))
-                if not msg.get("more_body"):
-                    break
-            body = b"".join(chunks)
-            sent = False
-
-            async def replay() -> dict:
-                nonlocal sent
-                if not sent:
-                    sent = True
-                    return {"type": "http.request", "body": body, "more_body": False}
-                return await receive()
-
-            await self.app(scope, replay, send)
+        hot = (
+            self.service is not None
+            and scope["method"] == "POST"
+            and path.startswith("/v1/bins/")
+            and path.endswith("/items")
+            and path.count("/") == 4
+        )
+        if not hot and (length is not None or scope["method"] not in ("POST", "PUT", "PATCH")):
+            await self.app(scope, receive, send)
             return
-        await self.app(scope, receive, send)
+        body = await _read_body(receive, limit)
+        if body is None:
+            await _error(413, f"request body is over the limit of {limit} bytes")(
+                scope, receive, send
+            )
+            return
+        if hot and (item := _plain_item(body)) is not None:
+            key = headers.get(b"idempotency-key")
+            await self._place(send, path[len("/v1/bins/") : -len("/items")], item, key)
+            return
+        sent = False
+
+        async def replay() -> dict:
+            nonlocal sent
+            if not sent:
+                sent = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+    async def _place(self, send: Any, bin_id: str, item: tuple, key: bytes | None) -> None:
+        assert self.service is not None
+        extra: list = []
+        try:
+            text, replayed = await self.service.place(
+                bin_id, item[0], item[1], None if key is None else key.decode("latin-1")
+            )
+            status, payload = 200, text.encode()
+            if replayed:
+                extra = [(b"idempotent-replayed", b"true")]
+        except BinError as exc:
+            status, payload = exc.status, json.dumps({"error": str(exc)}).encode()
+        except Exception as exc:
+            log.exception("internal error on POST /v1/bins/%s/items", bin_id)
+            status = 500
+            payload = json.dumps({"error": f"internal error ({type(exc).__name__})"}).encode()
+        head = [(b"content-type", b"application/json"), (b"content-length", b"%d" % len(payload))]
+        await send({"type": "http.response.start", "status": status, "headers": head + extra})
+        await send({"type": "http.response.body", "body": payload})
+
+
+async def _read_body(receive: Any, limit: int) -> bytes | None:
+    """The whole request body, or ``None`` past ``limit`` bytes."""
+    chunks, size = [], 0
+    while True:
+        msg = await receive()
+        if msg["type"] != "http.request":
+            break
+        chunk = msg.get("body", b"")
+        size += len(chunk)
+        if size > limit:
+            return None
+        chunks.append(chunk)
+        if not msg.get("more_body"):
+            break
+    return b"".join(chunks)
+
+
+def _plain_item(body: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` when ``body`` is exactly ``{"width": int, "height": int}``."""
+    try:
+        obj = json.loads(body)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if type(obj) is not dict or len(obj) != 2:
+        return None
+    w, h = obj.get("width"), obj.get("height")
+    if type(w) is not int or type(h) is not int:
+        return None
+    return w, h
 
 
 # ---------------------------------------------------------------------- the service
@@ -225,12 +282,29 @@ class Service:
 
     async def write(self, statements: list) -> None:
         try:
-            await asyncio.wrap_future(self.store.submit(statements))
+            await self.store.submit_async(statements)
         except Exception as exc:  # the disk, not the request: say so, place nothing
             log.error("database write failed: %s", exc)
             raise BinError(
                 f"database write failed ({type(exc).__name__}); nothing placed", 503
             ) from None
+
+    async def place(self, bin_id: str, width: object, height: object, key: str | None) -> tuple:
+        """``(answer JSON, replayed)`` for an item posted to a bin: decided, committed, then
+        answered (or the first answer of a retried Idempotency-Key)."""
+        key = _check_key(key)
+        b = self.get(bin_id)
+        item = check_item(width, height, b.width, b.height)
+        digest = request_hash({"width": item.width, "height": item.height})
+        async with b.lock:
+            b = self.get(bin_id)
+            if key is not None and key in b.keys:
+                return _first_answer(b, key, digest), True
+            ans, nxt = b.decide(self.cache, item)
+            text = json.dumps(ans)
+            await self.write([self.step_row(b, ans, text, key, digest)])
+            b.commit(ans, nxt, key, digest)
+        return text, False
 
     @staticmethod
     def step_row(b: Bin, ans: dict, body: str, key: str | None, digest: str | None) -> tuple:
@@ -248,15 +322,22 @@ def _check_key(key: str | None) -> str | None:
     return key
 
 
-def _retry(b: Bin, key: str | None, digest: str) -> Response | None:
-    """The first answer for a retried Idempotency-Key; 409 when the key came with another
-    request."""
-    if key is None or key not in b.keys:
-        return None
+def _first_answer(b: Bin, key: str, digest: str) -> str:
+    """The first answer (JSON) for a retried Idempotency-Key; 409 when the key came with
+    another request."""
     first, index = b.keys[key]
     if first != digest:
         raise BinError(f"Idempotency-Key {key!r:.60} was used for a different request", 409)
-    return _raw(json.dumps(b.history[index]), headers={"Idempotent-Replayed": "true"})
+    return json.dumps(b.history[index])
+
+
+REPLAYED = {"Idempotent-Replayed": "true"}
+
+
+def _retry(b: Bin, key: str | None, digest: str) -> Response | None:
+    if key is None or key not in b.keys:
+        return None
+    return _raw(_first_answer(b, key, digest), headers=REPLAYED)
 
 
 def _validation_message(exc: RequestValidationError) -> str:
@@ -411,19 +492,8 @@ def create_app(db: str | Path, token: str | None) -> Any:
     ) -> Response:
         """Decide where the next item goes, commit it, answer. A retry with the same
         ``Idempotency-Key`` returns the first answer and places nothing."""
-        key = _check_key(idempotency_key)
-        b = service.get(bin_id)
-        item = check_item(body.width, body.height, b.width, b.height)
-        digest = request_hash({"width": item.width, "height": item.height})
-        async with b.lock:
-            b = service.get(bin_id)
-            if (again := _retry(b, key, digest)) is not None:
-                return again
-            ans, nxt = b.decide(service.cache, item)
-            text = json.dumps(ans)
-            await service.write([service.step_row(b, ans, text, key, digest)])
-            b.commit(ans, nxt, key, digest)
-        return _raw(text)
+        text, replayed = await service.place(bin_id, body.width, body.height, idempotency_key)
+        return _raw(text, headers=REPLAYED if replayed else None)
 
     @app.post("/v1/bins/{bin_id}/frames", response_model=AnswerOut, tags=["bins"])
     async def place_frame(
@@ -527,5 +597,5 @@ def create_app(db: str | Path, token: str | None) -> Any:
         return FileResponse(STATIC / "index.html")
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.add_middleware(Guard, token=token)
+    app.add_middleware(Guard, token=token, service=service)
     return app

@@ -10,7 +10,9 @@ and the group is retried one request at a time, so one bad request fails alone.
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures as cf
+import contextlib
 import json
 import queue
 import sqlite3
@@ -102,6 +104,13 @@ class Store:
         self._q.put((statements, fut))
         return fut
 
+    def submit_async(self, statements: list[Statement]) -> asyncio.Future:
+        """:meth:`submit` for a coroutine: an asyncio future of the running loop, settled with
+        the rest of its group by one call into the loop (not one wake-up per request)."""
+        fut = asyncio.get_running_loop().create_future()
+        self._q.put((statements, fut))
+        return fut
+
     def close(self) -> None:
         self._q.put(None)
         self._thread.join(timeout=10)
@@ -124,12 +133,14 @@ class Store:
                 group.append(nxt)
             try:
                 self._run(group)
+                _settle(group, None)
             except sqlite3.Error:
                 for one in group:  # find the one that failed; the others still commit
                     try:
                         self._run([one])
+                        _settle([one], None)
                     except sqlite3.Error as exc:
-                        one[1].set_exception(exc)
+                        _settle([one], exc)
 
     def _run(self, group: list) -> None:
         c = self.conn
@@ -143,5 +154,28 @@ class Store:
             c.execute("ROLLBACK")
             raise
         self.commits += 1
-        for _, fut in group:
+
+
+def _settle(group: list, exc: BaseException | None) -> None:
+    """Resolve the futures of a committed (or failed) group: thread futures at once, asyncio
+    ones by one callback per event loop."""
+    loops: dict = {}
+    for _, fut in group:
+        if isinstance(fut, asyncio.Future):
+            loops.setdefault(fut.get_loop(), []).append(fut)
+        elif exc is None:
             fut.set_result(None)
+        else:
+            fut.set_exception(exc)
+    for loop, futs in loops.items():
+        with contextlib.suppress(RuntimeError):  # a closed loop (shutting down): nobody waits
+            loop.call_soon_threadsafe(_resolve, futs, exc)
+
+
+def _resolve(futs: list, exc: BaseException | None) -> None:
+    for f in futs:
+        if not f.done():
+            if exc is None:
+                f.set_result(None)
+            else:
+                f.set_exception(exc)
