@@ -359,6 +359,17 @@ def test_bad_idempotency_key__422(client):
     assert r.status_code == 422 and "Idempotency-Key" in r.json()["error"]
 
 
+def test_items__a_bin_answers_at_most_max_steps_then_409(client):
+    from deeppack.serve.bins import max_steps
+
+    bin_id = new_bin(client, width=1, height=1)
+    n = max_steps(1, 1)
+    answers = [place(client, bin_id, 1, 1) for _ in range(n)]
+    assert answers[0]["skip"] is False and answers[-1]["skip"] is True
+    r = client.post(f"/v1/bins/{bin_id}/items", json={"width": 1, "height": 1})
+    assert r.status_code == 409 and "open a new bin" in r.json()["error"]
+
+
 # ---------------------------------------------------------------------- ordering
 def test_concurrent_requests_for_one_bin__applied_one_at_a_time_in_order(server):
     with httpx.Client(base_url=server.url, headers=server.headers, timeout=60) as c:

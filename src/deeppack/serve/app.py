@@ -280,14 +280,34 @@ class Service:
             raise BinError(f"no bin {bin_id!r:.80}", 404)
         return b
 
-    async def write(self, statements: list) -> None:
-        try:
-            await self.store.submit_async(statements)
-        except Exception as exc:  # the disk, not the request: say so, place nothing
+    async def write(self, statements: list, then: Any = None) -> None:
+        """Commit ``statements``, then call ``then()`` (the in-memory change they record).
+
+        A request cancelled while it waits (its client went away) still waits for the commit,
+        holding its bin's lock, and applies ``then`` when the commit succeeded: memory and
+        database never disagree, and the next request for the bin sees the committed state."""
+        fut = self.store.submit_async(statements)
+        cancelled = False
+        while True:
+            try:
+                await asyncio.shield(fut)
+                break
+            except asyncio.CancelledError:
+                cancelled = True
+                if fut.done():
+                    break
+            except Exception:
+                break
+        exc = fut.exception()
+        if exc is not None:  # the disk, not the request: say so, place nothing
             log.error("database write failed: %s", exc)
             raise BinError(
                 f"database write failed ({type(exc).__name__}); nothing placed", 503
             ) from None
+        if then is not None:
+            then()
+        if cancelled:
+            raise asyncio.CancelledError
 
     async def place(self, bin_id: str, width: object, height: object, key: str | None) -> tuple:
         """``(answer JSON, replayed)`` for an item posted to a bin: decided, committed, then
@@ -302,8 +322,11 @@ class Service:
                 return _first_answer(b, key, digest), True
             ans, nxt = b.decide(self.cache, item)
             text = json.dumps(ans)
-            await self.write([self.step_row(b, ans, text, key, digest)])
-            b.commit(ans, nxt, key, digest)
+            b.check_room()
+            await self.write(
+                [self.step_row(b, ans, text, key, digest)],
+                lambda: b.commit(ans, nxt, key, digest),
+            )
         return text, False
 
     @staticmethod
@@ -560,6 +583,7 @@ def create_app(db: str | Path, token: str | None) -> Any:
                 (w, h), src = F.item_cells(cal, fields, arrays.get("item"))
                 return arrays, cal, reading, check_item(w, h, b.width, b.height), src
 
+            b.check_room()
             arrays, cal, reading, it, src = await run_in_threadpool(perceive)
             ans, nxt = b.decide(service.cache, it, reading.free)
             cell = None if ans["row"] is None else (ans["row"], ans["col"])
@@ -582,13 +606,16 @@ def create_app(db: str | Path, token: str | None) -> Any:
                         (json.dumps(doc["fields"]), doc["reference"], b.id),
                     )
                 )
-            await service.write(statements)
-            b.commit(ans, nxt, key, digest)
-            b.calibration = cal
-            if doc is not None:
-                b.calibration_doc = doc
             view["meta"]["step"] = ans["step"]
-            b.frame = view
+
+            def then() -> None:
+                b.commit(ans, nxt, key, digest)
+                b.calibration = cal
+                if doc is not None:
+                    b.calibration_doc = doc
+                b.frame = view
+
+            await service.write(statements, then)
         return _raw(text)
 
     # ------------------------------------------------------------------ the web view

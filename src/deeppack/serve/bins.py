@@ -35,7 +35,19 @@ MAX_KEY_CHARS = 200
 """Longest ``Idempotency-Key``."""
 MAX_BINS = 10_000
 """Most open bins one server keeps."""
+MAX_HISTORY_CELLS = 10_000_000
+"""A bin's history holds every answer with its grid: at most this many grid cells in all."""
 FALLBACK_POLICY = "max-contact"
+
+
+def max_steps(width: int, height: int) -> int:
+    """Most items one ``width x height`` bin answers: enough to place every cell and skip three
+    times as many, within :data:`MAX_HISTORY_CELLS` (at least 64) and
+    :data:`deeppack.limits.MAX_ITEMS`."""
+    from ..limits import MAX_ITEMS
+
+    cells = width * height
+    return max(64, min(4 * cells + 64, MAX_HISTORY_CELLS // cells, MAX_ITEMS))
 
 
 class BinError(ValueError):
@@ -256,6 +268,12 @@ class Bin:
         }
 
     # -------------------------------------------------------------- deciding
+    def check_room(self) -> None:
+        """A 409 once the bin has answered :func:`max_steps` items."""
+        n = max_steps(self.width, self.height)
+        if len(self.history) >= n:
+            raise BinError(f"bin {self.id} has answered {n} items, its most; open a new bin", 409)
+
     def policy_for(self, cache: PolicyCache) -> Any:
         """This bin's policy, replaying the history through a fresh copy when there is none
         (after a restart): the copy is then in the state the uninterrupted one would be."""
