@@ -283,8 +283,8 @@ async def main_async(args: argparse.Namespace) -> int:
     shared: dict = {"answered": 0, "kills": 0, "killing": False}
     if args.mode == "frames":
         t0 = time.perf_counter()
-        shared["reference"], shared["frames"] = scene_frames(12, args.size, seed=7)
-        print(f"frames: 12 random 640x480 scenes rendered in {time.perf_counter() - t0:.1f} s")
+        shared["reference"], shared["frames"] = scene_frames(4, args.size, seed=7)
+        print(f"frames: 4 random 640x480 scenes rendered in {time.perf_counter() - t0:.1f} s")
     srv = ServerProcess(db, token=uuid.uuid4().hex).start()
     print(f"server: {srv.url} (db {db})")
     clients = [Client(k, args, srv, shared) for k in range(args.clients)]
@@ -333,7 +333,7 @@ async def main_async(args: argparse.Namespace) -> int:
         print(
             f"kill -9 after {args.seconds / 2:g} s: {shared.get('answered_at_kill')} answered "
             f"before it, server back in {shared.get('restart_s', float('nan')):.2f} s, "
-            f"{sum(c.retries for c in clients)} requests retried"
+            f"{sum(c.retries for c in clients)} reconnection attempts"
         )
     print(
         f"lost: {res['lost_api']} (server history), {res['lost_db']} (database); "

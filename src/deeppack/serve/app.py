@@ -14,7 +14,9 @@ import hmac
 import json
 import logging
 import secrets
+import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -50,6 +52,8 @@ from .store import Store
 log = logging.getLogger("deeppack.serve")
 STATIC = Path(__file__).parent / "static"
 JSON = "application/json"
+CALIBRATIONS = 16
+"""Calibrations kept (one per camera, reference frame and fields)."""
 
 
 def _error(status: int, message: str, headers: dict | None = None) -> JSONResponse:
@@ -251,6 +255,8 @@ class Service:
     def __init__(self, db: str | Path) -> None:
         self.store = Store(db)
         self.cache = PolicyCache()
+        self._cals: OrderedDict = OrderedDict()
+        self._cal_lock = threading.Lock()
         self.bins: dict[str, Bin] = {}
         self.started = time.time()
         for row, steps in self.store.load():
@@ -279,6 +285,23 @@ class Service:
         if b is None or b.deleted:
             raise BinError(f"no bin {bin_id!r:.80}", 404)
         return b
+
+    def calibration(self, reference: bytes, fields: dict, width: int, height: int) -> Any:
+        """The calibration for an empty-bin frame (upload bytes) and fields, built once and
+        shared by every bin of the same camera (the last :data:`CALIBRATIONS` kept)."""
+        key = (request_hash(reference), json.dumps(fields, sort_keys=True), width, height)
+        with self._cal_lock:
+            cal = self._cals.get(key)
+            if cal is not None:
+                self._cals.move_to_end(key)
+                return cal
+        ref = F.read_upload(reference, "reference", fields.get("units", "auto"))
+        cal = F.calibrate(ref, width, height, fields)
+        with self._cal_lock:
+            self._cals[key] = cal
+            while len(self._cals) > CALIBRATIONS:
+                self._cals.popitem(last=False)
+        return cal
 
     async def write(self, statements: list, then: Any = None) -> None:
         """Commit ``statements``, then call ``then()`` (the in-memory change they record).
@@ -489,7 +512,7 @@ def create_app(db: str | Path, token: str | None) -> Any:
         b = service.get(bin_id)
         if b.frame is None:
             raise BinError(f"bin {bin_id} has no frame yet", 404)
-        return Response(b.frame["png"], media_type="image/png")
+        return Response(await run_in_threadpool(F.frame_png, b.frame), media_type="image/png")
 
     @app.delete("/v1/bins/{bin_id}", tags=["bins"])
     async def delete_bin(bin_id: str) -> dict:
@@ -569,14 +592,17 @@ def create_app(db: str | Path, token: str | None) -> Any:
                 raise BinError("calibration fields (region, bin_mm, focal_px) need a reference")
 
             def perceive() -> tuple:
-                arrays = {k: F.read_upload(v, k, units) for k, v in uploads.items()}
+                arrays = {
+                    k: F.read_upload(v, k, units) for k, v in uploads.items() if k != "reference"
+                }
                 cal = b.calibration
-                if "reference" in arrays:
-                    cal = F.calibrate(arrays["reference"], b.width, b.height, cal_fields)
+                if "reference" in uploads:
+                    cal = service.calibration(
+                        uploads["reference"], {**cal_fields, "units": units}, b.width, b.height
+                    )
                 elif cal is None and b.calibration_doc is not None:
                     doc = b.calibration_doc
-                    ref = F.read_upload(doc["reference"], "reference", doc["fields"]["units"])
-                    cal = F.calibrate(ref, b.width, b.height, doc["fields"])
+                    cal = service.calibration(doc["reference"], doc["fields"], b.width, b.height)
                 if cal is None:
                     raise BinError("the bin's first frame needs a 'reference' (the empty bin)")
                 reading = F.read_grid(cal, arrays["depth"], fields)

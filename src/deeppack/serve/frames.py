@@ -125,31 +125,44 @@ def item_cells(cal: Any, fields: dict[str, Any], item_depth: np.ndarray | None) 
     return (int(w), int(h)), "given in cells"
 
 
-def frame_view(cal: Any, depth: np.ndarray, reading: Any, cell: tuple | None) -> dict:
-    """The web view's picture of a frame (an 8-bit PNG, near = bright) and where the grid's
-    cell corners fall in it, with the decision's pixel and mm when placed."""
-    from PIL import Image
+VIEW_SIDE = 320
+"""The web view's picture of a frame is at most this many pixels a side."""
 
+
+def frame_view(cal: Any, depth: np.ndarray, reading: Any, cell: tuple | None) -> dict:
+    """What the web view needs of a frame: the depth, subsampled to at most
+    :data:`VIEW_SIDE` pixels a side (drawn by :func:`frame_png` when asked for), where the
+    grid's cell corners fall in the full frame, and the cells read as unknown."""
     d = np.asarray(depth, np.float32)
-    finite = np.isfinite(d)
-    img = np.zeros(d.shape, np.uint8)
-    if finite.any():
-        lo, hi = np.percentile(d[finite], [1, 99])
-        span = max(float(hi - lo), 1e-6)
-        img[finite] = np.clip(255 * (hi - d[finite]) / span, 0, 255).astype(np.uint8)
-    buf = io.BytesIO()
-    Image.fromarray(img).save(buf, format="PNG")
+    step = max(1, -(-max(d.shape) // VIEW_SIDE))
     W, H = cal.width, cal.height
     corners = [
-        [list(map(lambda v: round(v, 1), cal.cell_to_pixel(r, c))) for c in range(W + 1)]
-        for r in range(H + 1)
+        [[round(v, 1) for v in cal.cell_to_pixel(r, c)] for c in range(W + 1)] for r in range(H + 1)
     ]
     meta = {
         "image": [int(d.shape[1]), int(d.shape[0])],
         "corners": corners,
         "unknown_cells": np.argwhere(reading.unknown).tolist(),
     }
-    return {"png": buf.getvalue(), "meta": meta}
+    return {"depth": d[::step, ::step].copy(), "png": None, "meta": meta}
+
+
+def frame_png(view: dict) -> bytes:
+    """The frame as an 8-bit greyscale PNG (near = bright, missing = black), made once."""
+    from PIL import Image
+
+    if view["png"] is None:
+        d = view["depth"]
+        finite = np.isfinite(d)
+        img = np.zeros(d.shape, np.uint8)
+        if finite.any():
+            lo, hi = np.percentile(d[finite], [1, 99])
+            span = max(float(hi - lo), 1e-6)
+            img[finite] = np.clip(255 * (hi - d[finite]) / span, 0, 255).astype(np.uint8)
+        buf = io.BytesIO()
+        Image.fromarray(img).save(buf, format="PNG", compress_level=1)
+        view["png"] = buf.getvalue()
+    return view["png"]
 
 
 def decision_position(cal: Any, cell: tuple[int, int] | None) -> dict:
