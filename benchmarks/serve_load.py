@@ -205,7 +205,8 @@ class Client:
             first_frame = False
             ans = json.loads(data)
             self.log[bin_id].append(ans)
-            if kills == self.shared["kills"] and not self.shared["killing"]:
+            timed = t0 >= self.shared["timed_from"]  # not in the warm-up
+            if timed and kills == self.shared["kills"] and not self.shared["killing"]:
                 self.latencies.append(dt)  # a request that waited out a restart is not timed
             self.shared["answered"] += 1
             if ans["pe"] >= 1.0 or len(self.log[bin_id]) >= STEPS_PER_BIN:
@@ -289,6 +290,7 @@ async def main_async(args: argparse.Namespace) -> int:
     print(f"server: {srv.url} (db {db})")
     clients = [Client(k, args, srv, shared) for k in range(args.clients)]
     shared["deadline"] = time.monotonic() + args.seconds
+    shared["timed_from"] = time.perf_counter() + args.warmup
     shared["hard_deadline"] = shared["deadline"] + 60
     load0 = os.getloadavg()
     pid0, cpu0 = srv.proc.pid, cpu_seconds(srv.proc.pid)
@@ -352,6 +354,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--mode", choices=("items", "frames"), default="items")
     ap.add_argument("--size", type=lambda s: parse_size(s, "--size"), default=(10, 10))
+    ap.add_argument(
+        "--warmup", type=float, default=2.0, help="seconds at the start not timed (default 2)"
+    )
     ap.add_argument("--kill", action="store_true", help="SIGKILL the server mid-run, restart it")
     args = ap.parse_args()
     if not 1 <= args.clients <= MAX_CLIENTS:

@@ -409,6 +409,12 @@ def _validation_message(exc: RequestValidationError) -> str:
 def create_app(db: str | Path, token: str | None) -> Any:
     """The ASGI app over the database ``db``; ``token=None`` serves without auth."""
     service = Service(db)
+    try:  # the frames path's modules, imported now rather than on the first frame
+        import PIL.Image  # noqa: F401
+
+        from .. import vision  # noqa: F401
+    except ModuleNotFoundError:  # no Pillow: /frames says so when asked
+        pass
     app = FastAPI(
         title="deeppack serve",
         version=__version__,
@@ -610,7 +616,12 @@ def create_app(db: str | Path, token: str | None) -> Any:
                 return arrays, cal, reading, check_item(w, h, b.width, b.height), src
 
             b.check_room()
-            arrays, cal, reading, it, src = await run_in_threadpool(perceive)
+            try:
+                arrays, cal, reading, it, src = await run_in_threadpool(perceive)
+            except ModuleNotFoundError as exc:
+                raise BinError(
+                    f"frames need {exc.name!r}: pip install 'deeppack[serve]'", 501
+                ) from None
             ans, nxt = b.decide(service.cache, it, reading.free)
             cell = None if ans["row"] is None else (ans["row"], ans["col"])
             view = await run_in_threadpool(F.frame_view, cal, arrays["depth"], reading, cell)
