@@ -130,6 +130,20 @@ def test_policies__lists_heuristics_and_shipped_agents(client):
     assert "agent:10x10" in doc["loaded"]
 
 
+def test_json_endpoints__read_the_body_as_json_whatever_its_declared_type(client):
+    """``curl -d`` declares application/x-www-form-urlencoded; the body is still JSON."""
+    form = "application/x-www-form-urlencoded"
+    r = _post(client, "/v1/bins", b'{"width": 4, "height": 4}', form)
+    assert r.status_code == 201, r.text
+    bin_id = r.json()["id"]
+    assert (
+        _post(client, f"/v1/bins/{bin_id}/items", b'{"width": 1, "height": 1}', form).json()["step"]
+        == 1
+    )
+    r = _post(client, f"/v1/bins/{bin_id}/items", b'{"width": 1, "height": true}', form)
+    assert r.status_code == 422 and "height" in r.json()["error"]
+
+
 def test_bins__default_policy_without_a_shipped_model_is_max_contact_saying_why(client):
     r = client.post("/v1/bins", json={"width": 7, "height": 3})
     assert r.json()["policy"] == "max-contact"

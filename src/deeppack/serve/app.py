@@ -165,6 +165,14 @@ class Guard:
             )
             await _error(400 if length < 0 else 413, msg)(scope, receive, send)
             return
+        if scope["method"] == "POST" and not path.endswith("/frames"):
+            # The JSON endpoints read the body as JSON whatever the declared type (curl -d
+            # sends application/x-www-form-urlencoded).
+            ctype = headers.get(b"content-type", b"")
+            if not ctype.startswith(b"application/json"):
+                scope = dict(scope)
+                scope["headers"] = [(k, v) for k, v in scope["headers"] if k != b"content-type"]
+                scope["headers"].append((b"content-type", b"application/json"))
         hot = (
             self.service is not None
             and scope["method"] == "POST"
