@@ -507,6 +507,22 @@ def test_cli__corrupt_database_is_one_line(tmp_path):
     assert r.returncode == 2 and "not a deeppack serve database" in r.stderr
 
 
+def test_cli__another_sqlite_database_is_refused_and_left_alone(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "theirs.db"
+    conn = sqlite3.connect(db)
+    conn.execute("CREATE TABLE orders (id INTEGER)")
+    conn.commit()
+    conn.close()
+    before = db.read_bytes()
+    r = _serve("--db", str(db), env={"DEEPPACK_TOKEN": "abc"})
+    assert r.returncode == 2 and "not one of deeppack serve's" in r.stderr
+    assert db.read_bytes() == before
+    r = _serve("--db", str(tmp_path / "nope" / "x.db"), env={"DEEPPACK_TOKEN": "abc"})
+    assert r.returncode == 2 and "does not exist" in r.stderr
+
+
 def test_the_rest_of_deeppack_never_imports_fastapi():
     code = (
         "import sys, deeppack, deeppack.cli, deeppack.serve.bins, deeppack.serve.store;"

@@ -88,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
     token = read_token(args)
     if args.db.is_dir():
         raise CLIError(f"--db {args.db} is a directory")
+    if not args.db.parent.resolve().is_dir():
+        raise CLIError(f"--db {args.db}: the folder {args.db.parent} does not exist")
     try:
         import fastapi  # noqa: F401
         import multipart  # noqa: F401

@@ -47,6 +47,23 @@ VERSION = "1"
 Statement = tuple[str, tuple]
 
 
+def _check_ours(path: Path) -> None:
+    """A ``ValueError`` unless ``path`` is a database this server wrote (read-only check)."""
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            names = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        raise ValueError(f"--db {path}: not a deeppack serve database ({exc})") from None
+    if not {"bins", "steps", "meta"} <= names:
+        raise ValueError(
+            f"--db {path}: a SQLite database, but not one of deeppack serve's; "
+            "give a new file name (it is created)"
+        )
+
+
 def connect(path: str | Path) -> sqlite3.Connection:
     """A connection in WAL mode with synchronous commits (autocommit; transactions explicit)."""
     conn = sqlite3.connect(str(path), isolation_level=None, check_same_thread=False, timeout=30)
@@ -60,6 +77,8 @@ class Store:
 
     def __init__(self, path: str | Path, max_group: int = 256) -> None:
         self.path = Path(path)
+        if self.path.exists() and self.path.stat().st_size > 0:
+            _check_ours(self.path)  # never add tables to (or change the mode of) another file
         try:
             self.conn = connect(self.path)
             self.conn.executescript(SCHEMA)
