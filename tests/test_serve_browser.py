@@ -71,7 +71,7 @@ def test_web_view__shows_a_bin_fill_as_a_client_places_items(tmp_path):
         def fill() -> None:
             with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as cc:
                 for w, h in ITEMS:
-                    time.sleep(0.25)
+                    time.sleep(0.35)
                     rr = cc.post(f"/v1/bins/{bin_id}/items", json={"width": w, "height": h})
                     answers.append(rr.json())
 
