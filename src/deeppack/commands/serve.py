@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from ..serve.app import create_app
 
     app = create_app(args.db, token)
-    n = len(app.state.service.bins)
+    n = len(app.service.bins)
     try:  # refuse a taken port in one line, before uvicorn logs a traceback
         fam = socket.AF_INET6 if ":" in args.host else socket.AF_INET
         with socket.socket(fam, socket.SOCK_STREAM) as s:

@@ -414,8 +414,9 @@ def _validation_message(exc: RequestValidationError) -> str:
     return f"{where}: {msg}"
 
 
-def create_app(db: str | Path, token: str | None) -> Any:
-    """The ASGI app over the database ``db``; ``token=None`` serves without auth."""
+def create_app(db: str | Path, token: str | None) -> Guard:
+    """The ASGI app over the database ``db``; ``token=None`` serves without auth. It is the
+    :class:`Guard` around the FastAPI app (``.app``); ``.service`` holds the bins."""
     service = Service(db)
     try:  # the frames path's modules, imported now rather than on the first frame
         import PIL.Image  # noqa: F401
@@ -669,5 +670,5 @@ def create_app(db: str | Path, token: str | None) -> Any:
         return FileResponse(STATIC / "index.html")
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.add_middleware(Guard, token=token, service=service)
-    return app
+    # Outside FastAPI's own middleware, so the hot path skips all of it.
+    return Guard(app, token=token, service=service)

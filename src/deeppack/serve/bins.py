@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import grid as G
 from .. import transition
+from ..limits import MAX_ITEMS
 from ..types import ActionCodec, Item, PackState
 
 MAX_JSON_BODY = 64 * 1024
@@ -44,8 +45,6 @@ def max_steps(width: int, height: int) -> int:
     """Most items one ``width x height`` bin answers: enough to place every cell and skip three
     times as many, within :data:`MAX_HISTORY_CELLS` (at least 64) and
     :data:`deeppack.limits.MAX_ITEMS`."""
-    from ..limits import MAX_ITEMS
-
     cells = width * height
     return max(64, min(4 * cells + 64, MAX_HISTORY_CELLS // cells, MAX_ITEMS))
 
