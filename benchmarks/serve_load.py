@@ -179,7 +179,12 @@ class Client:
         bin_id = await self.new_bin()
         n = 0
         first_frame = True
+        period = 1.0 / self.args.rate if self.args.rate else 0.0
+        next_at = time.monotonic() + period * self.rng.random()  # spread the clients' phases
         while time.monotonic() < self.shared["deadline"]:
+            if period:
+                next_at += period
+                await asyncio.sleep(max(0.0, next_at - time.monotonic()))
             w = int(self.rng.integers(1, max(2, W // 2) + 1))
             h = int(self.rng.integers(1, max(2, H // 2) + 1))
             key = f"c{self.k}-{n}"
@@ -314,9 +319,10 @@ async def main_async(args: argparse.Namespace) -> int:
         f"load average (1, 5, 15 min) before: {tuple(round(x, 2) for x in load0)}, "
         f"after: {tuple(round(x, 2) for x in load1)}"
     )
+    pace = f"{args.rate:g} items/s each" if args.rate else "back to back"
     print(
         f"mode {args.mode}, bin {args.size[0]}x{args.size[1]}, default agent, "
-        f"{args.clients} clients, {wall:.1f} s"
+        f"{args.clients} clients ({pace}), {wall:.1f} s"
     )
     print(f"placements answered: {answered} ({answered / wall:.0f} /s)")
     if lat.size:
@@ -357,10 +363,19 @@ def main() -> int:
     ap.add_argument(
         "--warmup", type=float, default=2.0, help="seconds at the start not timed (default 2)"
     )
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=0.0,
+        help="items per second per client (default 0: back to back, each client sending its "
+        "next item as soon as it has the answer)",
+    )
     ap.add_argument("--kill", action="store_true", help="SIGKILL the server mid-run, restart it")
     args = ap.parse_args()
     if not 1 <= args.clients <= MAX_CLIENTS:
         ap.error(f"--clients must be in 1 .. {MAX_CLIENTS}")
+    if not 0 <= args.rate <= 1000:
+        ap.error("--rate must be in 0 .. 1000")
     if not 1 <= args.seconds <= MAX_SECONDS:
         ap.error(f"--seconds must be in 1 .. {MAX_SECONDS}")
     return asyncio.run(main_async(args))
