@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "train": "train",
     "pack": "pack",
     "demo": "demo",
+    "sweep": "sweep",
+    "export": "export",
     "serve": "serve",
 }
 
@@ -65,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
             "PIL": "vision",
             "matplotlib": "vision",
             "ray": "ray",
+            "onnx": "onnx",
+            "onnxruntime": "onnx",
             "fastapi": "serve",
             "uvicorn": "serve",
         }
