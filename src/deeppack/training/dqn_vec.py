@@ -111,9 +111,7 @@ def train(
     best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
 
     def validate() -> None:
-        pe, invalid, skipped = greedy_pe(
-            online, W, H, val_sequences, allowed, explore.mask_actions
-        )
+        pe, invalid, skipped = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions)
         row = {
             "step": step,
             "seconds": round(time.perf_counter() - t_start, 3),
