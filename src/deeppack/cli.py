@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "demo": "demo",
     "sweep": "sweep",
     "export": "export",
+    "serve": "serve",
 }
 
 
@@ -68,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
             "ray": "ray",
             "onnx": "onnx",
             "onnxruntime": "onnx",
+            "fastapi": "serve",
+            "uvicorn": "serve",
         }
         hint = extra.get((exc.name or "").split(".")[0])
         msg = f"missing optional dependency {exc.name!r}"
