@@ -124,6 +124,7 @@ def test_bins__create_place_get_list_delete(client):
 
 
 def test_policies__lists_heuristics_and_shipped_agents(client):
+    new_bin(client)  # a 10x10 bin loads the default 10x10 agent (whatever ran before)
     doc = client.get("/v1/policies").json()
     names = {p["name"] for p in doc["policies"]}
     assert {"max-contact", "first-fit", "agent:10x10", "agent:6x6"} <= names
