@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .. import policies
 
-    entries = policies.available()
+    entries = {**policies.available(), **policies.turning()}
     width = max(len(n) for n in entries)
     for name, desc in entries.items():
         print(f"{name:<{width}}  {desc}")

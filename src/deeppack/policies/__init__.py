@@ -13,7 +13,16 @@ from typing import Any
 
 from .base import Policy, PolicyProtocol, reset_policy
 
-__all__ = ["Policy", "PolicyProtocol", "get", "available", "register", "reset_policy"]
+__all__ = [
+    "Policy",
+    "PolicyProtocol",
+    "ROTATING",
+    "get",
+    "available",
+    "register",
+    "reset_policy",
+    "turning",
+]
 
 # name -> "module:Class"; modules are imported only when a policy is asked for.
 _REGISTRY: dict[str, str] = {
@@ -28,6 +37,20 @@ _REGISTRY: dict[str, str] = {
     "maxrects-cp": "deeppack.policies.maxrects:MaxRectsCP",
     "guillotine-bssf-sas": "deeppack.policies.guillotine:GuillotineBssfSas",
 }
+
+
+ROTATING = (
+    "maxrects-bssf",
+    "maxrects-bl",
+    "maxrects-cp",
+    "skyline",
+    "guillotine-bssf-sas",
+    "shelf",
+    "shelf-next-fit",
+)
+"""Heuristics that turn items when asked: ``get(NAME, rotation=True)`` or the name ``NAME-rot``
+(the same policy). They then need an env with ``rotation=True``. First fit, max contact, random
+and the agents need neither: they turn items whenever the env allows it."""
 
 
 def register(name: str, target: str) -> None:
@@ -54,9 +77,14 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
         return load(name[len("agent:") :], **kwargs)
     if ":" in name and name not in _REGISTRY:
         return _outside(name, **kwargs)
+    if name.endswith("-rot") and name[: -len("-rot")] in ROTATING and name not in _REGISTRY:
+        if kwargs.pop("rotation", True) is not True:
+            raise ValueError(f"policy {name!r} turns items; rotation=False contradicts the name")
+        return _resolve(_REGISTRY[name[: -len("-rot")]])(rotation=True, **kwargs)
     if name not in _REGISTRY:
         raise ValueError(
-            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL"
+            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, NAME-rot for "
+            f"{', '.join(ROTATING)}, or agent:MODEL"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
 
@@ -107,5 +135,15 @@ def _outside(spec: str, **kwargs: Any) -> PolicyProtocol:
 
 
 def available() -> dict[str, str]:
-    """``{name: one-line description}`` of every registered policy, sorted by name."""
+    """``{name: one-line description}`` of every registered policy, sorted by name (the
+    ``-rot`` names are :func:`turning`'s)."""
     return {name: _resolve(t).description for name, t in sorted(_REGISTRY.items())}
+
+
+def turning() -> dict[str, str]:
+    """``{NAME-rot: one-line description}`` for the heuristics of :data:`ROTATING`: the names
+    that turn items and need an env with ``rotation=True``."""
+    return {
+        f"{name}-rot": _resolve(_REGISTRY[name]).description + "; turns items (rotation=True)"
+        for name in ROTATING
+    }

@@ -100,13 +100,15 @@ def free_cover(free: np.ndarray) -> list[Section]:
 
 class GuillotineBssfSas(StatefulHeuristic):
     """Guillotine, best short side fit, shorter-axis split, merging (``rectpack``
-    ``GuillotineBssfSas``, no rotation); see the module docstring."""
+    ``GuillotineBssfSas``); see the module docstring. ``rotation=True`` turns items as
+    ``rectpack`` with ``rot=True`` does (both orientations scored; ties to the item as it
+    arrives), in an env with ``rotation=True``."""
 
     name = "guillotine-bssf-sas"
     description = "Guillotine, best short side fit, shorter-axis split (rectpack GuillotineBssfSas)"
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, rotation: bool = False) -> None:
+        super().__init__(rotation)
         self._sections: list[Section] = []
         self._chosen = -1
 
@@ -114,17 +116,21 @@ class GuillotineBssfSas(StatefulHeuristic):
         self._sections = free_cover(free)
 
     def _choose(self, free: np.ndarray, w: int, h: int) -> Position | None:
-        best, best_fit = -1, 0
-        for i, (_, _, sw, sh) in enumerate(self._sections):
-            if w <= sw and h <= sh:
-                fit = min(sw - w, sh - h)
-                if best < 0 or fit < best_fit:
-                    best, best_fit = i, fit
+        # rectpack with rot=True: every section for the item as it arrives, then every section
+        # for it turned; the smallest fit wins, ties to the first (so to the item as it arrives).
+        sizes = ((w, h), (h, w)) if self.rotation else ((w, h),)
+        best, best_fit, best_o = -1, 0, 0
+        for o, (iw, ih) in enumerate(sizes):
+            for i, (_, _, sw, sh) in enumerate(self._sections):
+                if iw <= sw and ih <= sh:
+                    fit = min(sw - iw, sh - ih)
+                    if best < 0 or fit < best_fit:
+                        best, best_fit, best_o = i, fit, o
         self._chosen = best
         if best < 0:
             return None
         x, y, _, _ = self._sections[best]
-        return y, x
+        return (y, x, best_o) if self.rotation else (y, x)
 
     def _commit(self, row: int, col: int, w: int, h: int) -> None:
         x, y, sw, sh = self._sections.pop(self._chosen)

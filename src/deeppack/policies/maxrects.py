@@ -167,19 +167,40 @@ class MaxRects(StatefulHeuristic):
     order = "rectpack"
     """Free-list order, which decides ties: see :func:`split_free_rects`."""
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, rotation: bool = False) -> None:
+        super().__init__(rotation)
         self._rects: list[Rect] = []
 
     def _resync(self, free: np.ndarray) -> None:
         self._rects = maximal_free_rects(free, self.order)
 
     def _choose(self, free: np.ndarray, w: int, h: int) -> Position | None:
-        fits = [r for r in self._rects if r[2] >= w and r[3] >= h]
-        if not fits:
-            return None
-        x, y, _, _ = fits[self._pick(fits, free, w, h)]
-        return y, x
+        if not self.rotation or w == h:
+            fits = [r for r in self._rects if r[2] >= w and r[3] >= h]
+            if not fits:
+                return None
+            x, y, _, _ = fits[self._pick(fits, free, w, h)]
+            return (y, x, 0) if self.rotation else (y, x)
+        return self._choose_turning(free, w, h)
+
+    def _choose_turning(self, free: np.ndarray, w: int, h: int) -> Position | None:
+        """``rectpack``'s order with rotation: every free rectangle the item fits as it arrives,
+        in list order, then every one it fits turned; the best score wins, ties to the first."""
+        best: tuple[float, int, int, int] | None = None  # (score, row, col, orientation)
+        for o, (iw, ih) in enumerate(((w, h), (h, w))):
+            fits = [r for r in self._rects if r[2] >= iw and r[3] >= ih]
+            if not fits:
+                continue
+            k = self._pick(fits, free, iw, ih)
+            score = self._score(fits[k], free, iw, ih)
+            if best is None or score < best[0]:
+                best = (score, fits[k][1], fits[k][0], o)
+        return None if best is None else best[1:]
+
+    def _score(self, rect: Rect, free: np.ndarray, w: int, h: int) -> float:
+        """The rule's score of a ``w x h`` item at ``rect``'s corner (lower is better): what
+        compares the two orientations."""
+        raise NotImplementedError
 
     def _commit(self, row: int, col: int, w: int, h: int) -> None:
         self._rects = split_free_rects(self._rects, col, row, w, h, self.order)
@@ -187,6 +208,19 @@ class MaxRects(StatefulHeuristic):
     def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
         """Index into ``fits`` (the rectangles the item fits, in list order, at least one)."""
         raise NotImplementedError
+
+
+def jylanki_contact(free: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Jylanki's ``ContactPointScoreNode`` of a ``w x h`` item at every top-left cell,
+    ``(H-h+1, W-w+1)`` int (empty when the item does not fit the bin): unit edges against
+    occupied cells, plus ``h`` when it touches a side wall and ``w`` when it touches the top or
+    bottom wall, once each even when it spans the bin wall to wall (where
+    :func:`~deeppack.policies.simple.contact_scores` counts both walls)."""
+    H, W = free.shape
+    if w > W or h > H:
+        return np.zeros((0, 0), np.int64)
+    scores = np.asarray(contact_scores(free, w, h), np.int64)
+    return scores - (h if w == W else 0) - (w if h == H else 0)
 
 
 class MaxRectsBSSF(MaxRects):
@@ -198,11 +232,14 @@ class MaxRectsBSSF(MaxRects):
     """
 
     name = "maxrects-bssf"
-    description = "MaxRects, best short side fit (rectpack MaxRectsBssf, no rotation)"
+    description = "MaxRects, best short side fit (rectpack MaxRectsBssf)"
 
     def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
         scores = [min(rw - w, rh - h) for _, _, rw, rh in fits]
         return scores.index(min(scores))
+
+    def _score(self, rect: Rect, free: np.ndarray, w: int, h: int) -> float:
+        return min(rect[2] - w, rect[3] - h)
 
 
 class MaxRectsBL(MaxRects):
@@ -220,6 +257,9 @@ class MaxRectsBL(MaxRects):
     def _pick(self, fits: list[Rect], free: np.ndarray, w: int, h: int) -> int:
         rows = [ry for _, ry, _, _ in fits]
         return rows.index(min(rows))
+
+    def _score(self, rect: Rect, free: np.ndarray, w: int, h: int) -> float:
+        return rect[1] + h  # rectpack's y + h: the far edge, which the turn changes
 
 
 class MaxRectsCP(MaxRects):
@@ -248,3 +288,17 @@ class MaxRectsCP(MaxRects):
         scores = contact_scores(free, w, h)  # (H-h+1, W-w+1); every fitting corner is inside
         s = [int(scores[ry, rx]) for rx, ry, _, _ in fits]
         return s.index(max(s))
+
+    def _choose_turning(self, free: np.ndarray, w: int, h: int) -> Position | None:
+        """Jylanki's ``FindPositionForNewNodeContactPoint`` with rotation: per free rectangle in
+        list order, the item as it arrives, then turned; the first strictly higher score wins.
+        His score counts a wall once when the item spans the bin from wall to wall
+        (:func:`jylanki_contact`), which differs between the two orientations."""
+        sizes = ((w, h), (h, w))
+        maps = [jylanki_contact(free, iw, ih) for iw, ih in sizes]
+        best, pos = -1, None
+        for rx, ry, rw, rh in self._rects:
+            for o, (iw, ih) in enumerate(sizes):
+                if rw >= iw and rh >= ih and maps[o][ry, rx] > best:
+                    best, pos = int(maps[o][ry, rx]), (ry, rx, o)
+        return pos

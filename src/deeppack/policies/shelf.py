@@ -1,4 +1,4 @@
-"""Shelf packers: Shelf First Fit and Shelf Next Fit (Jylanki 2010), without rotation.
+"""Shelf packers: Shelf First Fit and Shelf Next Fit (Jylanki 2010).
 
 The bin is filled with shelves: full-width strips stacked one after the other from row 0. Items
 on a shelf stand side by side from column 0, each at the shelf's first row. The last shelf is
@@ -23,6 +23,12 @@ Orientation. Jylanki stacks shelves upwards from the bottom of a y-up frame and 
 top to bottom: his bottom-left is our top-left) and an item goes to row ``startY``, column
 ``currentX``. PE is invariant under the mirror.
 
+Rotation. ``rotation=True`` (``shelf-rot``, ``shelf-next-fit-rot``) follows his ``ShelfBinPack``
+as published, which always considers turns: a shelf accepts the item when it fits in either
+orientation, his ``RotateToShelf`` rule picks the orientation, and a new shelf takes the item
+long side horizontal (:meth:`ShelfFirstFit._choose_turning`). ``rectpack`` has no shelf packer,
+so ``tests/test_rotation_heuristics.py`` pins these with hand-drawn cases.
+
 State. The shelves (first row, height, used width) follow the policy's own placements. When the
 observed grid is not the one predicted, the policy starts over with one empty shelf right past
 the deepest occupied row (everything past it is free).
@@ -43,11 +49,12 @@ class ShelfFirstFit(StatefulHeuristic):
     next_fit = False
     """Try only the last shelf (Shelf Next Fit)."""
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, rotation: bool = False) -> None:
+        super().__init__(rotation)
         self._shelves: list[list[int]] = []  # [first row, height, used width], in stacking order
         self._bin = (0, 0)  # (W, H)
         self._chosen = -1  # index of the shelf chosen; len(shelves) opens a new one
+        self._start = 0  # a new shelf's starting height
 
     def _resync(self, free: np.ndarray) -> None:
         H, W = free.shape
@@ -57,6 +64,8 @@ class ShelfFirstFit(StatefulHeuristic):
         self._shelves = [[start, 0, 0]]
 
     def _choose(self, free: np.ndarray, w: int, h: int) -> Position | None:
+        if self.rotation:
+            return self._choose_turning(w, h)
         W, H = self._bin
         shelves = self._shelves
         last = len(shelves) - 1
@@ -69,12 +78,40 @@ class ShelfFirstFit(StatefulHeuristic):
         y, sh, _ = shelves[last]
         if y + sh + h <= H:
             self._chosen = last + 1
+            self._start = h
             return y + sh, 0
+        return None
+
+    def _choose_turning(self, w: int, h: int) -> Position | None:
+        """Jylanki's ``ShelfBinPack::Insert`` with turns: a shelf takes the item if it fits in
+        either orientation (``FitsOnShelf``); it is then turned by his ``RotateToShelf`` rule
+        (turn a wide item that does not fit the shelf's width or is shorter than the shelf, turn
+        a tall item taller than the shelf when it fits the width lying down). A new shelf takes
+        the item with its long side horizontal when that fits the bin's width."""
+        W, H = self._bin
+        shelves = self._shelves
+        last = len(shelves) - 1
+        for i in [last] if self.next_fit else range(len(shelves)):
+            y, sh, x = shelves[i]
+            room = H - y if i == last else sh  # only the last shelf may grow
+            if (x + w <= W and h <= room) or (x + h <= W and w <= room):
+                turn = (
+                    (w > h and w > W - x) or (w > h and w < sh) or (w < h and h > sh and h <= W - x)
+                )
+                self._chosen = i
+                return y, x, int(turn)
+        turn = w < h and h <= W  # the long side horizontal
+        ph = w if turn else h
+        y, sh, _ = shelves[last]
+        if y + sh + ph <= H:
+            self._chosen = last + 1
+            self._start = ph
+            return y + sh, 0, int(turn)
         return None
 
     def _commit(self, row: int, col: int, w: int, h: int) -> None:
         if self._chosen == len(self._shelves):
-            self._shelves.append([row, h, w])
+            self._shelves.append([row, max(self._start, h), w])
         else:
             shelf = self._shelves[self._chosen]
             shelf[1] = max(shelf[1], h)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Policy
+from .stateful import check_rotation_mask
 
 
 def skyline_heights(free: np.ndarray) -> np.ndarray:
@@ -60,20 +61,50 @@ def skyline_position(free: np.ndarray, w: int, h: int) -> tuple[int, int] | None
     return None if best < 0 else (best_rest, best)
 
 
+def skyline_position_turning(free: np.ndarray, w: int, h: int) -> tuple[int, int, int] | None:
+    """Where Skyline-BL with rotation puts a ``w x h`` item: ``(row, col, orientation)``, or
+    ``None`` when it fits in neither orientation.
+
+    ``rectpack``'s ``SkylineBl`` with ``rot=True``: the candidates of the item as it arrives, then
+    (unless square) those of the turned item, all scored by the far edge ``row + height`` as
+    placed; the smallest wins, ties to the item as it arrives, then the smallest column.
+    """
+    best = None
+    for o, (iw, ih) in enumerate(((w, h), (h, w)) if w != h else ((w, h),)):
+        pos = skyline_position(free, iw, ih)
+        if pos is not None and (best is None or pos[0] + ih < best[0]):
+            best = (pos[0] + ih, pos[0], pos[1], o)
+    return None if best is None else best[1:]
+
+
 class SkylineBL(Policy):
-    """Skyline Bottom-Left, mirrored to top-left (``rectpack`` ``SkylineBl``, no rotation)."""
+    """Skyline Bottom-Left, mirrored to top-left (``rectpack`` ``SkylineBl``).
+
+    Args:
+        rotation: turn items as ``rectpack``'s ``SkylineBl`` with ``rot=True`` does
+            (:func:`skyline_position_turning`); then it needs an env with ``rotation=True``.
+    """
 
     name = "skyline"
     description = "Skyline bottom-left (mirrored to top-left; rectpack SkylineBl)"
 
+    def __init__(self, rotation: bool = False) -> None:
+        self.rotation = bool(rotation)
+        if rotation:
+            self.name = self.name + "-rot"
+            self.description = self.description + "; turns items (rotation=True)"
+
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        codec = self.codec(free, action_mask)  # placed as the item arrives (orientation 0)
+        codec = self.codec(free, action_mask)
+        if self.rotation:
+            check_rotation_mask(self.name, codec)
         if action_mask is not None:
             action_mask = self.mask_for(free, w, h, action_mask)  # checks its shape and values
         if w == 0:
             return codec.skip
-        pos = skyline_position(free, w, h)
+        turning = skyline_position_turning if self.rotation else skyline_position
+        pos = turning(free, w, h)
         if pos is None:
             return codec.skip
         a = codec.encode(*pos)

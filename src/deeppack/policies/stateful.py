@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..types import ActionCodec
 from .base import Policy
 
-Position = tuple[int, int]
-"""``(row, col)`` of an item's top-left cell."""
+Position = tuple[int, int] | tuple[int, int, int]
+"""``(row, col)`` of an item's top-left cell, or ``(row, col, orientation)`` from a rule that
+turns items (orientation 1: turned 90°)."""
 
 
 class StatefulHeuristic(Policy):
@@ -25,11 +27,23 @@ class StatefulHeuristic(Policy):
     - ``_resync(free)``: build the state from a grid (the empty grid gives the initial state);
     - ``_choose(free, w, h) -> (row, col) | None``: where the rule puts a ``w x h`` item, or
       ``None`` to skip; it may remember what it chose for ``_commit`` but must not change the
-      state;
-    - ``_commit(row, col, w, h)``: update the state for the placement ``_choose`` returned.
+      state. A rule that turns items (``self.rotation``) returns ``(row, col, orientation)``,
+      orientation 1 for the item turned (placed ``h x w``);
+    - ``_commit(row, col, w, h)``: update the state for the placement ``_choose`` returned
+      (``w x h`` as placed: turned when ``_choose`` turned it).
+
+    ``rotation=True`` makes the rule turn items as its reference does; it then needs an env
+    that allows turns (an action mask of ``2*W*H + 1`` entries) and refuses any other.
     """
 
-    def __init__(self) -> None:
+    rotation = False
+    """Whether this rule may turn items (set by ``rotation=True`` or a ``-rot`` name)."""
+
+    def __init__(self, rotation: bool = False) -> None:
+        if rotation:
+            self.rotation = True
+            self.name = self.name + "-rot"
+            self.description = self.description + "; turns items (rotation=True)"
         self._expected: np.ndarray | None = None
         self.resyncs = 0
         """How often the state was rebuilt from a non-empty grid that differed from the
@@ -41,7 +55,9 @@ class StatefulHeuristic(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, w, h = self.decode(observation)
-        codec = self.codec(free, action_mask)  # placed as the item arrives (orientation 0)
+        codec = self.codec(free, action_mask)
+        if self.rotation:
+            check_rotation_mask(self.name, codec)
         skip = codec.skip
         if w == 0:
             return skip
@@ -62,10 +78,12 @@ class StatefulHeuristic(Policy):
         self._expected = free.copy()
         if pos is None:
             return skip
-        r, c = pos
-        self._commit(r, c, w, h)
-        self._expected[r : r + h, c : c + w] = 0
-        return codec.encode(r, c)
+        r, c = pos[:2]
+        o = pos[2] if len(pos) > 2 else 0
+        pw, ph = (h, w) if o else (w, h)
+        self._commit(r, c, pw, ph)
+        self._expected[r : r + ph, c : c + pw] = 0
+        return codec.encode(r, c, o)
 
     # ------------------------------------------------------------------ for subclasses
     def _resync(self, free: np.ndarray) -> None:
@@ -76,6 +94,16 @@ class StatefulHeuristic(Policy):
 
     def _commit(self, row: int, col: int, w: int, h: int) -> None:
         raise NotImplementedError
+
+
+def check_rotation_mask(name: str, codec: ActionCodec) -> None:
+    """A turning rule's guard: ``ValueError`` unless the env allows turns (``codec.rotation``,
+    read from the action mask's length)."""
+    if not codec.rotation:
+        raise ValueError(
+            f"{name} turns items: it needs an env with rotation=True (an action mask of "
+            f"2*W*H + 1 = {2 * codec.cells + 1} entries); use the name without -rot otherwise"
+        )
 
 
 def occupied_runs(free: np.ndarray) -> list[tuple[int, int, int]]:

@@ -135,6 +135,15 @@ class StrongTrainConfig:
     past ``iterations`` until it is spent (0 = no budget: ``iterations`` rounds)."""
     snapshot_dir: str = ""
     """Also write every validated model to ``DIR/round{N}`` (for snapshot ensembles)."""
+    rotation: bool = False
+    """Play with 90° turns allowed (``ActionCodec(W, H, rotation=True)``): every decision scores
+    the afterstates of both orientations, as :class:`~deeppack.agents.afterstate.StrongPolicy`
+    does in an env with ``rotation=True``; exploration draws among the placements of both. Not
+    with ``crn_pairs`` (their branches are drawn without turns)."""
+
+    def __post_init__(self) -> None:
+        if self.rotation and self.crn_pairs:
+            raise ValueError("rotation=True does not combine with crn_pairs > 0 (set one of them)")
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
@@ -205,34 +214,57 @@ def play(
     rng: np.random.Generator | None = None,
     perimeter: bool = False,
     start: PackState | None = None,
+    rotation: bool = False,
 ) -> Episode:
     """Play one episode; ``net=None`` plays max contact (the warm-start prior).
 
     ``start`` continues from a mid-episode state instead of an empty bin (``items`` are then the
-    items still to come). The episode ends after the last item or once the bin is full.
+    items still to come). The episode ends after the last item or once the bin is full. With
+    ``rotation`` the actions are those of ``ActionCodec(width, height, rotation=True)`` and each
+    decision considers the item as it arrives and turned (a square item only as it arrives).
     """
-    codec = ActionCodec(width, height)
+    codec = ActionCodec(width, height, rotation)
     state = PackState.empty(width, height) if start is None else start
     xs, rs, qs, ex, acts = [], [], [], [], []
     for w, h in items:
-        feas = G.feasible_map(state.free, w, h)
         explored = False
         q = np.nan
         action = codec.skip
-        if not feas.any():
+        turns = codec.orientations if w != h else 1
+        feas = [G.feasible_map(state.free, *((h, w) if o else (w, h))) for o in range(turns)]
+        if not any(f.any() for f in feas):
             pass
         elif net is None:
-            score = np.where(feas, G.contact_map(state.free, w, h), -1)
-            action = codec.encode(*divmod(int(np.argmax(score)), width))
+            best_c = -1
+            for o in range(turns):
+                iw, ih = (h, w) if o else (w, h)
+                score = np.where(feas[o], G.contact_map(state.free, iw, ih), -1)
+                k = int(np.argmax(score))
+                if score.flat[k] > best_c:  # ties keep the item as it arrives
+                    best_c, action = int(score.flat[k]), codec.encode(*divmod(k, width), o)
         else:
-            dec = score_placements(net, state.free, w, h, state.t, state.discarded, feas)
-            best = int(np.argmax(dec.scores))
-            q = float(dec.scores[best])
+            rows, cols, orient, scores = [], [], [], []
+            skip_score = -np.inf
+            for o in range(turns):
+                if not feas[o].any():
+                    continue
+                iw, ih = (h, w) if o else (w, h)
+                dec = score_placements(net, state.free, iw, ih, state.t, state.discarded, feas[o])
+                rows.append(dec.rows)
+                cols.append(dec.cols)
+                orient.append(np.full(dec.rows.size, o))
+                scores.append(dec.scores[:-1])
+                skip_score = float(dec.scores[-1])  # one afterstate whichever way it is turned
+            rows_, cols_ = np.concatenate(rows), np.concatenate(cols)
+            orient_ = np.concatenate(orient)
+            all_scores = np.append(np.concatenate(scores), skip_score)
+            best = int(np.argmax(all_scores))
+            q = float(all_scores[best])
             if rng is not None and eps > 0 and rng.random() < eps:
-                best = int(rng.integers(dec.rows.size))  # random placement (not skip)
+                best = int(rng.integers(rows_.size))  # random placement (not skip)
                 explored = True
-            if best < dec.rows.size:
-                action = codec.encode(dec.rows[best], dec.cols[best])
+            if best < rows_.size:
+                action = codec.encode(rows_[best], cols_[best], orient_[best])
         state, placement, _ = transition.step(state, (w, h), action, codec)
         rs.append(0.0 if placement is None else placement.area / codec.cells)
         xs.append(afterstate_features(state.free, state.t, state.discarded, history, perimeter))
@@ -329,10 +361,19 @@ def lambda_targets(ep: Episode, lam: float) -> np.ndarray:
     return y
 
 
-def validate(net: ValueNet, sequences: list[list[tuple[int, int]]]) -> float:
-    """Mean PE of the greedy policy on ``sequences``."""
+def validate(
+    net: ValueNet, sequences: list[list[tuple[int, int]]], rotation: bool = False
+) -> float:
+    """Mean PE of the greedy policy on ``sequences`` (turns allowed with ``rotation``)."""
     cfg = net.config
-    return float(np.mean([play(net, s, cfg.width, cfg.height, cfg.history).pe for s in sequences]))
+    return float(
+        np.mean(
+            [
+                play(net, s, cfg.width, cfg.height, cfg.history, rotation=rotation).pe
+                for s in sequences
+            ]
+        )
+    )
 
 
 # ---------------------------------------------------------------------- the loop
@@ -448,7 +489,7 @@ def train(
         """Validate the current weights; keep them when they are the best so far."""
         nonlocal best
         net = export_net(model, cfg.net, kappa)
-        val = validate(net, val_seqs)
+        val = validate(net, val_seqs, cfg.rotation)
         row = {
             "iteration": it,
             "seconds": round(time.time() - t0, 1),
@@ -515,7 +556,7 @@ def train(
             for _ in range(cfg.warm_episodes):
                 if spent():
                     break
-                ep = play(None, draw(), W, H, hist, perimeter=per)
+                ep = play(None, draw(), W, H, hist, perimeter=per, rotation=cfg.rotation)
                 replay.add(ep.x, lambda_targets(ep, 1.0))
                 played(ep, pes)
             loss = fit(cfg.warm_updates, cfg.lr) if replay.n else math.nan
@@ -538,7 +579,7 @@ def train(
             for _ in range(cfg.episodes_per_iter):
                 if spent():
                     break
-                ep = play(net, draw(), W, H, hist, eps=eps, rng=rng, perimeter=per)
+                ep = play(net, draw(), W, H, hist, eps, rng, perimeter=per, rotation=cfg.rotation)
                 replay.add(ep.x, lambda_targets(ep, cfg.lam))
                 played(ep, pes)
             for _ in range(cfg.crn_pairs if not spent() else 0):
@@ -600,6 +641,7 @@ def main(argv: list[str] | None = None) -> int:
         help="no training: write the ensemble of these models (one config) to --out",
     )
     p.add_argument("--half", action="store_true", help="with --combine: store float16 weights")
+    p.add_argument("--rotation", action="store_true", help="play with 90° turns allowed")
     for f in (
         "warm_episodes",
         "warm_updates",
@@ -648,7 +690,7 @@ def main(argv: list[str] | None = None) -> int:
         column_bias=a.column_bias,
         top_k=a.top_k,
     )
-    cfg = StrongTrainConfig(net=net, generator=a.generator)
+    cfg = StrongTrainConfig(net=net, generator=a.generator, rotation=a.rotation)
     for k, v in vars(a).items():
         if v is not None and hasattr(cfg, k) and k not in ("net", "generator"):
             setattr(cfg, k, v)
