@@ -4,7 +4,8 @@ It holds ``N`` :class:`~deeppack.types.PackState` s and their item sequences, an
 bin with the one rule, :func:`deeppack.transition.step`, scoring each step with the same
 :class:`~deeppack.rewards.Reward` object and ending an episode with the same
 :func:`deeppack.transition.done` as :class:`~deeppack.env.DeepPackEnv`. What it adds is batching:
-the observations ``(N, 2, H, W)`` uint8 and action masks ``(N, W*H + 1)`` bool of all bins live in
+the observations ``(N, 2, H, W)`` uint8 and action masks ``(N, A)`` bool (``A = W*H + 1``, or
+``2*W*H + 1`` with ``rotation=True``) of all bins live in
 two preallocated arrays, so one forward pass of a Q-network chooses every bin's action.
 ``tests/test_vecenv.py`` replays it against the env step by step.
 
@@ -38,13 +39,22 @@ class VecPackEnv:
         width, height: the bin.
         num_envs: bins stepped side by side.
         reward: a reward name or object for :func:`deeppack.rewards.make_reward`.
+        rotation: allow 90° turns, as ``DeepPackEnv(rotation=True)``: actions and masks of
+            ``ActionCodec(width, height, rotation=True)`` (``2*W*H + 1``).
     """
 
-    def __init__(self, width: int, height: int, num_envs: int, reward: str | Reward = "deeppack"):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        num_envs: int,
+        reward: str | Reward = "deeppack",
+        rotation: bool = False,
+    ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.width, self.height, self.num_envs = int(width), int(height), int(num_envs)
-        self.codec = ActionCodec(self.width, self.height)
+        self.codec = ActionCodec(self.width, self.height, rotation)
         self.reward_fn = make_reward(reward)
         H, W, N = self.height, self.width, self.num_envs
         self.obs = np.ones((N, 2, H, W), dtype=np.uint8)  # the current observations
@@ -103,4 +113,7 @@ class VecPackEnv:
             return
         w, h = self.items[i][state.t]
         self.obs[i, 1, :h, :w] = 0
-        self.masks[i, :-1] = G.feasible_map(state.free, w, h).ravel()
+        cells = self.codec.cells
+        self.masks[i, :cells] = G.feasible_map(state.free, w, h).ravel()
+        if self.codec.rotation:
+            self.masks[i, cells : 2 * cells] = G.feasible_map(state.free, h, w).ravel()

@@ -82,6 +82,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=None, help="run seed (default: the preset's)")
     parser.add_argument(
+        "--rotation",
+        action="store_true",
+        help="train with 90° turns allowed (actions 2*W*H + 1): paper and deeppack set "
+        "env.rotation, strong and afterstate set rotation",
+    )
+    parser.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -178,6 +184,11 @@ def run(args: argparse.Namespace) -> int:
             if make_generator(args.generator).independent(W, H):
                 trainer = "expected"
     if trainer == "expected":
+        if args.rotation:
+            raise ValueError(
+                "--rotation does not apply to the staged-DP trainer (independent items); "
+                "use --preset afterstate"
+            )
         return _run_expected(args, W, H)
     return _run_afterstate(args, W, H)
 
@@ -208,7 +219,10 @@ def _run_afterstate(args: argparse.Namespace, W: int, H: int) -> int:
     from ..training import afterstate
     from ..training.common import new_run_dir, run_lock
 
-    cfg = _budget_and_seed(afterstate.preset(W, H, args.generator), args)
+    cfg = afterstate.preset(W, H, args.generator)
+    if args.rotation:
+        cfg = dataclasses.replace(cfg, rotation=True)
+    cfg = _budget_and_seed(cfg, args)
     env = f"{cfg.generator}-{W}x{H}"
     out = new_run_dir(args.out, env, args.preset, cfg.seed, ("model.json",))
     with run_lock(out):
@@ -262,6 +276,8 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
         cfg = make_config(args.preset, W, H)
     if args.generator:
         sections.setdefault("env", {})["generator"] = args.generator
+    if args.rotation:
+        sections.setdefault("env", {})["rotation"] = True
     sched = {
         key: value
         for key, value in (
@@ -333,6 +349,8 @@ def _command_line(args: argparse.Namespace, cfg) -> str:
     parts += [f"--steps {cfg.schedule.total_steps}", f"--seed {cfg.schedule.seed}"]
     if args.generator:
         parts.append(f"--generator {args.generator}")
+    if args.rotation:
+        parts.append("--rotation")
     parts += [f"--set {pair}" for pair in args.set]
     if args.threads:
         parts.append(f"--threads {args.threads}")

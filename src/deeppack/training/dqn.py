@@ -35,6 +35,7 @@ from ..agents.dqn.update import LinearSchedule, epsilon_greedy, gradient_steps, 
 from ..env import DeepPackEnv
 from ..evaluate import evaluate, summarize
 from ..generators import make_generator
+from ..types import ActionCodec
 from .common import RunLog, SigintFlag, crossed, progress_bar
 
 METRIC_FIELDS = (
@@ -105,7 +106,8 @@ def train(
     """
     run_dir = Path(run_dir)
     env_cfg, net_cfg, dqn_cfg, sched = cfg.env, cfg.network, cfg.dqn, cfg.schedule
-    W, H, A = env_cfg.width, env_cfg.height, env_cfg.width * env_cfg.height + 1
+    W, H, rot = env_cfg.width, env_cfg.height, env_cfg.rotation
+    A = ActionCodec(W, H, rot).n
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError("--device cuda asked for, but torch sees no CUDA device")
     dev = torch.device(device)
@@ -124,14 +126,14 @@ def train(
     # ---------------------------------------------------------------- the pieces
     torch.manual_seed(sched.seed)
     rng = np.random.default_rng(sched.seed)
-    online = build_network(net_cfg, W, H).to(dev)
-    target = build_network(net_cfg, W, H).to(dev)
+    online = build_network(net_cfg, W, H, rot).to(dev)
+    target = build_network(net_cfg, W, H, rot).to(dev)
     target.load_state_dict(online.state_dict())
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.optim.lr, eps=cfg.optim.adam_eps)
     replay = ReplayBuffer(cfg.replay.capacity, (2, H, W), A)
     generator = make_generator(env_cfg.generator)
     envs = [
-        DeepPackEnv(W, H, generator=generator, reward=env_cfg.reward)
+        DeepPackEnv(W, H, generator=generator, reward=env_cfg.reward, rotation=rot)
         for _ in range(env_cfg.num_envs)
     ]
     accumulators = [NStepAccumulator(dqn_cfg.n_step, dqn_cfg.gamma) for _ in envs]
@@ -142,7 +144,9 @@ def train(
     )
     lr = LinearSchedule(cfg.optim.lr, cfg.optim.lr_end, sched.total_steps)
     val_sequences = validation_sequences(cfg)
-    policy = AgentPolicy(online, W, H, masked=cfg.exploration.mask_actions, name="validation")
+    policy = AgentPolicy(
+        online, W, H, masked=cfg.exploration.mask_actions, name="validation", rotation=rot
+    )
 
     step = updates = episodes_done = 0
     seconds_before = 0.0
@@ -214,7 +218,7 @@ def train(
         log.write()
 
     def validate() -> None:
-        summary = summarize(evaluate(policy, W, H, val_sequences))
+        summary = summarize(evaluate(policy, W, H, val_sequences, rotation=rot))
         log.evaluation(
             {
                 "step": step,
@@ -319,7 +323,12 @@ def train(
         evals,
         seconds_before + time.perf_counter() - t_start,
         AgentPolicy(
-            online, W, H, masked=cfg.exploration.mask_actions, name=f"{cfg.preset}-{W}x{H}"
+            online,
+            W,
+            H,
+            masked=cfg.exploration.mask_actions,
+            name=f"{cfg.preset}-{W}x{H}",
+            rotation=rot,
         ),
     )
 

@@ -46,6 +46,7 @@ from ..agents.dqn.update import (
     update_target,
 )
 from ..generators import make_generator
+from ..types import ActionCodec
 from ..vecenv import VecPackEnv
 from .common import RunLog, SigintFlag, crossed, progress_bar
 from .dqn import EVAL_FIELDS, METRIC_FIELDS, TrainResult, validation_sequences
@@ -87,13 +88,14 @@ def train(
     # ---------------------------------------------------------------- the pieces
     torch.manual_seed(sched.seed)
     rng = np.random.default_rng(sched.seed)
-    online = build_network(cfg.network, W, H).to(dev)
-    target = build_network(cfg.network, W, H).to(dev)
+    rot = env_cfg.rotation
+    online = build_network(cfg.network, W, H, rot).to(dev)
+    target = build_network(cfg.network, W, H, rot).to(dev)
     target.load_state_dict(online.state_dict())
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.optim.lr, eps=cfg.optim.adam_eps)
-    replay = ReplayBuffer(cfg.replay.capacity, (2, H, W), W * H + 1)
+    replay = ReplayBuffer(cfg.replay.capacity, (2, H, W), ActionCodec(W, H, rot).n)
     generator = make_generator(env_cfg.generator)
-    envs = VecPackEnv(W, H, N, reward=env_cfg.reward)
+    envs = VecPackEnv(W, H, N, reward=env_cfg.reward, rotation=rot)
     accumulators = [NStepAccumulator(dqn_cfg.n_step, dqn_cfg.gamma) for _ in range(N)]
     epsilon = LinearSchedule(
         explore.eps_start, explore.eps_end, round(explore.fraction * sched.total_steps)
@@ -111,7 +113,7 @@ def train(
     best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
 
     def validate() -> None:
-        pe, invalid = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions)
+        pe, invalid = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions, rot)
         row = {
             "step": step,
             "seconds": round(time.perf_counter() - t_start, 3),
@@ -243,6 +245,7 @@ def train(
             masked=explore.mask_actions,
             name=f"{cfg.preset}-{W}x{H}",
             skip_only_when_stuck=explore.skip_only_when_stuck,
+            rotation=rot,
         ),
     )
 
@@ -254,13 +257,15 @@ def greedy_pe(
     sequences: list[list[tuple[int, int]]],
     allowed: Any,
     masked: bool = True,
+    rotation: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Play every sequence at once, greedily: ``(pe, invalid)``, each ``(len(sequences),)``.
 
     ``allowed(masks) -> masks`` is the agent's action rule (the env's mask, or it with skip
-    removed where a placement fits); ``masked=False`` takes the argmax over all actions.
+    removed where a placement fits); ``masked=False`` takes the argmax over all actions;
+    ``rotation`` plays with turns allowed (a network with ``2*W*H + 1`` outputs).
     """
-    envs = VecPackEnv(width, height, len(sequences), reward="area")
+    envs = VecPackEnv(width, height, len(sequences), reward="area", rotation=rotation)
     for i, items in enumerate(sequences):
         envs.reset(i, items)
     dev = next(net.parameters()).device

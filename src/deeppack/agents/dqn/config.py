@@ -53,9 +53,14 @@ class EnvConfig:
     """Reward name for :func:`deeppack.rewards.make_reward` (the paper's: ``"deeppack"``)."""
     num_envs: int = 1
     """Environments stepped side by side; one batched forward pass chooses all their actions."""
+    rotation: bool = False
+    """Allow 90° turns (``DeepPackEnv(rotation=True)``): the Q-network has ``2*W*H + 1`` outputs,
+    ``a = o*W*H + r*W + c`` (:class:`~deeppack.types.ActionCodec` with ``rotation=True``)."""
 
     def __post_init__(self) -> None:
         _check_ranges(self, width=(1, 1024), height=(1, 1024), num_envs=(1, 4096))
+        if not isinstance(self.rotation, bool):
+            raise ValueError(f"EnvConfig.rotation must be true or false, got {self.rotation!r}")
 
 
 @dataclass

@@ -79,7 +79,7 @@ class PaperQNetwork(nn.Module):
     representation) and fc2. The flatten size is found by a dummy forward pass.
     """
 
-    def __init__(self, cfg: NetworkConfig, width: int, height: int) -> None:
+    def __init__(self, cfg: NetworkConfig, width: int, height: int, rotation: bool = False) -> None:
         super().__init__()
         self.encoder = ObservationEncoder(cfg.channels, cfg.layout, cfg.upscale)
         c_in = self.encoder.out_channels()
@@ -101,7 +101,7 @@ class PaperQNetwork(nn.Module):
         with torch.no_grad():
             dummy = torch.ones(1, 2, height, width, dtype=torch.uint8)
             n_flat = self.features(self.encoder(dummy)).shape[1]
-        n_actions = ActionCodec(width, height).n  # W*H placements + skip
+        n_actions = ActionCodec(width, height, rotation).n  # W*H (x2 turned) placements + skip
         self.head = nn.Sequential(
             nn.Linear(n_flat, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, n_actions)
         )
@@ -111,14 +111,18 @@ class PaperQNetwork(nn.Module):
         return self.head(self.features(self.encoder(obs)))
 
 
-NetworkBuilder = Callable[[NetworkConfig, int, int], nn.Module]
+NetworkBuilder = Callable[..., nn.Module]
 
 NETWORKS: dict[str, NetworkBuilder] = {"paper": PaperQNetwork}
-"""Network families: name -> ``f(cfg, width, height) -> nn.Module``."""
+"""Network families: name -> ``f(cfg, width, height, rotation=False) -> nn.Module`` with
+``ActionCodec(width, height, rotation).n`` outputs."""
 
 
-def build_network(cfg: NetworkConfig, width: int, height: int) -> nn.Module:
-    """The network named by ``cfg.arch`` for a ``width x height`` bin."""
+def build_network(cfg: NetworkConfig, width: int, height: int, rotation: bool = False) -> nn.Module:
+    """The network named by ``cfg.arch`` for a ``width x height`` bin (``2*W*H + 1`` outputs
+    with ``rotation``)."""
     if cfg.arch not in NETWORKS:
         raise ValueError(f"unknown network {cfg.arch!r}; known: {', '.join(sorted(NETWORKS))}")
+    if rotation:
+        return NETWORKS[cfg.arch](cfg, width, height, rotation=True)
     return NETWORKS[cfg.arch](cfg, width, height)

@@ -36,6 +36,9 @@ class AgentPolicy:
         compiled: for single decisions, use a traced and frozen TorchScript copy of ``net``
             (about half the per-call overhead on a CPU). It snapshots the weights, so leave it
             off for a network that is still training.
+        rotation: the network has ``2*W*H + 1`` outputs (trained with turns allowed); it then
+            needs an env with ``rotation=True``. A network without turns acts in such an env
+            too, placing items as they arrive (its skip mapped to the env's).
     """
 
     description = "trained Q-network, greedy"
@@ -50,13 +53,15 @@ class AgentPolicy:
         skip_only_when_stuck: bool = False,
         meta: dict[str, Any] | None = None,
         compiled: bool = False,
+        rotation: bool = False,
     ) -> None:
         self.net = net.eval()
         self._device = next(net.parameters()).device
         self.compiled = bool(compiled)
         self._fast: Any = None
         self.width, self.height = int(width), int(height)
-        self.codec = ActionCodec(self.width, self.height)
+        self.rotation = bool(rotation)
+        self.codec = ActionCodec(self.width, self.height, self.rotation)
         self.n_actions = self.codec.n
         self.masked = bool(masked)
         self.skip_only_when_stuck = bool(skip_only_when_stuck)
@@ -103,14 +108,38 @@ class AgentPolicy:
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The greedy action for one ``(2, H, W)`` observation."""
         obs = self._check(observation, batched=False)
+        mask, env_skip = self._env_mask(action_mask)
         net = self._single()
         with torch.inference_mode():
             x = torch.from_numpy(obs)[None].to(self._device)
             q = net(x)[0].cpu()  # (A,)
-            if self.masked and action_mask is not None:
-                allowed = self._allowed(np.asarray(action_mask)[None])[0]
+            if self.masked and mask is not None:
+                allowed = self._allowed(mask[None])[0]
                 q = q.masked_fill(torch.from_numpy(~allowed), float("-inf"))
-            return int(q.argmax())
+            a = int(q.argmax())
+        return env_skip if env_skip is not None and a == self.codec.skip else a
+
+    def _env_mask(self, action_mask: np.ndarray | None) -> tuple[np.ndarray | None, int | None]:
+        """The env's mask in this network's layout, and the env's skip action when it differs
+        from the network's (a network without turns in an env with turns: the first
+        orientation block and skip).
+
+        Raises:
+            ValueError: a mask of another length, e.g. a network with turns in an env without.
+        """
+        if action_mask is None:
+            return None, None
+        mask = np.asarray(action_mask)
+        cells = self.codec.cells
+        if mask.shape == (self.n_actions,):
+            return mask, None
+        if not self.rotation and mask.shape == (2 * cells + 1,):
+            return np.concatenate([mask[:cells], mask[-1:]]), 2 * cells
+        turns = "an env with rotation=True" if self.rotation else "an env without rotation"
+        raise ValueError(
+            f"{self.name} has {self.n_actions} actions ({turns}); the action mask has "
+            f"{mask.shape} entries"
+        )
 
     def _allowed(self, masks: np.ndarray) -> np.ndarray:
         """``(B, A)`` bool: the actions the greedy argmax may take, given the env's masks."""
@@ -121,8 +150,14 @@ class AgentPolicy:
     def act_batch(
         self, observations: np.ndarray, action_masks: np.ndarray | None = None
     ) -> np.ndarray:
-        """Greedy actions ``(B,)`` int64 for ``(B, 2, H, W)`` observations and ``(B, A)`` masks."""
+        """Greedy actions ``(B,)`` int64 for ``(B, 2, H, W)`` observations and ``(B, A)`` masks
+        (``A`` the network's actions, :attr:`n_actions`)."""
         obs = self._check(observations, batched=True)
+        if action_masks is not None and np.shape(action_masks) != (len(obs), self.n_actions):
+            raise ValueError(
+                f"{self.name}: action masks must have shape ({len(obs)}, {self.n_actions}), got "
+                f"{np.shape(action_masks)}"
+            )
         with torch.inference_mode():
             x = torch.from_numpy(obs).to(self._device)
             q = self.net(x).cpu()  # (B, A)
@@ -166,7 +201,7 @@ def load_dqn(
     W, H = meta["bin"]
     meta = {**meta, "source": str(path)}
     check_compatible(meta, cfg.env.width, cfg.env.height, cfg.to_dict()["network"])
-    net = build_network(cfg.network, W, H)
+    net = build_network(cfg.network, W, H, cfg.env.rotation)
     weights = read_tensors(weights_path)
     try:
         net.load_state_dict(weights)
@@ -187,6 +222,7 @@ def load_dqn(
         meta=meta,
         compiled=compiled,
         skip_only_when_stuck=use_mask and cfg.exploration.skip_only_when_stuck,
+        rotation=cfg.env.rotation,
     )
     policy._single()  # trace now, so the first decision is as fast as the others
     return policy
