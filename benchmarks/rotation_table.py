@@ -1,14 +1,26 @@
-"""Rotation on and off, policy by policy, on strip cuts with items turned (rot:strip-10x10) and
-as cut (strip-10x10); paired differences to the best heuristic with turns allowed.
+"""Rotation on and off, policy by policy, at 10x10, 20x20 and 40x40: strip cuts with every item
+turned with probability 1/2 (``rot:strip-SxS``) and as cut (``strip-SxS``), each played with turns
+allowed and with turns off; the gain of allowing turns per policy (paired, on the same
+sequences), and each policy against the best turning heuristic on turned items with turns on.
 
-Usage: python benchmarks/rotation_table.py [--episodes 300]  (one process)
+A heuristic of :data:`deeppack.policies.ROTATING` is played as ``NAME-rot`` with turns on and as
+``NAME`` with turns off; first fit, max contact and the agents turn items whenever the env allows.
+Every figure is a mean PE in % over the benchmark's first episodes (its own seeds, 910 / 920 / 940
+and 610 / 620 / 640); a ``±`` is the half-width of the paired difference's 95 % confidence
+interval.
+
+Usage: python benchmarks/rotation_table.py [--episodes 300,200,100] [--sizes 10,20,40]
+(one process; about 15 minutes on the project's 2-core machine)
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -17,37 +29,95 @@ from deeppack import policies
 from deeppack.benchmarks import BENCHMARKS
 from deeppack.evaluate import evaluate
 
-POLICIES = {
-    "agent:10x10": lambda: deeppack.load("10x10"),
-    "agent:10x10 transpose": lambda: deeppack.load("10x10", symmetry="transpose"),
-    "max-contact": lambda: policies.get("max-contact"),
-    "first-fit": lambda: policies.get("first-fit"),
-    "maxrects-cp (never turns)": lambda: policies.get("maxrects-cp"),
-}
+HEURISTICS = (
+    "maxrects-bl",
+    "maxrects-cp",
+    "maxrects-bssf",
+    "skyline",
+    "guillotine-bssf-sas",
+    "shelf",
+    "max-contact",
+    "first-fit",
+)
+"""Heuristics in the table (the turning ones as ``NAME-rot`` with turns on)."""
+
+
+def agents(side: int) -> dict[str, Callable[[], object]]:
+    """The agents of a ``side x side`` row block: the rotation model at 10x10, and the shipped
+    strip model (never trained with turns) with the transposition average."""
+    out: dict[str, Callable[[], object]] = {}
+    if side == 10:
+        out["agent:rot-10x10"] = lambda: deeppack.load("rot-10x10")
+    out[f"agent:{side}x{side} transpose"] = lambda: deeppack.load(
+        f"{side}x{side}", symmetry="transpose"
+    )
+    return out
+
+
+def heuristic(name: str, turns: bool) -> object:
+    """``name`` as played with turns on (``NAME-rot`` when it has one) or off."""
+    return (
+        policies.get(name, rotation=True)
+        if turns and name in policies.ROTATING
+        else (policies.get(name))
+    )
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> str:
+    """``a - b`` in pp with the half-width of its 95 % confidence interval."""
+    d = 100 * (a - b)
+    half = 1.96 * d.std(ddof=1) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return f"{d.mean():+.2f} ± {half:.2f}"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=300)
-    n = parser.parse_args().episodes
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {n} episodes per row")
-    print("| benchmark | policy | turns | mean PE | paired diff vs best heuristic with turns |")
-    print("| --- | --- | --- | ---: | --- |")
-    for bench in ("rot:strip-10x10", "strip-10x10"):
-        seqs = BENCHMARKS[bench].sequences(n)
-        res = {}
-        for name, make in POLICIES.items():
-            for rot in (False, True):
-                recs = evaluate(make(), 10, 10, seqs, rotation=rot)
-                res[(name, rot)] = np.array([r.pe for r in recs])
-        heuristics = [k for k in res if k[1] and not k[0].startswith("agent")]
-        best = max(heuristics, key=lambda k: res[k].mean())
-        for (name, rot), v in res.items():
-            d = v - res[best]
-            half = 1.96 * d.std(ddof=1) / np.sqrt(n)
-            diff = f"{100 * d.mean():+.2f} ± {100 * half:.2f} vs {best[0]}"
-            turns = "yes" if rot else "no"
-            print(f"| {bench} | {name} | {turns} | {100 * v.mean():.2f} | {diff} |", flush=True)
+    parser.add_argument("--episodes", default="300,200,100", help="per size, comma separated")
+    parser.add_argument("--sizes", default="10,20,40")
+    args = parser.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    episodes = [int(n) for n in args.episodes.split(",")]
+    if len(episodes) == 1:
+        episodes *= len(sizes)
+    t0 = time.time()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; deeppack {deeppack.__version__}")
+    for side, n in zip(sizes, episodes, strict=True):
+        turned = BENCHMARKS[f"rot:strip-{side}x{side}"].sequences(n)
+        plain = BENCHMARKS[f"strip-{side}x{side}"].sequences(n)
+        makers: dict[str, Callable[[bool], object]] = {
+            name: (lambda turns, make=make: make()) for name, make in agents(side).items()
+        }
+        makers.update(
+            {name: (lambda turns, name=name: heuristic(name, turns)) for name in HEURISTICS}
+        )
+        pe: dict[tuple[str, str, bool], np.ndarray] = {}
+        for name, make in makers.items():
+            for family, seqs in (("turned", turned), ("plain", plain)):
+                for turns in (True, False):
+                    recs = evaluate(make(turns), side, side, seqs, rotation=turns)
+                    assert all(r.invalid == 0 for r in recs)
+                    pe[(name, family, turns)] = np.array([r.pe for r in recs])
+        best = max(HEURISTICS, key=lambda h: pe[(h, "turned", True)].mean())
+        print()
+        print(f"{side}x{side}, {n} episodes per cell; best turning heuristic on turned items: "
+              f"{best}{'-rot' if best in policies.ROTATING else ''}")  # fmt: skip
+        print()
+        print(
+            "| policy | turned, turns on | turned, off | gain | as cut, turns on | as cut, off "
+            "| gain | turned, on: vs best heuristic |"
+        )
+        print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for name in makers:
+            a, b = pe[(name, "turned", True)], pe[(name, "turned", False)]
+            c, d = pe[(name, "plain", True)], pe[(name, "plain", False)]
+            vs = "0" if name == best else paired(a, pe[(best, "turned", True)])
+            label = f"`{name}-rot` / `{name}`" if name in policies.ROTATING else f"`{name}`"
+            print(
+                f"| {label} | {100 * a.mean():.2f} | {100 * b.mean():.2f} | {paired(a, b)} "
+                f"| {100 * c.mean():.2f} | {100 * d.mean():.2f} | {paired(c, d)} | {vs} |",
+                flush=True,
+            )
+    print(f"\n{time.time() - t0:.0f} s")
 
 
 if __name__ == "__main__":

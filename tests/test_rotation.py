@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from deeppack import policies, transition
+from deeppack import benchmarks, policies, transition
 from deeppack.env import DeepPackEnv
 from deeppack.types import ActionCodec, PackState
 
@@ -133,3 +133,25 @@ def test_evaluate__rotation_benchmark_plays_with_turns_allowed():
     without = evaluate("max-contact", 10, 10, seqs)
     assert np.mean([r.pe for r in with_turns]) > np.mean([r.pe for r in without])
     assert all(r.invalid == 0 for r in with_turns)
+
+
+def test_shipped_rot_10x10__turns_items_validly_with_its_recorded_lineage():
+    import deeppack
+
+    agent = deeppack.load("rot-10x10")
+    meta = agent.meta
+    assert meta["symmetry"] == agent.symmetry and "selection" in meta
+    assert all("--rotation" in m["training"] for m in meta["members"])
+    b = benchmarks.get("rot:strip-10x10")
+    env = DeepPackEnv(10, 10, rotation=True)
+    turned = 0
+    for items in b.sequences(8):
+        obs, info = env.reset(options={"items": items})
+        agent.reset()
+        done = False
+        while not done:
+            a = agent.act(obs, info["action_mask"])
+            assert info["action_mask"][a] == 1
+            obs, _, done, _, info = env.step(a)
+            turned += info["placement"]["rotated"]
+    assert turned > 0

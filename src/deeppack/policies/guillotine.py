@@ -32,6 +32,11 @@ after each insert. The square-section rule alone matters: with ``sw <= sh`` the 
 scores 93.7 % instead of 92.9 % on ``paper-5x5`` (5000 episodes), the likely reason an earlier
 independent measurement's "~94 %" for this rule (his code and ``rectpack``) sits above ours.
 
+Rotation (``guillotine-bssf-sas-rot``). ``rectpack`` with ``rot=True`` scores every section for
+the item as it arrives, then every section for it turned, and takes the smallest fit, ties to the
+first (so to the item as it arrives); the chosen section is split for the size as placed. Equal
+placements and orientations are pinned in ``tests/test_rotation_heuristics.py``.
+
 State. The section list follows the policy's own placements (it cannot be read off the grid);
 when the observed grid is not the one predicted, the list is rebuilt as a disjoint cover of the
 free cells (row runs stacked into rectangles), see

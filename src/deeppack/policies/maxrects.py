@@ -25,6 +25,19 @@ Jylanki's C++ ``MaxRectsBinPack`` differs: he breaks BSSF ties by the long-side 
 ties by the smaller x, and orders his list otherwise (swap-removes, pieces appended);
 ``rectpack`` does none of this, and neither do BSSF and BL here. ``rectpack`` has no Contact
 Point rule, so :class:`MaxRectsCP` follows Jylanki, list order included.
+
+Rotation (``rotation=True``, or the names ``maxrects-bssf-rot``, ``maxrects-bl-rot``,
+``maxrects-cp-rot``; an env with ``rotation=True``). ``rectpack`` 0.2.2 with ``rotation=True``
+chains the candidates orientation first: every free rectangle the item fits as it arrives, in
+list order, then every one it fits turned, and takes ``min`` of the score, so a tie goes to the
+item as it arrives. Its BL score is ``y + h`` with the orientation's own height (the far edge,
+which the turn changes), its BSSF score the shorter leftover side of the turned size. BSSF and
+BL here do exactly that (``tests/test_rotation_heuristics.py`` pins equal placements and
+orientations episode by episode). Jylanki's C++ interleaves instead (per free rectangle: upright,
+then flipped), which breaks ties otherwise; :class:`MaxRectsCP`, his rule, keeps his order, and
+his contact score, which counts a wall once when the item spans the bin from wall to wall
+(:func:`jylanki_contact`): with a fixed size that shifts every candidate alike, but the two
+orientations of one item can differ by it.
 """
 
 from __future__ import annotations

@@ -22,6 +22,12 @@ management): candidates at segment left ends and right-aligned to segment right 
 ``y + h``, ``min`` over candidates in increasing x, so ties go to the smallest x;
 ``tests/test_baselines.py`` pins equal placements. Jylanki's C++ ``SkylineBinPack`` tries only
 left-aligned positions and breaks ties by the narrowest segment, so it can differ.
+
+Rotation (``skyline-rot`` = ``SkylineBL(rotation=True)``). ``rectpack``'s ``SkylineBl`` with
+``rot=True`` appends the turned item's candidates (only when ``w != h``) after the item's own and
+takes the smallest far edge ``y + h`` over all, ties to the first: the item as it arrives, then the
+smallest column (:func:`skyline_position_turning`; equal placements pinned in
+``tests/test_rotation_heuristics.py``).
 """
 
 from __future__ import annotations
