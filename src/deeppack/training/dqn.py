@@ -52,7 +52,7 @@ METRIC_FIELDS = (
     "eval_pe",
 )
 """The columns of ``metrics.csv``."""
-EVAL_FIELDS = ("step", "seconds", "pe", "ci95", "invalid", "perfect")
+EVAL_FIELDS = ("step", "seconds", "pe", "ci95", "invalid", "perfect", "skipped")
 """The columns of ``eval.csv``."""
 
 
@@ -227,6 +227,7 @@ def train(
                 "ci95": summary.ci95,
                 "invalid": summary.mean_invalid,
                 "perfect": summary.perfect,
+                "skipped": summary.mean_skipped,
             }
         )
 

@@ -34,6 +34,7 @@ from torch import nn
 
 from ..agents.dqn import checkpoint as ckpt
 from ..agents.dqn.config import TrainConfig
+from ..agents.dqn.masks import skip_only_when_stuck
 from ..agents.dqn.network import build_network
 from ..agents.dqn.policy import AgentPolicy
 from ..agents.dqn.replay import NStepAccumulator, ReplayBuffer
@@ -42,7 +43,6 @@ from ..agents.dqn.update import (
     epsilon_greedy,
     gradient_steps,
     masked_argmax,
-    skip_only_when_stuck,
     update_target,
 )
 from ..generators import make_generator
@@ -113,7 +113,9 @@ def train(
     best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
 
     def validate() -> None:
-        pe, invalid = greedy_pe(online, W, H, val_sequences, allowed, explore.mask_actions, rot)
+        pe, invalid, skipped = greedy_pe(
+            online, W, H, val_sequences, allowed, explore.mask_actions, rot
+        )
         row = {
             "step": step,
             "seconds": round(time.perf_counter() - t_start, 3),
@@ -121,6 +123,7 @@ def train(
             "ci95": float(1.96 * pe.std(ddof=1) / math.sqrt(len(pe))) if len(pe) > 1 else 0.0,
             "invalid": float(invalid.mean()),
             "perfect": float((pe >= 1.0 - 1e-9).mean()),
+            "skipped": float(skipped.mean()),
         }
         log.evaluation(row)
         if row["pe"] > best["pe"]:
@@ -258,8 +261,9 @@ def greedy_pe(
     allowed: Any,
     masked: bool = True,
     rotation: bool = False,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Play every sequence at once, greedily: ``(pe, invalid)``, each ``(len(sequences),)``.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Play every sequence at once, greedily: ``(pe, invalid, skipped)``, each
+    ``(len(sequences),)``.
 
     ``allowed(masks) -> masks`` is the agent's action rule (the env's mask, or it with skip
     removed where a placement fits); ``masked=False`` takes the argmax over all actions;
@@ -279,4 +283,5 @@ def greedy_pe(
     net.train(was_training)
     pe = np.array([envs.pe(i) for i in range(envs.num_envs)])
     invalid = np.array([envs.states[i].invalid for i in range(envs.num_envs)], dtype=float)
-    return pe, invalid
+    skipped = np.array([envs.states[i].skipped for i in range(envs.num_envs)], dtype=float)
+    return pe, invalid, skipped
