@@ -102,7 +102,8 @@ def check_rotation_mask(name: str, codec: ActionCodec) -> None:
     if not codec.rotation:
         raise ValueError(
             f"{name} turns items: it needs an env with rotation=True (an action mask of "
-            f"2*W*H + 1 = {2 * codec.cells + 1} entries); use the name without -rot otherwise"
+            f"2*W*H + 1 = {2 * codec.cells + 1} entries, deeppack evaluate --rotation); without "
+            "turns use the name without -rot"
         )
 
 
