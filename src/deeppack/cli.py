@@ -20,6 +20,9 @@ COMMANDS: dict[str, str] = {
     "train": "train",
     "pack": "pack",
     "demo": "demo",
+    "sweep": "sweep",
+    "export": "export",
+    "serve": "serve",
 }
 
 
@@ -64,6 +67,10 @@ def main(argv: list[str] | None = None) -> int:
             "PIL": "vision",
             "matplotlib": "vision",
             "ray": "ray",
+            "onnx": "onnx",
+            "onnxruntime": "onnx",
+            "fastapi": "serve",
+            "uvicorn": "serve",
         }
         hint = extra.get((exc.name or "").split(".")[0])
         msg = f"missing optional dependency {exc.name!r}"

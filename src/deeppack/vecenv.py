@@ -4,7 +4,8 @@ It holds ``N`` :class:`~deeppack.types.PackState` s and their item sequences, an
 bin with the one rule, :func:`deeppack.transition.step`, scoring each step with the same
 :class:`~deeppack.rewards.Reward` object and ending an episode with the same
 :func:`deeppack.transition.done` as :class:`~deeppack.env.DeepPackEnv`. What it adds is batching:
-the observations ``(N, 2, H, W)`` uint8 and action masks ``(N, W*H + 1)`` bool of all bins live in
+the observations ``(N, 2, H, W)`` uint8 and action masks ``(N, A)`` bool (``A = W*H + 1``, or
+``2*W*H + 1`` with ``rotation=True``) of all bins live in
 two preallocated arrays, so one forward pass of a Q-network chooses every bin's action.
 ``tests/test_vecenv.py`` replays it against the env step by step.
 
@@ -38,8 +39,10 @@ class VecPackEnv:
         width, height: the bin.
         num_envs: bins stepped side by side.
         reward: a reward name or object for :func:`deeppack.rewards.make_reward`.
+        rotation: allow 90° turns, as ``DeepPackEnv(rotation=True)``: actions and masks of
+            ``ActionCodec(width, height, rotation=True)`` (``2*W*H + 1``).
         items: ``"rect"`` (default) or ``"polyomino"`` (irregular items, as the env's option;
-            without rotation).
+            with ``rotation`` four orientations, ``4*W*H + 1``).
     """
 
     def __init__(
@@ -48,6 +51,7 @@ class VecPackEnv:
         height: int,
         num_envs: int,
         reward: str | Reward = "deeppack",
+        rotation: bool = False,
         items: str = "rect",
     ):
         if num_envs < 1:
@@ -56,7 +60,7 @@ class VecPackEnv:
         if items not in ("rect", "polyomino"):
             raise ValueError(f"items must be 'rect' or 'polyomino', got {items!r}")
         self.items_kind = items
-        self.codec = ActionCodec(self.width, self.height)
+        self.codec = ActionCodec(self.width, self.height, rotation, items == "polyomino")
         self.reward_fn = make_reward(reward)
         H, W, N = self.height, self.width, self.num_envs
         self.obs = np.ones((N, 2, H, W), dtype=np.uint8)  # the current observations
@@ -121,4 +125,8 @@ class VecPackEnv:
             self.obs[i, 1, :h, :w] = 0
         else:  # an irregular item: 0 on its mask's cells
             self.obs[i, 1, :h, :w] -= item.mask
-        self.masks[i, :-1] = G.item_feasible_map(state.free, item).ravel()
+        cells = self.codec.cells
+        for o in range(self.codec.orientations):  # a rectangle: o and o + 2 alike
+            placed = item.quarter(o)
+            block = self.masks[i, o * cells : (o + 1) * cells]
+            block[:] = G.item_feasible_map(state.free, placed).ravel()

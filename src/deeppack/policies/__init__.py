@@ -13,7 +13,16 @@ from typing import Any
 
 from .base import Policy, PolicyProtocol, reset_policy
 
-__all__ = ["Policy", "PolicyProtocol", "get", "available", "register", "reset_policy"]
+__all__ = [
+    "Policy",
+    "PolicyProtocol",
+    "ROTATING",
+    "get",
+    "available",
+    "register",
+    "reset_policy",
+    "turning",
+]
 
 # name -> "module:Class"; modules are imported only when a policy is asked for.
 _REGISTRY: dict[str, str] = {
@@ -31,6 +40,20 @@ _REGISTRY: dict[str, str] = {
 }
 
 
+ROTATING = (
+    "maxrects-bssf",
+    "maxrects-bl",
+    "maxrects-cp",
+    "skyline",
+    "guillotine-bssf-sas",
+    "shelf",
+    "shelf-next-fit",
+)
+"""Heuristics that turn items when asked: ``get(NAME, rotation=True)`` or the name ``NAME-rot``
+(the same policy). They then need an env with ``rotation=True``. First fit, max contact, random
+and the agents need neither: they turn items whenever the env allows it."""
+
+
 def register(name: str, target: str) -> None:
     """Register a policy class under ``name``; ``target`` is ``"module:Class"``."""
     _REGISTRY[name] = target
@@ -46,6 +69,8 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
 
     - a registered name (``available()`` lists them), e.g. ``"max-contact"``;
     - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``);
+    - ``onnx:PATH`` runs a model exported by ``deeppack export MODEL --onnx PATH`` with
+      onnxruntime (:func:`deeppack.agents.onnx_policy.load_onnx`);
     - ``module:Class`` or ``path/to/file.py:Class`` builds a user's policy class (any class with
       ``act(observation, action_mask)`` and ``reset(seed=None)``), with ``kwargs``.
     """
@@ -53,11 +78,22 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
         from .. import load
 
         return load(name[len("agent:") :], **kwargs)
+    if name.startswith("onnx:"):
+        from ..agents.onnx_policy import load_onnx
+
+        if kwargs:
+            raise ValueError(f"{name}: an exported model takes no options, got {sorted(kwargs)}")
+        return load_onnx(name[len("onnx:") :], name=name)
     if ":" in name and name not in _REGISTRY:
         return _outside(name, **kwargs)
+    if name.endswith("-rot") and name[: -len("-rot")] in ROTATING and name not in _REGISTRY:
+        if kwargs.pop("rotation", True) is not True:
+            raise ValueError(f"policy {name!r} turns items; rotation=False contradicts the name")
+        return _resolve(_REGISTRY[name[: -len("-rot")]])(rotation=True, **kwargs)
     if name not in _REGISTRY:
         raise ValueError(
-            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL"
+            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, NAME-rot for "
+            f"{', '.join(ROTATING)}, agent:MODEL or onnx:PATH"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
 
@@ -108,5 +144,15 @@ def _outside(spec: str, **kwargs: Any) -> PolicyProtocol:
 
 
 def available() -> dict[str, str]:
-    """``{name: one-line description}`` of every registered policy, sorted by name."""
+    """``{name: one-line description}`` of every registered policy, sorted by name (the
+    ``-rot`` names are :func:`turning`'s)."""
     return {name: _resolve(t).description for name, t in sorted(_REGISTRY.items())}
+
+
+def turning() -> dict[str, str]:
+    """``{NAME-rot: one-line description}`` for the heuristics of :data:`ROTATING`: the names
+    that turn items and need an env with ``rotation=True``."""
+    return {
+        f"{name}-rot": _resolve(_REGISTRY[name]).description + "; turns items (rotation=True)"
+        for name in ROTATING
+    }
