@@ -104,6 +104,9 @@ class DeepPackEnv(gym.Env):
     - ``layout``: ``"stacked"`` (default, ``(2, H, W)``) or ``"side_by_side"`` (``(1, H, 2W)``).
     - ``render_mode``: ``None``, ``"rgb_array"`` (bin and item as an image) or ``"ansi"`` (text).
     - ``rotation``: allow 90° turns (default ``False``: exactly the env without the option).
+    - ``lookahead``, ``buffer``, ``bins``: the stream options (defaults 0, 1, ``None``: this
+      env exactly). Any other value builds :class:`deeppack.stream.StreamPackEnv` (a subclass;
+      its docstring has the observations, actions, masks and ``info`` of each option).
 
     ## Version History
     - v0: initial version. Later within v0 (no change to spaces, rewards or dynamics): ``info``
@@ -116,6 +119,16 @@ class DeepPackEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 2}
 
+    def __new__(cls, *args: Any, **kwargs: Any) -> DeepPackEnv:
+        """``DeepPackEnv(lookahead=k, buffer=k, bins=m)`` builds the stream env
+        (:class:`deeppack.stream.StreamPackEnv`, a subclass); the defaults build this one."""
+        options = {k: kwargs[k] for k in ("lookahead", "buffer", "bins") if k in kwargs}
+        if cls is DeepPackEnv and stream_options(**options) != (0, 1, None):
+            from .stream import StreamPackEnv
+
+            return super().__new__(StreamPackEnv)
+        return super().__new__(cls)
+
     def __init__(
         self,
         width: int = 5,
@@ -125,7 +138,12 @@ class DeepPackEnv(gym.Env):
         layout: str = "stacked",
         render_mode: str | None = None,
         rotation: bool = False,
+        lookahead: int = 0,
+        buffer: int = 1,
+        bins: int | None = None,
     ) -> None:
+        if stream_options(lookahead, buffer, bins) != (0, 1, None) and type(self) is DeepPackEnv:
+            raise ValueError("lookahead, buffer and bins need deeppack.stream.StreamPackEnv")
         check_bin(width, height)
         if not isinstance(rotation, (bool, np.bool_)):
             raise ValueError(f"rotation must be True or False, got {rotation!r}")
@@ -161,6 +179,16 @@ class DeepPackEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options={"items": [(w, h), ...]}`` fixes the sequence."""
         super().reset(seed=seed)
+        self._items = self._episode_items(options)
+        self._state = PackState.empty(self.width, self.height)
+        self._last_placement = None
+        self._done = transition.done(self._state, len(self._items))
+        self._sat = G.occupied_sat(self._state.free)
+        self._update_mask()
+        return self._obs(), self._info(after_step=False)
+
+    def _episode_items(self, options: dict[str, Any] | None) -> list[Item]:
+        """The episode's items: ``options["items"]`` checked, or a draw from the generator."""
         if options and options.get("items") is not None:
             items = options["items"]
             if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
@@ -169,13 +197,7 @@ class DeepPackEnv(gym.Env):
             check_items(len(items), 'options["items"]')
         else:
             items = self.generator(self.np_random, self.width, self.height).items
-        self._items = [Item.parse(it, self.width, self.height) for it in items]
-        self._state = PackState.empty(self.width, self.height)
-        self._last_placement = None
-        self._done = transition.done(self._state, len(self._items))
-        self._sat = G.occupied_sat(self._state.free)
-        self._update_mask()
-        return self._obs(), self._info(after_step=False)
+        return [Item.parse(it, self.width, self.height) for it in items]
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Place (or skip) the current item; see the class docstring for the rules."""
@@ -309,6 +331,32 @@ class DeepPackEnv(gym.Env):
                 out["rotated"] = False
             return out
         return {"placed": True, **last.as_dict(rotated=self.rotation)}
+
+
+def _whole(value: object, name: str, lo: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    if value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    if value > 64:
+        raise ValueError(f"{name} must be at most 64, got {value!r}")
+    return int(value)
+
+
+def stream_options(
+    lookahead: object = 0, buffer: object = 1, bins: object = None
+) -> tuple[int, int, int | None]:
+    """The env's stream options checked: ``(lookahead >= 0, buffer >= 1, bins >= 1 or None)``,
+    each at most 64; a one-line ``ValueError`` naming the bad one. ``buffer`` and ``bins``
+    together are refused (one choice per action: which item, or which bin, not both)."""
+    out = (
+        _whole(lookahead, "lookahead", 0),
+        _whole(buffer, "buffer", 1),
+        None if bins is None else _whole(bins, "bins", 1),
+    )
+    if out[1] > 1 and out[2] is not None:
+        raise ValueError("buffer and bins cannot be combined (use one of them, with lookahead)")
+    return out
 
 
 class SideBySide(gym.ObservationWrapper):

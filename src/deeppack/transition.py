@@ -13,12 +13,22 @@ In every case ``t += 1``. The rule is pure: the given state's arrays are never w
 env (:class:`~deeppack.env.DeepPackEnv`), the afterstate trainer, the staged-DP trainer (whose
 bitmask fast path is replayed against this function in the tests), the vision simulator and the
 evaluator all use it. Whether the episode is over is :func:`done`.
+
+Two more moves, for the env's stream options, each a thin layer over :func:`step`:
+
+- :func:`step_buffer`: a buffer is a tuple of items (``None`` for an empty slot); the action
+  (:class:`~deeppack.types.BufferCodec`) picks a slot and places or discards its item with
+  :func:`step`; the slot is left empty (the env refills it from the stream);
+- :func:`step_bins`: several open bins are a tuple of states; the action
+  (:class:`~deeppack.types.BinsCodec`) places the item into one of them with :func:`step`, or
+  closes one (a fresh empty state takes its slot). In this mode an item is never discarded: an
+  infeasible placement leaves every bin as it was and the item pending.
 """
 
 from __future__ import annotations
 
 from . import grid as G
-from .types import ActionCodec, Item, PackState, Placement
+from .types import ActionCodec, BinsCodec, BufferCodec, Item, PackState, Placement
 
 
 def step(
@@ -85,3 +95,64 @@ def rollout(
         if done(state, len(items)):
             break
     return out
+
+
+Buffer = tuple[Item | None, ...]
+"""The items a buffer holds, one per slot; ``None`` for an empty slot."""
+
+
+def step_buffer(
+    state: PackState, buffer: Buffer, action: int, codec: BufferCodec
+) -> tuple[PackState, Buffer, Placement | None, bool]:
+    """Place or discard one buffer item (``action`` of ``codec``) with :func:`step`.
+
+    Returns:
+        ``(next_state, next_buffer, placement, invalid)``: the chosen slot is empty in
+        ``next_buffer`` (also after an infeasible placement, whose item is discarded as in
+        :func:`step`). An action on an empty slot is infeasible and changes nothing but the
+        ``invalid`` count (``t`` does not move: no item was considered).
+
+    Raises:
+        ValueError: when ``action`` is outside ``codec``'s ``Discrete(n)`` or the buffer does
+            not have ``codec.slots`` slots.
+    """
+    if len(buffer) != codec.slots:
+        raise ValueError(f"buffer has {len(buffer)} slots, the codec {codec.slots}")
+    slot, cell = codec.decode(action)
+    item = buffer[slot]
+    if item is None:
+        s = state
+        nxt = PackState(
+            s.free, s.ids, s.t, s.placed, s.skipped, s.invalid + 1, s.discarded, s.extra
+        )
+        return nxt, buffer, None, True
+    inner = codec.cell
+    nxt, placement, invalid = step(state, item, inner.skip if cell is None else cell, inner)
+    rest = buffer[:slot] + (None,) + buffer[slot + 1 :]
+    return nxt, rest, placement, invalid
+
+
+def step_bins(
+    states: tuple[PackState, ...], item: Item | tuple[int, int], action: int, codec: BinsCodec
+) -> tuple[tuple[PackState, ...], Placement | None, bool, PackState | None]:
+    """Place ``item`` into one open bin, or close one (``action`` of ``codec``).
+
+    Returns:
+        ``(next_states, placement, invalid, closed)``: ``closed`` is the state of the bin a
+        close action took away (an empty state takes its slot), else ``None``. After a close or
+        an infeasible placement the item is still to be packed (``placement`` is ``None``).
+
+    Raises:
+        ValueError: when ``action`` is outside ``codec``'s ``Discrete(n)`` or there are not
+            ``codec.bins`` states.
+    """
+    if len(states) != codec.bins:
+        raise ValueError(f"{len(states)} open bins, the codec has {codec.bins}")
+    b, cell = codec.decode(action)
+    if cell is None:
+        fresh = PackState.empty(codec.width, codec.height)
+        return states[:b] + (fresh,) + states[b + 1 :], None, False, states[b]
+    nxt, placement, invalid = step(states[b], item, cell, codec.cell)
+    if invalid:
+        return states, None, True, None
+    return states[:b] + (nxt,) + states[b + 1 :], placement, False, None

@@ -18,6 +18,12 @@ a default (callers that unpack ``w, h = item`` keep working); a rotated placemen
 field of :class:`Placement` and a new block of actions in :class:`ActionCodec`; a lookahead or a
 buffer is a new field of :class:`PackState`. The one rule that moves a state is
 :func:`deeppack.transition.step`.
+
+The stream options of the env (``lookahead``, ``buffer``, ``bins``) keep :class:`PackState` as
+the state of one bin: a buffer is a tuple of items and several open bins a tuple of states,
+moved by :func:`deeppack.transition.step_buffer` and :func:`~deeppack.transition.step_bins`
+(both call :func:`~deeppack.transition.step`); their actions are :class:`BufferCodec` and
+:class:`BinsCodec`, one :class:`ActionCodec` block per slot or bin.
 """
 
 from __future__ import annotations
@@ -190,6 +196,132 @@ class ActionCodec:
         it arrives, or turned with ``orientation=1``)."""
         lo = orientation * self.cells
         return np.asarray(mask[lo : lo + self.cells], bool).reshape(self.height, self.width)
+
+
+@dataclass(frozen=True)
+class BufferCodec:
+    """The flat action encoding of a buffer of ``slots`` items (``DeepPackEnv(buffer=k)``).
+
+    Each slot ``i`` has one block of :class:`ActionCodec`'s placement actions
+    (``B = orientations * W*H`` actions), then one discard action per slot::
+
+        a = i*B + o*W*H + r*W + c     place buffer item i (orientation o) top-left at (r, c)
+        a = k*B + i                   discard buffer item i
+
+    Without rotation (``B = W*H``) that is ``a = i*W*H + r*W + c`` and ``a = k*W*H + i``;
+    ``n = k*B + k``. ``buffer=1`` is exactly :class:`ActionCodec` (discard = skip).
+    """
+
+    width: int
+    height: int
+    slots: int
+    rotation: bool = False
+
+    @property
+    def cell(self) -> ActionCodec:
+        """The codec of one slot's block (its placement actions only; skip is unused)."""
+        return ActionCodec(self.width, self.height, self.rotation)
+
+    @property
+    def block(self) -> int:
+        """Placement actions per slot: ``orientations * W*H``."""
+        return self.cell.skip
+
+    @property
+    def n(self) -> int:
+        """Number of actions, ``slots * (block + 1)``."""
+        return self.slots * (self.block + 1)
+
+    def discard(self, slot: int) -> int:
+        """The action that discards buffer item ``slot``."""
+        return self.slots * self.block + int(slot)
+
+    def encode(self, slot: int, row: int, col: int, orientation: int = 0) -> int:
+        """Place buffer item ``slot`` with its top-left cell at ``(row, col)``."""
+        return int(slot) * self.block + self.cell.encode(row, col, orientation)
+
+    def decode(self, action: object) -> tuple[int, int | None]:
+        """``(slot, cell action)``: the slot and its :class:`ActionCodec` action (``None`` for
+        a discard); ``ValueError`` outside ``Discrete(n)``."""
+        a = _check(action, self.n)
+        if a >= self.slots * self.block:
+            return a - self.slots * self.block, None
+        return divmod(a, self.block)
+
+    def mask(self, blocks: list[np.ndarray | None]) -> np.ndarray:
+        """The ``(n,)`` int8 mask from each slot's :class:`ActionCodec` mask (``None``: an
+        empty slot, all its actions masked, discard included)."""
+        out = np.zeros(self.n, np.int8)
+        for i, m in enumerate(blocks):
+            if m is not None:
+                out[i * self.block : (i + 1) * self.block] = m[: self.block]
+                out[self.slots * self.block + i] = 1
+        return out
+
+
+@dataclass(frozen=True)
+class BinsCodec:
+    """The flat action encoding of ``bins`` open bins (``DeepPackEnv(bins=m)``).
+
+    Each open bin ``b`` has one block of :class:`ActionCodec`'s placement actions
+    (``B = orientations * W*H``), then one close action per bin::
+
+        a = b*B + o*W*H + r*W + c     place the item into open bin b, top-left at (r, c)
+        a = m*B + b                   close bin b and open a fresh empty one in its slot
+
+    Without rotation that is ``a = b*W*H + r*W + c`` and ``a = m*W*H + b``; ``n = m*B + m``.
+    There is no skip: every item is packed.
+    """
+
+    width: int
+    height: int
+    bins: int
+    rotation: bool = False
+
+    @property
+    def cell(self) -> ActionCodec:
+        """The codec of one bin's block (its placement actions only; skip is unused)."""
+        return ActionCodec(self.width, self.height, self.rotation)
+
+    @property
+    def block(self) -> int:
+        """Placement actions per bin: ``orientations * W*H``."""
+        return self.cell.skip
+
+    @property
+    def n(self) -> int:
+        """Number of actions, ``bins * (block + 1)``."""
+        return self.bins * (self.block + 1)
+
+    def close(self, b: int) -> int:
+        """The action that closes open bin ``b``."""
+        return self.bins * self.block + int(b)
+
+    def encode(self, b: int, row: int, col: int, orientation: int = 0) -> int:
+        """Place the item into open bin ``b`` with its top-left cell at ``(row, col)``."""
+        return int(b) * self.block + self.cell.encode(row, col, orientation)
+
+    def decode(self, action: object) -> tuple[int, int | None]:
+        """``(bin, cell action)``: the bin and its :class:`ActionCodec` action (``None`` for a
+        close); ``ValueError`` outside ``Discrete(n)``."""
+        a = _check(action, self.n)
+        if a >= self.bins * self.block:
+            return a - self.bins * self.block, None
+        return divmod(a, self.block)
+
+    def mask(self, blocks: list[np.ndarray], closable: list[bool]) -> np.ndarray:
+        """The ``(n,)`` int8 mask from each bin's :class:`ActionCodec` mask and whether each
+        bin may be closed (it holds an item)."""
+        out = np.zeros(self.n, np.int8)
+        for b, m in enumerate(blocks):
+            out[b * self.block : (b + 1) * self.block] = m[: self.block]
+            out[self.bins * self.block + b] = bool(closable[b])
+        return out
+
+
+def _check(action: object, n: int) -> int:
+    """``action`` as an int in ``0 .. n - 1`` (the rules of :meth:`ActionCodec.check`)."""
+    return ActionCodec(n - 1, 1).check(action)
 
 
 @dataclass(frozen=True, eq=False)

@@ -33,6 +33,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from scipy import ndimage
 
+from .env import stream_options
 from .generators import Generator, make_generator
 from .rewards import AreaReward, DeepPackReward, Reward, make_reward
 from .types import ActionCodec, Item
@@ -54,6 +55,8 @@ class DeepPackVectorEnv(VectorEnv):
             other reward objects are not supported here (use ``vectorization_mode="sync"``).
         layout: only ``"stacked"`` (``(N, 2, H, W)`` observations).
         render_mode: only ``None``.
+        lookahead, buffer, bins: only the defaults (0, 1, ``None``); the stream options are
+            refused with a ``ValueError`` (``vectorization_mode="sync"`` steps them).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -67,7 +70,15 @@ class DeepPackVectorEnv(VectorEnv):
         reward: str | Reward | None = None,
         layout: str = "stacked",
         render_mode: str | None = None,
+        lookahead: int = 0,
+        buffer: int = 1,
+        bins: int | None = None,
     ) -> None:
+        if stream_options(lookahead, buffer, bins) != (0, 1, None):
+            raise ValueError(
+                "the vector env has no lookahead, buffer or bins; use "
+                "gymnasium.make_vec(..., vectorization_mode='sync') for them"
+            )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if not 1 <= num_envs <= 1 << 20:
