@@ -27,6 +27,7 @@ from .generators import (
     PaperRandom,
     PaperTable1,
     RandomlyTurned,
+    SeveralBins,
     Squares,
     StripCut,
     Turned,
@@ -56,6 +57,9 @@ class Benchmark:
     tags: tuple[str, ...] = field(default_factory=tuple)
     rotation: bool = False
     """Played with 90° turns allowed (``DeepPackEnv(rotation=True)``)."""
+    bins: int | None = None
+    """A multi-bin benchmark's open bins by default (``DeepPackEnv(bins=m)``; ``deeppack
+    evaluate --bins M`` overrides); ``None`` for single-bin benchmarks."""
     preloaded: tuple[tuple[Item, ...], ...] | None = field(default=None, repr=False, compare=False)
     """A file benchmark's sequences when :func:`from_file` has read them (the file is read once)."""
 
@@ -174,6 +178,35 @@ def _builtin() -> dict[str, Benchmark]:
     )
     out.update(_generalist())
     out.update(_rotation())
+    out.update(_multibin())
+    return out
+
+
+def _multibin() -> dict[str, Benchmark]:
+    """Long streams (200 to 1000 items) for several open bins, scored by the bins they use:
+    the paper's random items, and items cut from several bins at once (strip and guillotine
+    cuts, whose lower bound a perfect packer reaches). Seeds 1100..1199."""
+    out: dict[str, Benchmark] = {}
+    specs = [
+        ("bins-random-5x5", 5, 5, partial(PaperRandom, 300), "300 random items (the paper's rule)"),
+        ("bins-random-10x10", 10, 10, partial(PaperRandom, 200), "200 random items"),
+        ("bins-strip-10x10", 10, 10, partial(SeveralBins, StripCut(), 20), "20 bins' strip cuts"),
+        ("bins-strip-20x20", 20, 20, partial(SeveralBins, StripCut(), 12), "12 bins' strip cuts"),
+        ("bins-cut-10x10", 10, 10, partial(SeveralBins, GuillotineCut(), 30), "30 bins' cuts"),
+    ]
+    for k, (name, w, h, make, what) in enumerate(specs):
+        out[name] = Benchmark(
+            name,
+            w,
+            h,
+            make,
+            50,
+            seed=1100 + k,
+            description=f"{what} on {w} x {h}, one long stream per episode, several open bins",
+            optimum="unknown",
+            tags=("multibin",),
+            bins=1,
+        )
     return out
 
 
@@ -264,6 +297,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "generalist": tuple(sorted(_generalist())),
     "rotation": tuple(sorted(_rotation())),
     "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),
+    "multibin": tuple(sorted(_multibin())),
 }
 """Group name -> member benchmark names."""
 

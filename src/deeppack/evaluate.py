@@ -39,9 +39,20 @@ class EpisodeRecord:
     decisions: int
     seconds: float
     """Time spent inside ``policy.act`` (not the env)."""
+    bins_used: int | None = None
+    """Multi-bin episodes (``bins=m``): bins that held an item (else ``None``, not written)."""
+    lower_bound: int | None = None
+    """Multi-bin episodes: ``ceil(total item area / bin area)``."""
+    closed_pe: float | None = None
+    """Multi-bin episodes: mean PE of the bins closed during the episode (0.0 when none)."""
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The fields, the multi-bin ones only when set (single-bin CSVs keep their columns)."""
+        out = asdict(self)
+        for k in ("bins_used", "lower_bound", "closed_pe"):
+            if out[k] is None:
+                del out[k]
+        return out
 
 
 Observer = Callable[[np.ndarray, dict], "tuple[np.ndarray, np.ndarray] | None"]
@@ -97,7 +108,16 @@ def run_episode(
         decisions,
         spent,
     )
+    if "bins_used" in info:  # several open bins (DeepPackEnv(bins=m))
+        rec.bins_used = int(info["bins_used"])
+        rec.lower_bound = bins_lower_bound(items, env.width, env.height)
+        rec.closed_pe = float(info["closed_pe"])
     return rec, env
+
+
+def bins_lower_bound(items: Sequence[Item], width: int, height: int) -> int:
+    """``ceil(total item area / bin area)``: no packing uses fewer bins."""
+    return -(-sum(int(w) * int(h) for w, h in items) // (width * height))
 
 
 # Policies built in this process, by name: a worker builds each policy (an agent loads its
@@ -125,10 +145,11 @@ def _run_chunk(
     chunk: list[tuple[int, list[Item]]],
     name: str | None = None,
     rotation: bool = False,
+    options: dict | None = None,
 ) -> list[EpisodeRecord]:
     """Run episodes ``chunk = [(index, items), ...]``; episode ``index`` is reset with that seed."""
     policy = cached_policy(spec)
-    env = DeepPackEnv(width, height, reward="area", rotation=rotation)
+    env = DeepPackEnv(width, height, reward="area", rotation=rotation, **(options or {}))
     name = name or _label(spec)
     out = []
     for i, items in chunk:
@@ -187,6 +208,8 @@ class Job:
     """Policy name in the records (default: the spec)."""
     rotation: bool = False
     """Play in an env that allows 90° turns (``DeepPackEnv(rotation=True)``)."""
+    options: dict | None = None
+    """The env's stream options (``{"lookahead": k}``, ``{"buffer": k}``, ``{"bins": m}``)."""
 
 
 def _plan(job: Job) -> tuple[list[tuple[int, list[Item]]], list[int]]:
@@ -253,6 +276,7 @@ def evaluate_many(
             chunk,
             job.name or _label(job.policy),
             job.rotation,
+            job.options,
         )
 
     if backend == "ray":
@@ -292,6 +316,7 @@ def evaluate(
     desc: str | None = None,
     dedupe: bool = False,
     rotation: bool = False,
+    options: dict | None = None,
 ) -> list[EpisodeRecord]:
     """Run ``policy`` on every sequence; episode ``i`` is reset with ``seed=i``.
 
@@ -305,13 +330,22 @@ def evaluate(
         desc: the progress bar's label and the records' policy name (default: the policy's).
         dedupe: run each distinct sequence once (deterministic policies only, see :class:`Job`).
         rotation: play in an env that allows 90° turns.
+        options: the env's stream options, e.g. ``{"buffer": 3}`` or ``{"bins": 4}``.
 
     Returns:
         One :class:`EpisodeRecord` per sequence, in sequence order.
     """
     label = desc or _label(policy)
     job = Job(
-        "job", policy, width, height, sequences, dedupe=dedupe, name=str(label), rotation=rotation
+        "job",
+        policy,
+        width,
+        height,
+        sequences,
+        dedupe=dedupe,
+        name=str(label),
+        rotation=rotation,
+        options=options,
     )
     return evaluate_many([job], workers=workers, progress=progress, desc=str(label))["job"]
 
@@ -418,4 +452,87 @@ def markdown_table(summaries: Sequence[Summary], title: str | None = None) -> st
                     f"| {100 * s.ratio:.2f} % |"
                 )
         lines.append(line)
+    return "\n".join(lines)
+
+
+def paired(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
+    """Mean of the per-episode differences ``a - b`` and the half-width of its 95 % CI
+    (normal approximation; ``nan`` for one pair): the paired comparison of two policies on the
+    same sequences."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    if d.size == 0:
+        raise ValueError("no pairs to compare")
+    ci = 1.96 * d.std(ddof=1) / math.sqrt(d.size) if d.size > 1 else float("nan")
+    return float(d.mean()), float(ci)
+
+
+@dataclass
+class BinsSummary:
+    """Summary of one policy's multi-bin records (``DeepPackEnv(bins=m)``)."""
+
+    policy: str
+    episodes: int
+    mean_bins: float
+    """Mean bins used per stream."""
+    ci95: float
+    """Half-width of the 95 % CI of ``mean_bins``."""
+    mean_lower_bound: float
+    """Mean of ``ceil(total item area / bin area)``."""
+    ratio: float
+    """Mean over streams of bins used / lower bound."""
+    ratio_ci95: float
+    closed_pe: float
+    """Mean over streams of the closed bins' mean PE."""
+    us_per_decision: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def summarize_bins(records: Sequence[EpisodeRecord]) -> BinsSummary:
+    """Bins used (mean, 95 % CI), the lower bound, their ratio and the closed bins' PE.
+
+    Raises:
+        ValueError: no records, or records of a single-bin evaluation.
+    """
+    if not records:
+        raise ValueError("no records to summarize")
+    if any(r.bins_used is None or r.lower_bound is None for r in records):
+        raise ValueError("summarize_bins needs multi-bin records (evaluate with bins=m)")
+    used = np.array([r.bins_used for r in records], float)
+    lb = np.array([r.lower_bound for r in records], float)
+    ratio = np.divide(used, lb, out=np.ones_like(used), where=lb > 0)
+    n = len(used)
+
+    def ci(x: np.ndarray) -> float:
+        return float(1.96 * x.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+
+    decisions = sum(r.decisions for r in records)
+    return BinsSummary(
+        records[0].policy,
+        n,
+        float(used.mean()),
+        ci(used),
+        float(lb.mean()),
+        float(ratio.mean()),
+        ci(ratio),
+        float(np.mean([r.closed_pe or 0.0 for r in records])),
+        1e6 * sum(r.seconds for r in records) / max(decisions, 1),
+    )
+
+
+def markdown_bins_table(summaries: Sequence[BinsSummary], title: str | None = None) -> str:
+    """A Markdown table of multi-bin summaries, fewest bins first."""
+    lines = [f"### {title}", ""] if title else []
+    lines += [
+        "| policy | streams | bins used | 95 % CI | lower bound | used / bound | closed bins' PE "
+        "| µs / decision |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for s in sorted(summaries, key=lambda s: s.mean_bins):
+        lines.append(
+            f"| {s.policy} | {s.episodes} | {s.mean_bins:.2f} | ± {s.ci95:.2f} "
+            f"| {s.mean_lower_bound:.2f} | {s.ratio:.4f} ± {s.ratio_ci95:.4f} "
+            f"| {100 * s.closed_pe:.2f} % | {s.us_per_decision:.1f} |"
+        )
     return "\n".join(lines)

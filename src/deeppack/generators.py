@@ -542,6 +542,31 @@ class RandomlyTurned(Generator):
         return ItemSequence(items)  # the perfect packing needs the turns back: not replayable
 
 
+class SeveralBins(Generator):
+    """Long streams cut from several bins at once: ``bins`` sequences of ``base`` (a cutting
+    generator, ``StripCut`` by default), shuffled together. Their total area is exactly
+    ``bins`` bins, so ``ceil(total area / bin area) = bins`` is reached by a perfect packer.
+
+    Args:
+        base: the generator cutting each bin (a name or an object).
+        bins: bins cut per stream.
+    """
+
+    name = "several"
+
+    def __init__(self, base: Generator | str = "strip", bins: int = 20) -> None:
+        super().__init__()
+        if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
+            raise ValueError(f"bins must be a positive integer, got {bins!r}")
+        self.base = make_generator(base)
+        self.bins = int(bins)
+
+    def generate(self, rng: np.random.Generator, width: int, height: int) -> ItemSequence:
+        items = [it for _ in range(self.bins) for it in self.base(rng, width, height).items]
+        order = rng.permutation(len(items))
+        return ItemSequence([items[i] for i in order])
+
+
 GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,

@@ -27,6 +27,15 @@ _REGISTRY: dict[str, str] = {
     "maxrects-bl": "deeppack.policies.maxrects:MaxRectsBL",
     "maxrects-cp": "deeppack.policies.maxrects:MaxRectsCP",
     "guillotine-bssf-sas": "deeppack.policies.guillotine:GuillotineBssfSas",
+    # the env's stream options (lookahead=k, buffer=k, bins=m): deeppack.policies.stream
+    "lookahead-max-contact": "deeppack.policies.stream:LookaheadMaxContact",
+    "lookahead-maxrects-bssf": "deeppack.policies.stream:LookaheadBSSF",
+    "buffer-largest-area": "deeppack.policies.stream:BufferLargestArea",
+    "buffer-bssf": "deeppack.policies.stream:BufferBSSF",
+    "buffer-max-contact": "deeppack.policies.stream:BufferMaxContact",
+    "bins-next-fit": "deeppack.policies.stream:BinsNextFit",
+    "bins-first-fit": "deeppack.policies.stream:BinsFirstFit",
+    "bins-best-fit": "deeppack.policies.stream:BinsBestFit",
 }
 
 
@@ -44,7 +53,9 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
     """A fresh policy by name.
 
     - a registered name (``available()`` lists them), e.g. ``"max-contact"``;
-    - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``);
+    - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``); ``lookahead-agent:NAME``,
+      ``buffer-agent:NAME`` and ``bins-agent:NAME`` the strong model ``NAME`` for the env's
+      stream options (:mod:`deeppack.agents.afterstate.stream`);
     - ``module:Class`` or ``path/to/file.py:Class`` builds a user's policy class (any class with
       ``act(observation, action_mask)`` and ``reset(seed=None)``), with ``kwargs``.
     """
@@ -52,11 +63,17 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
         from .. import load
 
         return load(name[len("agent:") :], **kwargs)
+    kind, _, model = name.partition("-agent:")
+    if model and kind in ("lookahead", "buffer", "bins"):  # the strong agent on a stream option
+        from ..agents.afterstate.stream import stream_agent
+
+        return stream_agent(kind, model, **kwargs)
     if ":" in name and name not in _REGISTRY:
         return _outside(name, **kwargs)
     if name not in _REGISTRY:
         raise ValueError(
-            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL"
+            f"unknown policy {name!r}; known: {', '.join(sorted(_REGISTRY))}, or agent:MODEL "
+            "(lookahead-agent:, buffer-agent:, bins-agent:MODEL)"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
 

@@ -1,0 +1,234 @@
+"""The strong agent on the env's stream options, built on the shipped value nets (no training):
+
+- :class:`StrongLookahead` (``lookahead-agent:NAME``): the agent's one-step score
+  ``area / (W*H) + V(afterstate)`` has ``V`` stand for the expected rest of the episode over a
+  guess of the items to come; with a lookahead the next items are seen, so the best of each
+  placement's continuation with the items actually shown replaces ``V`` for as many of them as
+  the search depth allows (a beam of the best ``beam`` placements per level, skip included),
+  and ``V`` scores only the leaves.
+- :class:`StrongBuffer` (``buffer-agent:NAME``): scores every buffer item's afterstates (and
+  every discard) and takes the best; an item that fits nowhere is discarded first (the bin only
+  fills, so it never will fit).
+- :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
+  it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
+  expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
+  and none fits, the bin with the lowest ``V`` (least expected further fill) is closed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import grid as G
+from ...policies.stream import read_view
+from ...types import ActionCodec, BinsCodec, BufferCodec
+from .policy import StrongPolicy
+from .scoring import score_symmetric
+
+
+class _StreamStrong(StrongPolicy):
+    """The shared scoring of one item on one bin."""
+
+    def _check(self, free: np.ndarray) -> None:
+        cfg = self.config
+        if (cfg.width, cfg.height) != (free.shape[1], free.shape[0]):
+            raise ValueError(
+                f"this strong model is for a {cfg.width} x {cfg.height} bin, "
+                f"the observation is {free.shape[1]} x {free.shape[0]}"
+            )
+
+    def _scores(
+        self,
+        free: np.ndarray,
+        item: tuple[int, int],
+        t: int,
+        d: int,
+        cell: ActionCodec,
+        block: np.ndarray | None = None,
+    ) -> tuple[list[tuple[float, int, int, int]], float]:
+        """``([(score, row, col, orientation), ...], skip score)`` of one item on ``free``
+        (feasible cells from the mask ``block`` when given, else from the grid)."""
+        w, h = item
+        out: list[tuple[float, int, int, int]] = []
+        skip = None
+        for o in range(cell.orientations if w != h else 1):
+            iw, ih = (h, w) if o else (w, h)
+            if block is not None:
+                feasible = cell.feasible(block, o)
+            elif iw <= free.shape[1] and ih <= free.shape[0]:
+                feasible = G.feasible_map(free, iw, ih)
+            else:
+                feasible = np.zeros(free.shape, bool)
+            dec = score_symmetric(self._scorer, free, iw, ih, t, d, feasible, self._symmetry)
+            skip = float(dec.scores[-1])
+            out += [
+                (float(s), int(r), int(c), o)
+                for s, r, c in zip(dec.scores[:-1], dec.rows, dec.cols, strict=True)
+            ]
+        assert skip is not None
+        return out, skip
+
+
+class StrongLookahead(_StreamStrong):
+    """The strong agent with a lookahead (see the module docstring).
+
+    Args (besides :class:`StrongPolicy`'s): ``depth``, the most seen items searched (the
+    current one included: ``depth=1`` is the plain agent); ``beam``, placements kept per level.
+    """
+
+    description = "strong agent searching over the items the lookahead shows"
+
+    def __init__(self, *args, depth: int = 3, beam: int = 4, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if depth < 1 or beam < 1:
+            raise ValueError(f"depth and beam must be >= 1, got {depth}, {beam}")
+        self.depth, self.beam = int(depth), int(beam)
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        view = read_view(observation, action_mask, "lookahead")
+        free, item = view.bins[0], view.items[0]
+        self._check(free)
+        cell = view.cell
+        if item is None:
+            return cell.skip
+        if free.all():
+            self._t, self._discarded = 0, 0
+        items = [item, *view.upcoming][: self.depth]
+        _, choice = self._search(free, self._t, self._discarded, items, cell, view.mask)
+        w, h = item
+        if choice is None:
+            self._discarded += w * h
+            action = cell.skip
+        else:
+            action = cell.encode(*choice)
+        self._t += 1
+        return action
+
+    def _search(self, free, t, d, items, cell, mask=None):
+        """``(value, (row, col, orientation) or None for skip)`` of the first of ``items``."""
+        item = items[0]
+        w, h = item
+        placements, skip = self._scores(free, item, t, d, cell, mask)
+        if len(items) == 1:
+            if placements:
+                s, r, c, o = max(placements, key=lambda p: p[0])
+                if s >= skip:
+                    return s, (r, c, o)
+            return skip, None
+        ranked = sorted(placements, key=lambda p: -p[0])[: self.beam]
+        best, choice = -np.inf, None
+        for _, r, c, o in ranked:
+            iw, ih = (h, w) if o else (w, h)
+            after = G.place(free, iw, ih, r, c)
+            value = iw * ih / free.size
+            if after.any():
+                value += self._search(after, t + 1, d, items[1:], cell)[0]
+            if value > best:
+                best, choice = value, (r, c, o)
+        value = self._search(free, t + 1, d + w * h, items[1:], cell)[0]
+        if value > best:  # skip only when its continuation is strictly better
+            best, choice = value, None
+        return best, choice
+
+
+class StrongBuffer(_StreamStrong):
+    """The strong agent with a buffer: every buffer item's afterstates and discards scored."""
+
+    description = "strong agent scoring every buffer item's afterstates"
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        view = read_view(observation, action_mask, "buffer")
+        free = view.bins[0]
+        self._check(free)
+        H, W = free.shape
+        codec = BufferCodec(W, H, len(view.items), view.rotation)
+        if free.all():
+            self._t, self._discarded = 0, 0
+        held = [i for i, it in enumerate(view.items) if it is not None]
+        if not held:
+            return codec.discard(0)
+        best, action, area = -np.inf, None, 0
+        for i in held:
+            block = view.mask[i * codec.block : (i + 1) * codec.block]
+            it = view.items[i]
+            assert it is not None
+            if not block.any():  # fits nowhere, and never will: discard it first
+                best, action, area = np.inf, codec.discard(i), it[0] * it[1]
+                break
+            placements, skip = self._scores(free, it, self._t, self._discarded, view.cell, block)
+            for s, r, c, o in placements:
+                if s > best:
+                    best, action, area = s, codec.encode(i, r, c, o), 0
+            if skip > best:
+                best, action, area = skip, codec.discard(i), it[0] * it[1]
+        assert action is not None
+        self._discarded += area
+        self._t += 1
+        return action
+
+
+class StrongBins(_StreamStrong):
+    """The strong agent choosing the bin, the place and when to close (module docstring)."""
+
+    description = "strong agent choosing bin, place and when to close by its value net"
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._placed: list[int] = []
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        view = read_view(observation, action_mask, "bins")
+        m = len(view.bins)
+        self._check(view.bins[0])
+        H, W = view.bins[0].shape
+        codec = BinsCodec(W, H, m, view.rotation)
+        item = view.items[0]
+        if item is None:
+            return codec.close(0)
+        placed = getattr(self, "_placed", [])
+        if len(placed) != m:
+            placed = [0] * m
+        for b, free in enumerate(view.bins):  # items in each bin (a fresh bin starts at 0)
+            if free.all():
+                placed[b] = 0
+        self._placed = placed
+        used = [b for b in range(m) if not view.bins[b].all()]
+        best, choice, worth = -np.inf, None, {}
+        for b in used:
+            block = view.mask[b * codec.block : (b + 1) * codec.block]
+            placements, skip = self._scores(view.bins[b], item, placed[b], 0, view.cell, block)
+            worth[b] = skip  # V of the bin as it is, one more item seen
+            for s, r, c, o in placements:
+                if s - skip > best:
+                    best, choice = s - skip, (b, r, c, o)
+        if choice is None:
+            empty = [b for b in range(m) if b not in used]
+            if not empty:  # close the bin expected to gain least
+                return codec.close(min(used, key=lambda b: (worth[b], b)))
+            b = empty[0]
+            block = view.mask[b * codec.block : (b + 1) * codec.block]
+            placements, _ = self._scores(view.bins[b], item, 0, 0, view.cell, block)
+            s, r, c, o = max(placements, key=lambda p: p[0])
+            choice = (b, r, c, o)
+        self._placed[choice[0]] += 1
+        return codec.encode(*choice)
+
+
+def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
+    """``lookahead`` / ``buffer`` / ``bins`` agent from a shipped strong model or a file."""
+    from .. import load
+
+    classes = {"lookahead": StrongLookahead, "buffer": StrongBuffer, "bins": StrongBins}
+    if kind not in classes:
+        raise ValueError(f"unknown stream agent {kind!r}; known: {', '.join(classes)}")
+    extra = {k: kwargs.pop(k) for k in ("depth", "beam") if k in kwargs}
+    if extra and kind != "lookahead":
+        raise ValueError(f"depth and beam are options of the lookahead agent, not {kind}")
+    base = load(name, **kwargs)
+    if not isinstance(base, StrongPolicy):
+        raise ValueError(f"{name} is not a strong (afterstate) model: {kind}-agent needs one")
+    policy = classes[kind](
+        base.nets, name=f"{kind}-agent:{name}", meta=base.meta, symmetry=base.symmetry, **extra
+    )
+    policy.reset()
+    return policy
