@@ -401,8 +401,7 @@ class StreamPackEnv(DeepPackEnv):
             info["upcoming"] = tuple(up + [(0, 0)] * (self.lookahead - len(up)))
         if self.mode == "buffer":
             info["buffer"] = tuple(
-                (0, 0) if it is None or self._done else (int(it[0]), int(it[1]))
-                for it in self._buf
+                (0, 0) if it is None or self._done else (int(it[0]), int(it[1])) for it in self._buf
             )
             info["placement"]["slot"] = self._last_slot if after_step else -1
         if self.mode == "bins":

@@ -14,12 +14,33 @@ DEFAULT_BASELINE = "max-contact"
 DEFAULT_BENCHMARK = "paper-5x5"
 
 
-def default_policies(width: int, height: int) -> list[str]:
-    """Without ``--policy``: the shipped strong model for the bin (if one ships) and max contact."""
+STREAM_BASELINES = {
+    "lookahead": ["lookahead-max-contact", "lookahead-maxrects-bssf"],
+    "buffer": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact"],
+    "bins": ["bins-next-fit", "bins-first-fit", "bins-best-fit"],
+}
+"""Without ``--policy``, the heuristics of each stream option (``--lookahead``, ``--buffer``,
+``--bins``)."""
+
+
+def default_policies(width: int, height: int, mode: str | None = None) -> list[str]:
+    """Without ``--policy``: the shipped strong model for the bin (if one ships) and max contact;
+    with a stream option (``mode``), that option's agent and heuristics."""
     from ..agents.afterstate import shipped
 
     name = f"{width}x{height}"
+    if mode is not None:
+        return ([f"{mode}-agent:{name}"] if shipped(name) else []) + STREAM_BASELINES[mode]
     return ([f"agent:{name}"] if shipped(name) else []) + [DEFAULT_BASELINE]
+
+
+def stream_mode(options: dict) -> str | None:
+    """Which stream option leads the policies: ``bins``, else ``buffer``, else ``lookahead``."""
+    if options.get("bins") is not None:
+        return "bins"
+    if options.get("buffer", 1) > 1:
+        return "buffer"
+    return "lookahead" if options.get("lookahead", 0) else None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,6 +79,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the strong agent use them",
     )
     parser.add_argument(
+        "--lookahead", type=int, default=0, help="env option: show the next K items (K >= 0)"
+    )
+    parser.add_argument(
+        "--buffer", type=int, default=1, help="env option: choose among K items (K >= 1)"
+    )
+    parser.add_argument(
+        "--bins",
+        type=int,
+        default=None,
+        help="env option: M open bins, report bins used (multi-bin benchmarks default to their "
+        "own M)",
+    )
+    parser.add_argument(
         "--backend",
         choices=("local", "ray"),
         default="local",
@@ -90,7 +124,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .. import benchmarks
     from ..env import DeepPackEnv
-    from ..evaluate import Job, evaluate_many, markdown_table, run_episode, summarize
+    from ..evaluate import (
+        Job,
+        evaluate_many,
+        markdown_bins_table,
+        markdown_table,
+        run_episode,
+        summarize,
+        summarize_bins,
+    )
     from ..fileio import check_out_dir
     from ..limits import check_workers
     from ..policies import get as get_policy
@@ -101,6 +143,9 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
     check_workers(args.workers, args.force)
+    from ..env import stream_options
+
+    stream_options(args.lookahead, args.buffer, args.bins)  # one-line errors before any work
     if args.out is not None:
         check_out_dir(args.out, args.force)  # before any work, so a refusal loses nothing
     # a file benchmark reads one line more than asked, to know whether it holds fewer
@@ -114,8 +159,21 @@ def run(args: argparse.Namespace) -> int:
                     f"running all {b.episodes}, not {args.episodes}",
                     file=sys.stderr,
                 )
+    options_for: dict[str, dict] = {}  # each benchmark's env options (multi-bin ones: bins=M)
+    for b in benches:
+        opts = {"lookahead": args.lookahead} if args.lookahead else {}
+        if args.buffer > 1:
+            opts["buffer"] = args.buffer
+        if (args.bins or b.bins) is not None:
+            opts["bins"] = args.bins or b.bins
+        stream_options(**opts)
+        options_for[b.name] = opts
+    mode_for = {b.name: stream_mode(options_for[b.name]) for b in benches}
     # without --policy each benchmark gets the strong model of its own bin (groups mix sizes)
-    specs_for = {b.name: args.policy or default_policies(b.width, b.height) for b in benches}
+    specs_for = {
+        b.name: args.policy or default_policies(b.width, b.height, mode_for[b.name])
+        for b in benches
+    }
     for spec in dict.fromkeys(s for specs in specs_for.values() for s in specs):
         get_policy(spec)  # fail fast on an unknown name, before any work
     progress = not args.no_progress and sys.stderr.isatty()
@@ -128,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
             b.height,
             seqs[b.name],
             rotation=args.rotation or b.rotation,
+            options=options_for[b.name] or None,
         )
         for b in benches
         for spec in specs_for[b.name]
@@ -142,8 +201,28 @@ def run(args: argparse.Namespace) -> int:
         cache = args.out / "optima.json"
     all_records, tables, report = [], [], []
     for b in benches:
+        if mode_for[b.name] == "bins":
+            bsums = []
+            for spec in specs_for[b.name]:
+                recs = results[(b.name, spec)]
+                all_records += [{"benchmark": b.name, **r.as_dict()} for r in recs]
+                bsums.append(summarize_bins(recs))
+            m = options_for[b.name]["bins"]
+            title = f"{b.name}: {b.width} x {b.height}, {m} open bins, {len(seqs[b.name])} streams"
+            tables.append(markdown_bins_table(bsums, title))
+            report.append(
+                {
+                    "benchmark": b.name,
+                    "bin": [b.width, b.height],
+                    "episodes": len(seqs[b.name]),
+                    "seed": b.seed,
+                    "options": options_for[b.name],
+                    "policies": [s.as_dict() for s in bsums],
+                }
+            )
+            continue
         optimum, proven = (None, None)
-        if not args.no_optimum:
+        if not args.no_optimum and not options_for[b.name]:
             optimum, proven = with_extra_hint(
                 benchmark_optima,
                 b.optimum,
@@ -169,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
                 "seed": b.seed,
                 "paper_pe": b.paper_pe,
                 "optimum": b.optimum if optimum is not None else None,
+                **({"options": options_for[b.name]} if options_for[b.name] else {}),
                 "policies": [s.as_dict() for s in summaries],
             }
         )
@@ -182,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
     print(text)
     if args.show:
         for b in benches:
+            if options_for[b.name]:
+                continue  # the pictures are of the single-bin env
             for spec in specs_for[b.name]:
                 first = seqs[b.name][0]
                 _, env = run_episode(DeepPackEnv(b.width, b.height), get_policy(spec), first, 0)

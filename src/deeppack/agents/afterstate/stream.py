@@ -172,6 +172,12 @@ class StrongBins(_StreamStrong):
 
     description = "strong agent choosing bin, place and when to close by its value net"
 
+    def __init__(self, *args, select: str = "gain", close: str = "value", **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if select not in ("gain", "value", "fullest") or close not in ("value", "fullest"):
+            raise ValueError(f"unknown select {select!r} or close {close!r}")
+        self.select, self.close_rule = select, close
+
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self._placed: list[int] = []
@@ -198,12 +204,16 @@ class StrongBins(_StreamStrong):
             block = view.mask[b * codec.block : (b + 1) * codec.block]
             placements, skip = self._scores(view.bins[b], item, placed[b], 0, view.cell, block)
             worth[b] = skip  # V of the bin as it is, one more item seen
+            fill = 1.0 - float(view.bins[b].mean())
             for s, r, c, o in placements:
-                if s - skip > best:
-                    best, choice = s - skip, (b, r, c, o)
+                key = {"gain": s - skip, "value": s, "fullest": fill + 1e-3 * s}[self.select]
+                if key > best:
+                    best, choice = key, (b, r, c, o)
         if choice is None:
             empty = [b for b in range(m) if b not in used]
-            if not empty:  # close the bin expected to gain least
+            if not empty:  # close the bin expected to gain least (or the fullest)
+                if self.close_rule == "fullest":
+                    return codec.close(max(used, key=lambda b: (1 - view.bins[b].mean(), -b)))
                 return codec.close(min(used, key=lambda b: (worth[b], b)))
             b = empty[0]
             block = view.mask[b * codec.block : (b + 1) * codec.block]
@@ -221,9 +231,10 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     classes = {"lookahead": StrongLookahead, "buffer": StrongBuffer, "bins": StrongBins}
     if kind not in classes:
         raise ValueError(f"unknown stream agent {kind!r}; known: {', '.join(classes)}")
-    extra = {k: kwargs.pop(k) for k in ("depth", "beam") if k in kwargs}
-    if extra and kind != "lookahead":
-        raise ValueError(f"depth and beam are options of the lookahead agent, not {kind}")
+    own = {"lookahead": ("depth", "beam"), "bins": ("select", "close"), "buffer": ()}[kind]
+    extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close") if k in kwargs}
+    if any(k not in own for k in extra):
+        raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
     base = load(name, **kwargs)
     if not isinstance(base, StrongPolicy):
         raise ValueError(f"{name} is not a strong (afterstate) model: {kind}-agent needs one")

@@ -1,0 +1,386 @@
+"""The env's stream options (issue 15): lookahead=k, buffer=k, bins=m; their codecs, heuristics,
+agents and multi-bin metrics."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import deeppack
+from deeppack import transition
+from deeppack.env import DeepPackEnv
+from deeppack.evaluate import bins_lower_bound, evaluate, paired, summarize_bins
+from deeppack.policies import get
+from deeppack.stream import StreamPackEnv
+from deeppack.types import ActionCodec, BinsCodec, BufferCodec, PackState
+
+ITEMS = [(2, 3), (3, 2), (1, 1), (4, 4), (2, 2), (5, 1), (1, 5), (3, 3)]
+
+
+def play(env, policy, items, seed=0):
+    obs, info = env.reset(seed=seed, options={"items": items})
+    policy.reset(seed)
+    done, total = info["episode_over"], 0.0
+    while not done:
+        a = policy.act(obs, info["action_mask"])
+        assert info["action_mask"][a], (policy.name, a)
+        obs, r, done, _, info = env.step(a)
+        total += r
+    return info, total
+
+
+# ------------------------------------------------------------------ defaults and options
+def test_defaults__build_the_plain_env_with_the_same_episode():
+    plain, same = DeepPackEnv(), DeepPackEnv(lookahead=0, buffer=1, bins=None)
+    assert type(plain) is DeepPackEnv and type(same) is DeepPackEnv
+    assert type(gym.make(deeppack.ENV_ID, lookahead=0).unwrapped) is DeepPackEnv
+    o1, i1 = plain.reset(seed=3)
+    o2, i2 = same.reset(seed=3)
+    assert o1.tobytes() == o2.tobytes() and i1.keys() == i2.keys()
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"lookahead": -1}, "lookahead must be an integer >= 0"),
+        ({"lookahead": 1.5}, "lookahead must be an integer"),
+        ({"lookahead": True}, "lookahead must be an integer"),
+        ({"buffer": 0}, "buffer must be an integer >= 1"),
+        ({"buffer": "3"}, "buffer must be an integer"),
+        ({"bins": 0}, "bins must be an integer >= 1"),
+        ({"bins": 65}, "bins must be at most 64"),
+        ({"buffer": 2, "bins": 2}, "buffer and bins cannot be combined"),
+        ({"lookahead": 1, "layout": "side_by_side"}, "stacked layout only"),
+    ],
+)
+def test_bad_option__one_line_value_error(kwargs, message):
+    with pytest.raises(ValueError, match=message) as exc:
+        DeepPackEnv(5, 5, **kwargs)
+    assert "\n" not in str(exc.value)
+
+
+OPTIONS = [
+    {"lookahead": 1},
+    {"lookahead": 3},
+    {"buffer": 2},
+    {"buffer": 3, "lookahead": 2},
+    {"bins": 1},
+    {"bins": 3, "lookahead": 1},
+    {"lookahead": 2, "rotation": True},
+    {"buffer": 2, "rotation": True},
+    {"bins": 2, "rotation": True},
+]
+
+
+@pytest.mark.parametrize(
+    "kwargs", OPTIONS, ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items())
+)
+def test_check_env__passes_for_each_option(kwargs):
+    env = gym.make(deeppack.ENV_ID, width=4, height=3, **kwargs)
+    assert isinstance(env.unwrapped, StreamPackEnv)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert info["action_mask"].shape == (env.action_space.n,)
+
+
+@pytest.mark.parametrize(
+    "kwargs", OPTIONS, ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items())
+)
+def test_sync_make_vec__stacks_each_option(kwargs):
+    vec = gym.make_vec(deeppack.ENV_ID, num_envs=2, vectorization_mode="sync", **kwargs)
+    obs, info = vec.reset(seed=0)
+    for _ in range(30):
+        obs, _, _, _, info = vec.step([int(np.flatnonzero(m)[0]) for m in info["action_mask"]])
+    assert obs.shape[0] == 2
+
+
+def test_vector_entry_point__refuses_the_options_clearly():
+    with pytest.raises(ValueError, match="vectorization_mode='sync'"):
+        gym.make_vec(deeppack.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", bins=2)
+
+
+# ------------------------------------------------------------------ codecs
+def test_buffer_codec__is_the_issue_encoding_and_round_trips():
+    c = BufferCodec(5, 4, 3)
+    assert c.n == 3 * 20 + 3 and c.encode(2, 1, 3) == 2 * 20 + 1 * 5 + 3
+    assert c.discard(1) == 3 * 20 + 1 and c.decode(c.discard(1)) == (1, None)
+    assert c.decode(c.encode(2, 1, 3)) == (2, ActionCodec(5, 4).encode(1, 3))
+    r = BufferCodec(5, 4, 3, rotation=True)
+    assert r.n == 3 * 40 + 3 and r.encode(1, 2, 0, 1) == 40 + 20 + 10
+    with pytest.raises(ValueError, match="outside Discrete"):
+        c.decode(c.n)
+
+
+def test_bins_codec__is_the_issue_encoding_and_round_trips():
+    c = BinsCodec(5, 4, 2)
+    assert c.n == 2 * 20 + 2 and c.encode(1, 3, 4) == 20 + 15 + 4
+    assert c.close(1) == 41 and c.decode(41) == (1, None)
+    assert BinsCodec(5, 4, 2, rotation=True).close(0) == 80
+
+
+# ------------------------------------------------------------------ lookahead
+def test_lookahead__shows_the_next_items_then_all_ones():
+    env = DeepPackEnv(5, 5, lookahead=2)
+    obs, info = env.reset(options={"items": [(2, 3), (1, 4), (5, 1)]})
+    assert obs.shape == (4, 5, 5) and env.action_space.n == 26
+    assert info["upcoming"] == ((1, 4), (5, 1))
+    assert (obs[2] == 0).sum() == 4 and (obs[2, :4, :1] == 0).all()
+    assert (obs[3, :1, :5] == 0).all()
+    obs, _, _, _, info = env.step(0)
+    assert info["upcoming"] == ((5, 1), (0, 0)) and obs[3].all()
+
+
+def test_lookahead__plays_the_plain_episode():
+    plain, look = DeepPackEnv(5, 5), DeepPackEnv(5, 5, lookahead=3)
+    o1, i1 = plain.reset(options={"items": ITEMS})
+    o2, i2 = look.reset(options={"items": ITEMS})
+    rng = np.random.default_rng(0)
+    done = False
+    while not done:
+        assert (o1 == o2[:2]).all() and (i1["action_mask"] == i2["action_mask"]).all()
+        a = int(rng.choice(np.flatnonzero(i1["action_mask"])))
+        o1, r1, done, _, i1 = plain.step(a)
+        o2, r2, d2, _, i2 = look.step(a)
+        assert r1 == r2 and done == d2
+
+
+def test_lookahead_heuristic__at_zero_is_max_contact():
+    from deeppack.benchmarks import get as bench
+
+    seqs = bench("strip-10x10").sequences(5)
+    a = [r.pe for r in evaluate("max-contact", 10, 10, seqs)]
+    b = [r.pe for r in evaluate("lookahead-max-contact", 10, 10, seqs, options={"lookahead": 0})]
+    assert a == b
+
+
+# ------------------------------------------------------------------ buffer
+def test_buffer__places_the_chosen_item_and_refills_its_slot():
+    env = DeepPackEnv(5, 5, buffer=2, lookahead=1)
+    obs, info = env.reset(options={"items": [(2, 2), (3, 1), (1, 1), (4, 1)]})
+    assert obs.shape == (4, 5, 5) and env.action_space.n == 2 * 25 + 2
+    assert info["buffer"] == ((2, 2), (3, 1)) and info["upcoming"] == ((1, 1),)
+    c = env.codec
+    obs, _, _, _, info = env.step(c.encode(1, 4, 2))  # item 1 (3 x 1) at row 4, col 2
+    assert info["placement"] == {
+        "placed": True,
+        "row": 4,
+        "col": 2,
+        "width": 3,
+        "height": 1,
+        "slot": 1,
+    }
+    assert info["buffer"] == ((2, 2), (1, 1)) and info["upcoming"] == ((4, 1),)
+    assert (obs[0, 4, 2:5] == 0).all()
+    obs, _, _, _, info = env.step(c.discard(0))
+    assert info["skipped"] == 1 and info["buffer"] == ((4, 1), (1, 1))
+    env.step(c.discard(0))
+    _, _, _, _, info = env.step(c.discard(1))  # the stream is over: slot 1 empties last
+    assert info["episode_over"]
+
+
+def test_buffer__empty_slot_actions_are_masked():
+    env = DeepPackEnv(4, 4, buffer=3)
+    _, info = env.reset(options={"items": [(2, 2)]})
+    c, m = env.codec, info["action_mask"]
+    assert m[: c.block].any() and m[c.discard(0)] == 1
+    assert not m[c.block : 3 * c.block].any() and m[c.discard(1)] == m[c.discard(2)] == 0
+
+
+# ------------------------------------------------------------------ bins
+def test_bins__places_closes_and_counts_bins_opened():
+    env = DeepPackEnv(3, 3, bins=2)
+    obs, info = env.reset(options={"items": [(3, 3), (2, 2), (3, 2)]})
+    c = env.codec
+    assert obs.shape == (3, 3, 3) and env.action_space.n == 2 * 9 + 2
+    _, r, _, _, info = env.step(c.encode(0, 0, 0))
+    assert r == -1 and info["bins_used"] == 1 and info["placement"]["bin"] == 0
+    _, r, _, _, info = env.step(c.encode(1, 0, 0))  # 2 x 2 into bin 1
+    assert r == -1 and info["bins_used"] == 2
+    m = info["action_mask"]  # 3 x 2 fits neither open bin: only the close actions
+    assert not m[: 2 * c.block].any() and m[c.close(0)] == m[c.close(1)] == 1
+    _, r, _, _, info = env.step(c.close(0))
+    assert r == 0 and info["bins_closed"] == 1 and info["closed_pe"] == 1.0
+    _, r, done, _, info = env.step(c.encode(0, 0, 0))
+    assert done and r == -1 and info["bins_used"] == 3 and info["area"] == 9 + 4 + 6
+
+
+def test_bins__infeasible_or_closing_an_empty_bin_changes_nothing():
+    env = DeepPackEnv(3, 3, bins=2)
+    env.reset(options={"items": [(3, 3), (1, 1)]})
+    c = env.codec
+    env.step(c.encode(0, 0, 0))
+    _, _, _, _, info = env.step(c.encode(0, 0, 0))  # bin 0 is full
+    assert info["invalid"] == 1 and info["items_left"] == 1
+    _, _, _, _, info = env.step(c.close(1))  # bin 1 is empty
+    assert info["invalid"] == 2 and info["bins_closed"] == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(1, 4), st.integers(1, 3)), min_size=1, max_size=25),
+    st.integers(1, 3),
+    st.integers(0, 2**16),
+)
+def test_bins_property__closed_bins_frozen_items_packed_once_area_exact(items, m, seed):
+    env = DeepPackEnv(4, 3, bins=m)
+    _, info = env.reset(options={"items": items})
+    rng = np.random.default_rng(seed)
+    frozen: list[np.ndarray] = []
+    done, total = False, 0.0
+    while not done:
+        a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        _, r, done, _, info = env.step(a)
+        total += r
+        closed = env.closed_bins
+        for k, s in enumerate(closed):  # nothing is ever placed into a closed bin
+            if k == len(frozen):
+                frozen.append(s.ids.copy())
+            assert (s.ids == frozen[k]).all()
+        placed = info["placed"]
+        assert info["area"] == sum(w * h for w, h in items[:placed])
+    states = [*env.closed_bins, *env.state]
+    counts = sum(int(s.ids.max()) for s in states)
+    assert counts == len(items) == info["placed"]  # every item packed, exactly once
+    assert total == -info["bins_used"] >= -len(items)
+    assert info["bins_used"] >= bins_lower_bound(items, 4, 3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(1, 4), st.integers(1, 4)), min_size=0, max_size=20),
+    st.integers(2, 4),
+    st.integers(0, 2**16),
+)
+def test_buffer_property__area_placed_plus_discarded_is_area_seen(items, k, seed):
+    env = DeepPackEnv(4, 4, buffer=k)
+    _, info = env.reset(options={"items": items})
+    rng = np.random.default_rng(seed)
+    done = info["episode_over"]
+    while not done:
+        a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        _, _, done, _, info = env.step(a)
+        s = env.state
+        held = [it for it in env.buffer_items if it is not None]
+        if not done:  # the items that entered the buffer are a prefix of the stream
+            entered = len(items) - (info["items_left"] - len(held))
+            seen = sum(w * h for w, h in items[:entered]) - sum(w * h for w, h in held)
+            assert (16 - int(s.free.sum())) + s.discarded == seen
+            assert s.placed + s.skipped + s.invalid == entered - len(held) == s.t
+    assert env.state.full or env.state.t == len(items)
+
+
+def test_step_bins__is_step_on_the_chosen_bin():
+    codec = BinsCodec(3, 3, 2)
+    states = (PackState.empty(3, 3), PackState.empty(3, 3))
+    after, placement, invalid, closed = transition.step_bins(
+        states, (2, 1), codec.encode(1, 2, 0), codec
+    )
+    one, p1, _ = transition.step(states[1], (2, 1), ActionCodec(3, 3).encode(2, 0))
+    assert (after[1].free == one.free).all() and placement == p1 and after[0] is states[0]
+    assert not invalid and closed is None
+
+
+# ------------------------------------------------------------------ heuristics and rectpack
+def _rectpack_bins(algo, items, W, H):
+    from rectpack import MaxRectsBssf, PackingMode, newPacker
+
+    packer = newPacker(
+        mode=PackingMode.Online, bin_algo=algo, pack_algo=MaxRectsBssf, rotation=False
+    )
+    packer.add_bin(W, H, count=float("inf"))
+    for i, (w, h) in enumerate(items):
+        packer.add_rect(w, h, rid=i)
+    return len(packer)
+
+
+@pytest.mark.parametrize(
+    "name, algo, m",
+    [("bins-next-fit", "BNF", 1), ("bins-first-fit", "BFF", 24), ("bins-best-fit", "BBF", 24)],
+)
+def test_bins_heuristics__use_the_bins_rectpack_online_uses(name, algo, m):
+    from rectpack import PackingBin
+
+    rng = np.random.default_rng(7)
+    for W, H in ((5, 5), (6, 4)):
+        for _ in range(4):
+            n = int(rng.integers(10, 40))
+            items = [(int(rng.integers(1, W + 1)), int(rng.integers(1, H + 1))) for _ in range(n)]
+            info, _ = play(DeepPackEnv(W, H, bins=m), get(name), items)
+            assert info["bins_used"] == _rectpack_bins(getattr(PackingBin, algo), items, W, H)
+
+
+@pytest.mark.parametrize(
+    "name, kwargs",
+    [
+        ("lookahead-max-contact", {"lookahead": 2}),
+        ("lookahead-maxrects-bssf", {"lookahead": 1, "rotation": True}),
+        ("buffer-largest-area", {"buffer": 3}),
+        ("buffer-bssf", {"buffer": 2, "rotation": True}),
+        ("buffer-max-contact", {"buffer": 2, "lookahead": 1}),
+        ("bins-best-fit", {"bins": 2, "lookahead": 1}),
+        ("lookahead-agent:5x5", {"lookahead": 2}),
+        ("buffer-agent:5x5", {"buffer": 3}),
+        ("bins-agent:5x5", {"bins": 2}),
+    ],
+)
+def test_stream_policies__take_only_feasible_actions(name, kwargs):
+    env = DeepPackEnv(5, 5, **kwargs)
+    for seed in range(2):
+        items = env.generator(np.random.default_rng(seed), 5, 5).items
+        info, _ = play(env, get(name), items, seed)
+        assert info["invalid"] == 0
+
+
+def test_stream_policy__refuses_a_plain_observation_in_one_line():
+    env = DeepPackEnv(5, 5, bins=2)
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="not a lookahead mask"):
+        get("lookahead-max-contact").act(obs, info["action_mask"])
+    with pytest.raises(ValueError, match="needs the env's action mask"):
+        get("bins-best-fit").act(obs, None)
+
+
+# ------------------------------------------------------------------ evaluation
+def test_summarize_bins__bins_used_bound_and_ratio():
+    seqs = [[(3, 3)] * 4, [(2, 2), (2, 2)]]
+    recs = evaluate("bins-first-fit", 3, 3, seqs, options={"bins": 2})
+    s = summarize_bins(recs)
+    assert [r.bins_used for r in recs] == [4, 2] and [r.lower_bound for r in recs] == [4, 1]
+    assert s.mean_bins == 3 and s.ratio == 1.5 and s.closed_pe == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="multi-bin records"):
+        summarize_bins(evaluate("first-fit", 3, 3, seqs))
+    assert "bins_used" not in evaluate("first-fit", 3, 3, seqs)[0].as_dict()
+
+
+def test_paired__mean_difference_and_ci():
+    mean, ci = paired([1.0, 2.0, 3.0], [0.0, 1.0, 1.0])
+    assert mean == pytest.approx(4 / 3) and ci > 0
+
+
+def test_cli_evaluate__multibin_benchmark_table_and_bad_option(capsys):
+    from deeppack.cli import main
+
+    assert (
+        main(
+            [
+                "evaluate",
+                "--benchmark",
+                "bins-strip-10x10",
+                "--episodes",
+                "1",
+                "--bins",
+                "2",
+                "--policy",
+                "bins-best-fit",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "2 open bins" in out and "| bins-best-fit | 1 |" in out
+    assert main(["evaluate", "--buffer", "0", "--no-progress"]) == 2
+    assert "buffer must be an integer >= 1" in capsys.readouterr().err
