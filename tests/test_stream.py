@@ -72,6 +72,7 @@ OPTIONS = [
     {"buffer": 2, "rotation": True},
     {"bins": 2, "rotation": True},
 ]
+OPTION_IDS = [",".join(f"{a}={b}" for a, b in k.items()) for k in OPTIONS]
 
 
 @pytest.mark.parametrize(

@@ -158,10 +158,7 @@ class StreamPackEnv(DeepPackEnv):
                 "step() called after the episode ended (or on an episode with no items); "
                 "call reset()"
             )
-        if self.mode == "buffer":
-            reward = self._step_buffer(action)
-        else:
-            reward = self._step_bins(action)
+        reward = self._step_buffer(action) if self.mode == "buffer" else self._step_bins(action)
         self._update_mask()
         return self._obs(), float(reward), self._done, False, self._info(after_step=True)
 
@@ -349,7 +346,10 @@ class StreamPackEnv(DeepPackEnv):
             return
         assert isinstance(self.codec, BinsCodec)
         item = self._items[self._next]
-        blocks = [self._cell_mask(s.free, sat, item) for s, sat in zip(self._bins, self._sats)]
+        blocks = [
+            self._cell_mask(s.free, sat, item)
+            for s, sat in zip(self._bins, self._sats, strict=True)
+        ]
         self._mask = self.codec.mask(blocks, [s.placed > 0 for s in self._bins])
 
     def _obs(self) -> np.ndarray:

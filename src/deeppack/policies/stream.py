@@ -88,7 +88,7 @@ def read_view(observation: np.ndarray, action_mask: np.ndarray | None, mode: str
         bins_, first, shown = [obs[b] for b in range(k)], k, 1
     else:
         bins_, first, shown = [obs[0]], 1, k
-    if C < first + shown:
+    if first + shown > C:
         raise ValueError(f"observation has {C} channels, a {mode} of {k} needs {first + shown}")
     images = [G.item_from_image(obs[c]) for c in range(first, C)]
     items = [None if s == (0, 0) else s for s in images[:shown]]
