@@ -137,3 +137,35 @@ def training_curves(
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
     return path
+
+
+def pe_vs_k(path: Path, curves: dict[str, dict[str, list[tuple[int, float, float]]]], title: str):
+    """PE against ``k`` (lookahead or buffer size), one panel per stream family.
+
+    Args:
+        path: the PNG to write.
+        curves: ``{family: {line label: [(k, mean PE, 95 % CI half-width), ...]}}``.
+        title: the figure's title.
+    """
+    plt = _pyplot("the PE-vs-k plot", "eval")
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.4), squeeze=False)
+    for ax, (family, lines) in zip(axes[0], curves.items(), strict=True):
+        for label, pts in lines.items():
+            ks, pe, ci = zip(*pts, strict=True)
+            ax.errorbar(
+                ks,
+                [100 * p for p in pe],
+                yerr=[100 * c for c in ci],
+                marker="o",
+                capsize=3,
+                label=label,
+            )
+        ax.set_title(family)
+        ax.set_xlabel("k")
+        ax.set_ylabel("mean PE (%)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

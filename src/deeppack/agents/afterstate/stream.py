@@ -172,7 +172,7 @@ class StrongBins(_StreamStrong):
 
     description = "strong agent choosing bin, place and when to close by its value net"
 
-    def __init__(self, *args, select: str = "gain", close: str = "value", **kwargs) -> None:
+    def __init__(self, *args, select: str = "fullest", close: str = "fullest", **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if select not in ("gain", "value", "fullest") or close not in ("value", "fullest"):
             raise ValueError(f"unknown select {select!r} or close {close!r}")
