@@ -8,7 +8,9 @@
   and ``V`` scores only the leaves.
 - :class:`StrongBuffer` (``buffer-agent:NAME``): scores every buffer item's afterstates (and
   every discard) and takes the best; an item that fits nowhere is discarded first (the bin only
-  fills, so it never will fit).
+  fills, so it never will fit). ``depth=2`` also searches the best second move among the other
+  buffer items for the ``beam`` best first moves (not the default: on held-out strip seeds it
+  helped at k = 5 and hurt at k = 2, 3, four times slower).
 - :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
   it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
   expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
@@ -136,6 +138,12 @@ class StrongBuffer(_StreamStrong):
 
     description = "strong agent scoring every buffer item's afterstates"
 
+    def __init__(self, *args, depth: int = 1, beam: int = 6, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if depth not in (1, 2) or beam < 1:
+            raise ValueError(f"depth must be 1 or 2 and beam >= 1, got {depth}, {beam}")
+        self.depth, self.beam = int(depth), int(beam)
+
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         view = read_view(observation, action_mask, "buffer")
         free = view.bins[0]
@@ -148,23 +156,47 @@ class StrongBuffer(_StreamStrong):
         if not held:
             return codec.discard(0)
         best, action, area = -np.inf, None, 0
+        moves = []  # (one-step score, slot, row, col, orientation)
         for i in held:
             block = view.mask[i * codec.block : (i + 1) * codec.block]
             it = view.items[i]
             assert it is not None
             if not block.any():  # fits nowhere, and never will: discard it first
-                best, action, area = np.inf, codec.discard(i), it[0] * it[1]
-                break
+                self._discarded += it[0] * it[1]
+                self._t += 1
+                return codec.discard(i)
             placements, skip = self._scores(free, it, self._t, self._discarded, view.cell, block)
-            for s, r, c, o in placements:
-                if s > best:
-                    best, action, area = s, codec.encode(i, r, c, o), 0
+            moves += [(s, i, r, c, o) for s, r, c, o in placements]
             if skip > best:
                 best, action, area = skip, codec.discard(i), it[0] * it[1]
+        if self.depth == 2 and len(held) > 1:  # the other buffer items are seen: search them
+            moves = [
+                (self._second(free, m, view), *m[1:]) for m in sorted(moves)[::-1][: self.beam]
+            ]
+        for s, i, r, c, o in moves:
+            if s >= best:
+                best, action, area = s, codec.encode(i, r, c, o), 0
         assert action is not None
         self._discarded += area
         self._t += 1
         return action
+
+    def _second(self, free: np.ndarray, move: tuple, view) -> float:
+        """A first move's value with the best second move among the other buffer items (its
+        one-step score when none of them fits after it)."""
+        s, i, r, c, o = move
+        it = view.items[i]
+        w, h = (it[1], it[0]) if o else it
+        after = G.place(free, w, h, r, c)
+        best = -np.inf
+        if after.any():
+            for j, other in enumerate(view.items):
+                if j == i or other is None:
+                    continue
+                placements, _ = self._scores(after, other, self._t + 1, self._discarded, view.cell)
+                if placements:
+                    best = max(best, max(p[0] for p in placements))
+        return w * h / free.size + best if best > -np.inf else s
 
 
 class StrongBins(_StreamStrong):
@@ -231,7 +263,11 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     classes = {"lookahead": StrongLookahead, "buffer": StrongBuffer, "bins": StrongBins}
     if kind not in classes:
         raise ValueError(f"unknown stream agent {kind!r}; known: {', '.join(classes)}")
-    own = {"lookahead": ("depth", "beam"), "bins": ("select", "close"), "buffer": ()}[kind]
+    own = {
+        "lookahead": ("depth", "beam"),
+        "bins": ("select", "close"),
+        "buffer": ("depth", "beam"),
+    }[kind]
     extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close") if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
