@@ -385,3 +385,14 @@ def test_cli_evaluate__multibin_benchmark_table_and_bad_option(capsys):
     assert "2 open bins" in out and "| bins-best-fit | 1 |" in out
     assert main(["evaluate", "--buffer", "0", "--no-progress"]) == 2
     assert "buffer must be an integer >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "name, options", [("lookahead-agent:5x5", {"lookahead": 0}), ("buffer-agent:5x5", None)]
+)
+def test_stream_agents__without_the_option_are_the_strong_agent(name, options):
+    from deeppack.benchmarks import get as bench
+
+    seqs = bench("paper-5x5").sequences(15)
+    plain = [r.pe for r in evaluate("agent:5x5", 5, 5, seqs)]
+    assert [r.pe for r in evaluate(name, 5, 5, seqs, options=options)] == plain

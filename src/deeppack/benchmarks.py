@@ -193,6 +193,7 @@ def _multibin() -> dict[str, Benchmark]:
         ("bins-strip-10x10", 10, 10, partial(SeveralBins, StripCut(), 20), "20 bins' strip cuts"),
         ("bins-strip-20x20", 20, 20, partial(SeveralBins, StripCut(), 12), "12 bins' strip cuts"),
         ("bins-cut-10x10", 10, 10, partial(SeveralBins, GuillotineCut(), 30), "30 bins' cuts"),
+        ("bins-strip-long-10x10", 10, 10, partial(SeveralBins, StripCut(), 65), "65 bins' strips"),
     ]
     for k, (name, w, h, make, what) in enumerate(specs):
         out[name] = Benchmark(
@@ -200,7 +201,7 @@ def _multibin() -> dict[str, Benchmark]:
             w,
             h,
             make,
-            50,
+            20 if "long" in name else 50,
             seed=1100 + k,
             description=f"{what} on {w} x {h}, one long stream per episode, several open bins",
             optimum="unknown",

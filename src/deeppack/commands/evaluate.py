@@ -208,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
                 all_records += [{"benchmark": b.name, **r.as_dict()} for r in recs]
                 bsums.append(summarize_bins(recs))
             m = options_for[b.name]["bins"]
-            title = f"{b.name}: {b.width} x {b.height}, {m} open bins, {len(seqs[b.name])} streams"
+            bins_text = f"{m} open bin{'s' if m > 1 else ''}"
+            title = f"{b.name}: {b.width} x {b.height}, {bins_text}, {len(seqs[b.name])} streams"
             tables.append(markdown_bins_table(bsums, title))
             report.append(
                 {
