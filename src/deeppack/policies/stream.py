@@ -63,12 +63,22 @@ def read_view(observation: np.ndarray, action_mask: np.ndarray | None, mode: str
     Raises:
         ValueError: no mask, or an observation and mask that are not of the mode's layout.
     """
+    from ..limits import check_bin
+
     obs = np.asarray(observation)
     if obs.ndim != 3 or obs.shape[0] < 2:
         raise ValueError(f"observation must be a (C, H, W) array with C >= 2, got {obs.shape}")
+    check_bin(obs.shape[2], obs.shape[1], "observation's bin")
+    if obs.dtype.kind not in "biuf":
+        raise ValueError(f"observation must be numeric 0 / 1, got dtype {obs.dtype}")
+    if obs.dtype.kind != "b" and not ((obs == 0) | (obs == 1)).all():
+        bad = obs[(obs != 0) & (obs != 1)].ravel()[0]
+        raise ValueError(f"observation cells must be 0 or 1, got {bad!r}")
     if action_mask is None:
         raise ValueError(f"a {mode} policy needs the env's action mask")
     mask = np.asarray(action_mask)
+    if mask.dtype.kind not in "biuf" or not ((mask == 0) | (mask == 1)).all():
+        raise ValueError("action mask values must be 0 or 1")
     C, H, W = obs.shape
     n, WH = mask.shape[0] if mask.ndim == 1 else -1, W * H
     if mode == "lookahead":
@@ -91,9 +101,13 @@ def read_view(observation: np.ndarray, action_mask: np.ndarray | None, mode: str
     if first + shown > C:
         raise ValueError(f"observation has {C} channels, a {mode} of {k} needs {first + shown}")
     images = [G.item_from_image(obs[c]) for c in range(first, C)]
+    for c, (w, h) in zip(range(first, C), images, strict=True):
+        if int((obs[c] == 0).sum()) != w * h or not (obs[c][:h, :w] == 0).all():
+            raise ValueError(f"observation's item channel {c} is not a top-left rectangle of zeros")
     items = [None if s == (0, 0) else s for s in images[:shown]]
     upcoming = [s for s in images[shown:] if s != (0, 0)]
-    return StreamView([np.asarray(b, np.uint8) for b in bins_], items, upcoming, mask, rotation)
+    bins_ = [np.asarray(b, np.uint8) for b in bins_]
+    return StreamView(bins_, items, upcoming, mask.astype(np.int8), rotation)
 
 
 def _bssf(rects: list[Rect], w: int, h: int) -> tuple[int, int] | None:
