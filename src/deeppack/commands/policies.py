@@ -14,9 +14,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .. import policies
 
-    entries = policies.available()
+    entries = {**policies.available(), **policies.turning()}
     width = max(len(n) for n in entries)
     for name, desc in entries.items():
         print(f"{name:<{width}}  {desc}")
     print(f"{'agent:MODEL':<{width}}  a trained agent, e.g. agent:paper-5x5 or agent:PATH")
+    print(f"{'onnx:PATH':<{width}}  an agent exported by deeppack export MODEL --onnx PATH")
     return 0
