@@ -29,6 +29,7 @@ from .generators import (
     PolyominoCut,
     Polyominoes,
     RandomlyTurned,
+    SeveralBins,
     Squares,
     StripCut,
     Turned,
@@ -58,6 +59,9 @@ class Benchmark:
     tags: tuple[str, ...] = field(default_factory=tuple)
     rotation: bool = False
     """Played with 90° turns allowed (``DeepPackEnv(rotation=True)``)."""
+    bins: int | None = None
+    """A multi-bin benchmark's open bins by default (``DeepPackEnv(bins=m)``; ``deeppack
+    evaluate --bins M`` overrides); ``None`` for single-bin benchmarks."""
     preloaded: tuple[tuple[Item, ...], ...] | None = field(default=None, repr=False, compare=False)
     """A file benchmark's sequences when :func:`from_file` has read them (the file is read once)."""
 
@@ -187,6 +191,7 @@ def _builtin() -> dict[str, Benchmark]:
     out.update(_generalist())
     out.update(_rotation())
     out.update(_polyomino())
+    out.update(_multibin())
     return out
 
 
@@ -230,6 +235,35 @@ def _polyomino() -> dict[str, Benchmark]:
             "in a random turn or mirror image",
             optimum="unknown",
             tags=("polyomino",),
+        )
+    return out
+
+
+def _multibin() -> dict[str, Benchmark]:
+    """Long streams (200 to 1000 items) for several open bins, scored by the bins they use:
+    the paper's random items, and items cut from several bins at once (strip and guillotine
+    cuts, whose lower bound a perfect packer reaches). Seeds 1100..1199."""
+    out: dict[str, Benchmark] = {}
+    specs = [
+        ("bins-random-5x5", 5, 5, partial(PaperRandom, 300), "300 random items (the paper's rule)"),
+        ("bins-random-10x10", 10, 10, partial(PaperRandom, 200), "200 random items"),
+        ("bins-strip-10x10", 10, 10, partial(SeveralBins, StripCut(), 20), "20 bins' strip cuts"),
+        ("bins-strip-20x20", 20, 20, partial(SeveralBins, StripCut(), 12), "12 bins' strip cuts"),
+        ("bins-cut-10x10", 10, 10, partial(SeveralBins, GuillotineCut(), 30), "30 bins' cuts"),
+        ("bins-strip-long-10x10", 10, 10, partial(SeveralBins, StripCut(), 65), "65 bins' strips"),
+    ]
+    for k, (name, w, h, make, what) in enumerate(specs):
+        out[name] = Benchmark(
+            name,
+            w,
+            h,
+            make,
+            20 if "long" in name else 50,
+            seed=1100 + k,
+            description=f"{what} on {w} x {h}, one long stream per episode, several open bins",
+            optimum="unknown",
+            tags=("multibin",),
+            bins=1,
         )
     return out
 
@@ -322,6 +356,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "rotation": tuple(sorted(_rotation())),
     "polyomino": tuple(_polyomino()),
     "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),
+    "multibin": tuple(sorted(_multibin())),
 }
 """Group name -> member benchmark names."""
 
