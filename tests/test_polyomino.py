@@ -537,3 +537,8 @@ def test_offline_optimum__out_of_time_returns_a_checked_packing_not_an_error():
             assert G.item_fits(free, it, *pos)
             free[pos[0] : pos[0] + it.height, pos[1] : pos[1] + it.width][it.mask.astype(bool)] = 0
     assert 100 - free.sum() == opt.area
+
+
+def test_stream_env__refuses_masks_with_a_clear_error():
+    with pytest.raises(ValueError, match="stream options .* rectangles only"):
+        DeepPackEnv(5, 5, lookahead=1).reset(options={"items": [L]})

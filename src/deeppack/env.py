@@ -227,10 +227,12 @@ class DeepPackEnv(gym.Env):
         if self.items_kind == "rect":
             bad = next((k for k, it in enumerate(parsed) if not it.rectangular), None)
             if bad is not None:
-                raise ValueError(
-                    f"item {bad} {parsed[bad]!r} is irregular (a mask): create the env with "
-                    "items='polyomino'"
+                fix = (
+                    "create the env with items='polyomino'"
+                    if type(self) is DeepPackEnv
+                    else "the stream options (lookahead, buffer, bins) pack rectangles only"
                 )
+                raise ValueError(f"item {bad} {parsed[bad]!r} is irregular (a mask): {fix}")
         return parsed
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
