@@ -375,8 +375,60 @@ class ActionCodec:
         return np.asarray(mask[lo : lo + self.cells], bool).reshape(self.height, self.width)
 
 
+class _Blocks:
+    """``k`` blocks of :class:`ActionCodec` placement actions, then one extra action per block:
+    the layout :class:`BufferCodec` (a block per buffer slot, the extra a discard) and
+    :class:`BinsCodec` (a block per open bin, the extra a close) share."""
+
+    width: int
+    height: int
+    rotation: bool
+
+    @property
+    def _k(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def cell(self) -> ActionCodec:
+        """The codec of one block (its placement actions only; skip is unused)."""
+        return ActionCodec(self.width, self.height, self.rotation)
+
+    @property
+    def block(self) -> int:
+        """Placement actions per block: ``orientations * W*H``."""
+        return self.cell.skip
+
+    @property
+    def n(self) -> int:
+        """Number of actions, ``k * (block + 1)``."""
+        return self._k * (self.block + 1)
+
+    def _extra(self, i: int) -> int:
+        return self._k * self.block + int(i)
+
+    def encode(self, i: int, row: int, col: int, orientation: int = 0) -> int:
+        """Place into block ``i`` (a buffer slot, an open bin), top-left at ``(row, col)``."""
+        return int(i) * self.block + self.cell.encode(row, col, orientation)
+
+    def decode(self, action: object) -> tuple[int, int | None]:
+        """``(block, cell action)``: the block and its :class:`ActionCodec` action (``None`` for
+        the block's extra action); ``ValueError`` outside ``Discrete(n)``."""
+        a = _check(action, self.n)
+        if a >= self._k * self.block:
+            return a - self._k * self.block, None
+        return divmod(a, self.block)
+
+    def _mask(self, blocks: list[np.ndarray | None], extra: list[bool]) -> np.ndarray:
+        out = np.zeros(self.n, np.int8)
+        for i, m in enumerate(blocks):
+            if m is not None:
+                out[i * self.block : (i + 1) * self.block] = m[: self.block]
+            out[self._k * self.block + i] = bool(extra[i])
+        return out
+
+
 @dataclass(frozen=True)
-class BufferCodec:
+class BufferCodec(_Blocks):
     """The flat action encoding of a buffer of ``slots`` items (``DeepPackEnv(buffer=k)``).
 
     Each slot ``i`` has one block of :class:`ActionCodec`'s placement actions
@@ -395,49 +447,21 @@ class BufferCodec:
     rotation: bool = False
 
     @property
-    def cell(self) -> ActionCodec:
-        """The codec of one slot's block (its placement actions only; skip is unused)."""
-        return ActionCodec(self.width, self.height, self.rotation)
-
-    @property
-    def block(self) -> int:
-        """Placement actions per slot: ``orientations * W*H``."""
-        return self.cell.skip
-
-    @property
-    def n(self) -> int:
-        """Number of actions, ``slots * (block + 1)``."""
-        return self.slots * (self.block + 1)
+    def _k(self) -> int:
+        return self.slots
 
     def discard(self, slot: int) -> int:
         """The action that discards buffer item ``slot``."""
-        return self.slots * self.block + int(slot)
-
-    def encode(self, slot: int, row: int, col: int, orientation: int = 0) -> int:
-        """Place buffer item ``slot`` with its top-left cell at ``(row, col)``."""
-        return int(slot) * self.block + self.cell.encode(row, col, orientation)
-
-    def decode(self, action: object) -> tuple[int, int | None]:
-        """``(slot, cell action)``: the slot and its :class:`ActionCodec` action (``None`` for
-        a discard); ``ValueError`` outside ``Discrete(n)``."""
-        a = _check(action, self.n)
-        if a >= self.slots * self.block:
-            return a - self.slots * self.block, None
-        return divmod(a, self.block)
+        return self._extra(slot)
 
     def mask(self, blocks: list[np.ndarray | None]) -> np.ndarray:
         """The ``(n,)`` int8 mask from each slot's :class:`ActionCodec` mask (``None``: an
         empty slot, all its actions masked, discard included)."""
-        out = np.zeros(self.n, np.int8)
-        for i, m in enumerate(blocks):
-            if m is not None:
-                out[i * self.block : (i + 1) * self.block] = m[: self.block]
-                out[self.slots * self.block + i] = 1
-        return out
+        return self._mask(blocks, [m is not None for m in blocks])
 
 
 @dataclass(frozen=True)
-class BinsCodec:
+class BinsCodec(_Blocks):
     """The flat action encoding of ``bins`` open bins (``DeepPackEnv(bins=m)``).
 
     Each open bin ``b`` has one block of :class:`ActionCodec`'s placement actions
@@ -456,44 +480,17 @@ class BinsCodec:
     rotation: bool = False
 
     @property
-    def cell(self) -> ActionCodec:
-        """The codec of one bin's block (its placement actions only; skip is unused)."""
-        return ActionCodec(self.width, self.height, self.rotation)
-
-    @property
-    def block(self) -> int:
-        """Placement actions per bin: ``orientations * W*H``."""
-        return self.cell.skip
-
-    @property
-    def n(self) -> int:
-        """Number of actions, ``bins * (block + 1)``."""
-        return self.bins * (self.block + 1)
+    def _k(self) -> int:
+        return self.bins
 
     def close(self, b: int) -> int:
         """The action that closes open bin ``b``."""
-        return self.bins * self.block + int(b)
-
-    def encode(self, b: int, row: int, col: int, orientation: int = 0) -> int:
-        """Place the item into open bin ``b`` with its top-left cell at ``(row, col)``."""
-        return int(b) * self.block + self.cell.encode(row, col, orientation)
-
-    def decode(self, action: object) -> tuple[int, int | None]:
-        """``(bin, cell action)``: the bin and its :class:`ActionCodec` action (``None`` for a
-        close); ``ValueError`` outside ``Discrete(n)``."""
-        a = _check(action, self.n)
-        if a >= self.bins * self.block:
-            return a - self.bins * self.block, None
-        return divmod(a, self.block)
+        return self._extra(b)
 
     def mask(self, blocks: list[np.ndarray], closable: list[bool]) -> np.ndarray:
         """The ``(n,)`` int8 mask from each bin's :class:`ActionCodec` mask and whether each
         bin may be closed (it holds an item)."""
-        out = np.zeros(self.n, np.int8)
-        for b, m in enumerate(blocks):
-            out[b * self.block : (b + 1) * self.block] = m[: self.block]
-            out[self.bins * self.block + b] = bool(closable[b])
-        return out
+        return self._mask(list(blocks), list(closable))
 
 
 def _check(action: object, n: int) -> int:
