@@ -144,3 +144,29 @@ def test_feasible_map__matches_brute_force(data, H, W):
             + (padded[rr : rr + h, cc + w] == 0).sum()
         )
         assert cm[r, c] == brute
+
+
+def _contact_by_hand(free: np.ndarray, w: int, h: int, r: int, c: int) -> int:
+    """Unit edges of a w x h item at (r, c) that touch an occupied cell or a wall, one by one."""
+    H, W = free.shape
+
+    def blocked(i: int, j: int) -> bool:
+        return not (0 <= i < H and 0 <= j < W) or free[i, j] == 0
+
+    edges = [(r - 1, c + j) for j in range(w)] + [(r + h, c + j) for j in range(w)]
+    edges += [(r + i, c - 1) for i in range(h)] + [(r + i, c + w) for i in range(h)]
+    return sum(blocked(i, j) for i, j in edges)
+
+
+def test_contact_map__equals_a_cell_by_cell_count_on_random_grids():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        H, W = (int(v) for v in rng.integers(1, 9, 2))
+        free = (rng.random((H, W)) < rng.uniform(0.2, 1.0)).astype(np.uint8)
+        w, h = int(rng.integers(1, W + 2)), int(rng.integers(1, H + 2))
+        cm = G.contact_map(free, w, h)
+        assert cm.shape == (H, W) and cm.dtype == np.int32
+        for r in range(H):
+            for c in range(W):
+                want = _contact_by_hand(free, w, h, r, c) if r + h <= H and c + w <= W else 0
+                assert cm[r, c] == want, (free, w, h, r, c)

@@ -210,24 +210,29 @@ def contact_map(free: np.ndarray, item_width: int, item_height: int) -> np.ndarr
     Returns ``(H, W)`` int32; meaningful only where :func:`feasible_map` is ``True``.
     """
     H, W = free.shape
-    # Pad with occupied cells (0) to count walls as contact.
-    blocked = np.pad(1 - free.astype(np.int32), 1, constant_values=1)  # (H+2, W+2)
     w, h = item_width, item_height
     out = np.zeros((H, W), dtype=np.int32)
     nr, nc = H - h + 1, W - w + 1
     if nr <= 0 or nc <= 0:
         return out
-    # Row sums over w consecutive columns, column sums over h consecutive rows.
-    row_run = np.cumsum(np.pad(blocked, ((0, 0), (1, 0))), axis=1)
-    row_run = row_run[:, w:] - row_run[:, :-w]  # (H+2, W+3-w): run starting at padded col j
-    col_run = np.cumsum(np.pad(blocked, ((1, 0), (0, 0))), axis=0)
-    col_run = col_run[h:, :] - col_run[:-h, :]  # (H+3-h, W+2)
-    # In padded coordinates the item spans rows r+1..r+h, columns c+1..c+w.
-    top = row_run[0:nr, 1 : nc + 1]
-    bottom = row_run[h + 1 : h + 1 + nr, 1 : nc + 1]
-    left = col_run[1 : nr + 1, 0:nc]
-    right = col_run[1 : nr + 1, w + 1 : w + 1 + nc]
-    out[:nr, :nc] = top + bottom + left + right
+    # Blocked cells (occupied, or the wall ring around the bin) and their running sums along
+    # rows (rc, a zero column first) and along columns (cc, a zero row first).
+    blocked = np.ones((H + 2, W + 2), np.int32)
+    np.subtract(1, free, out=blocked[1:-1, 1:-1], casting="unsafe")
+    rc = np.zeros((H + 2, W + 3), np.int32)
+    np.cumsum(blocked, axis=1, out=rc[:, 1:])
+    cc = np.zeros((H + 3, W + 2), np.int32)
+    np.cumsum(blocked, axis=0, out=cc[1:, :])
+    # In padded coordinates the item spans rows r+1..r+h and columns c+1..c+w: the blocked
+    # cells in the row above and below it (w wide) and the columns left and right (h high).
+    o = out[:nr, :nc]
+    np.subtract(rc[0:nr, w + 1 : w + 1 + nc], rc[0:nr, 1 : 1 + nc], out=o)  # top
+    o += rc[h + 1 : h + 1 + nr, w + 1 : w + 1 + nc]  # bottom
+    o -= rc[h + 1 : h + 1 + nr, 1 : 1 + nc]
+    o += cc[1 + h : 1 + h + nr, 0:nc]  # left
+    o -= cc[1 : 1 + nr, 0:nc]
+    o += cc[1 + h : 1 + h + nr, w + 1 : w + 1 + nc]  # right
+    o -= cc[1 : 1 + nr, w + 1 : w + 1 + nc]
     return out
 
 
