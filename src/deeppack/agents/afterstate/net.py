@@ -69,10 +69,18 @@ class ValueNet:
     def layer1_base(self, free: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
         """Layer-1 pre-activation of the bin ``free`` with the history ``counters``, without the
         perimeter term: ``(h1,)``."""
-        z = free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
+        return self.with_counters(self.layer1_grid(free), counters)
+
+    def layer1_grid(self, free: np.ndarray) -> np.ndarray:
+        """The bin's part of :meth:`layer1_base` (bias included): ``(h1,)``."""
+        return free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
+
+    def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
+        """:meth:`layer1_base` from its :meth:`layer1_grid` part, so two counter settings of one
+        bin (place, skip) cost one matrix-vector product."""
         if counters is not None and self.config.history:
-            z = z + counters.astype(np.float32) @ self._history
-        return z
+            return grid_part + counters.astype(np.float32) @ self._history
+        return grid_part
 
     def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
         """Layer-1 contribution ``(K, h1)`` of normalized perimeters ``(K,)`` (zeros if unused)."""
@@ -138,6 +146,16 @@ class Ensemble:
     def layer1_base(self, free: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
         """The members' layer-1 pre-activations side by side: ``(M * h1,)``."""
         return np.concatenate([m.layer1_base(free, counters) for m in self.members])
+
+    def layer1_grid(self, free: np.ndarray) -> np.ndarray:
+        """``(M * h1,)``: each member's :meth:`ValueNet.layer1_grid`."""
+        return np.concatenate([m.layer1_grid(free) for m in self.members])
+
+    def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
+        """``(M * h1,)``: each member's :meth:`ValueNet.with_counters` on its slice."""
+        parts = np.split(grid_part, self.n)
+        pairs = zip(self.members, parts, strict=True)
+        return np.concatenate([m.with_counters(p, counters) for m, p in pairs])
 
     def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
         """``(K, M * h1)``."""
