@@ -546,3 +546,19 @@ def test_item__rounds_up_past_the_tolerance() -> None:
     for mm, cells in sizes.items():
         frame = CAM.render(Scene(boxes=[Box(300, 300, mm, 150, 100)]), rng)
         assert item_from_depth(frame, cal)[0] == cells, mm
+
+
+def test_grid_panel__outlines_an_irregular_items_cells_not_its_bounding_box():
+    pytest.importorskip("PIL")
+    from deeppack.types import Item
+    from deeppack.vision.annotate import BLUE, grid_panel
+
+    free = np.ones((6, 6), np.uint8)
+    ell = Item.from_mask([[1, 0], [1, 1]])  # the bounding box's top-right cell is not the item's
+    out = grid_panel(free, corner=(1, 1), item=ell)
+    rect = grid_panel(free, corner=(1, 1), item=Item(2, 2))
+    cell, m = 240 // 6, 240 // 6 // 5 + 2
+    y = 1 * cell + m  # the top edge of row 1
+    x_in, x_out = 1 * cell + m + cell // 2, 2 * cell + m + cell // 2  # mid cells (1,1) and (1,2)
+    assert tuple(out[y, x_in]) == BLUE and tuple(rect[y, x_in]) == BLUE
+    assert tuple(rect[y, x_out]) == BLUE and tuple(out[y, x_out]) != BLUE

@@ -133,15 +133,29 @@ def grid_panel(
         img[unk & (((xx + yy) // 3) % 2 == 0)] = (200, 120, 40)
     im = Image.fromarray(img)
     draw = ImageDraw.Draw(im)
-    if corner is not None:
+    if corner is not None and item is not None:
         r0, c0 = corner
-        if item is not None:
-            w, h = item
+        w, h = item
+        shape = getattr(item, "mask", None)
+        if shape is None or getattr(item, "rectangular", True):
             draw.rectangle(
                 [c0 * cell, r0 * cell, (c0 + w) * cell - 1, (r0 + h) * cell - 1],
                 outline=colour,
                 width=2,
             )
+        else:  # an irregular item: the edges between its cells and the rest, cell by cell
+            cov = np.pad(np.asarray(shape, bool), 1)
+            for i, j in zip(*np.nonzero(cov), strict=True):
+                y0, x0 = (r0 + i - 1) * cell, (c0 + j - 1) * cell
+                y1, x1 = y0 + cell - 1, x0 + cell - 1
+                for (di, dj), seg in (
+                    ((-1, 0), [x0, y0, x1, y0]),
+                    ((1, 0), [x0, y1, x1, y1]),
+                    ((0, -1), [x0, y0, x0, y1]),
+                    ((0, 1), [x1, y0, x1, y1]),
+                ):
+                    if not cov[i + di, j + dj]:
+                        draw.line(seg, fill=colour, width=2)
     m = max(3, cell // 5) + 2  # a white margin so a dot on the border shows whole
     out = np.full((img.shape[0] + 2 * m, img.shape[1] + 2 * m, 3), 255, dtype=np.uint8)
     out[m:-m, m:-m] = np.asarray(im)
