@@ -27,9 +27,9 @@ pytest.importorskip("multipart")
 from deeppack import transition  # noqa: E402
 from deeppack.env import DeepPackEnv  # noqa: E402
 from deeppack.policies import get as get_policy  # noqa: E402
-from deeppack.serve.bins import Bin, PolicyCache, check_item  # noqa: E402
+from deeppack.serve.bins import Bin, PolicyCache, check_item, observe  # noqa: E402
 from deeppack.serve.process import ServerProcess  # noqa: E402
-from deeppack.types import ActionCodec, PackState  # noqa: E402
+from deeppack.types import ActionCodec, Item, PackState  # noqa: E402
 from deeppack.vision import examples as ex  # noqa: E402
 
 DATA = ex.data_dir()
@@ -550,3 +550,260 @@ def test_replayed_policy__matches_an_uninterrupted_one():
             assert got == ans, policy
         assert b.mismatches == 0
         assert np.array_equal(np.array(b.state.free), np.array(full[-1]["grid"]))
+
+
+# ---------------------------------------------------------------------- polyomino bins
+def _poly_items(seed: int, side: int = 10) -> list:
+    """A perfectly packable stream of turned polyominoes with two rectangles mixed in."""
+    from deeppack.generators import PolyominoCut
+
+    rng = np.random.default_rng(seed)
+    items = list(PolyominoCut(turn=True)(rng, side, side).items)[:12]
+    return items[:3] + [Item(2, 1)] + items[3:] + [Item(1, 3)]
+
+
+def _body(item) -> dict:
+    if item.rectangular:
+        return {"width": item.width, "height": item.height}
+    return {"mask": item.mask.tolist()}
+
+
+def place_poly(client, bin_id: str, item, **headers) -> dict:
+    r = client.post(f"/v1/bins/{bin_id}/items", json=_body(item), headers=headers)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+@pytest.mark.parametrize("rotation", [False, True], ids=["as-arrived", "four-turns"])
+def test_observe__is_the_polyomino_envs_observation_and_mask(rotation):
+    env = DeepPackEnv(6, 6, items="polyomino", rotation=rotation)
+    items = _poly_items(1, 6)
+    obs, info = env.reset(options={"items": items})
+    rng = np.random.default_rng(0)
+    while env.current_item is not None:
+        o, m = observe(env.state, env.current_item, env.codec)
+        assert np.array_equal(o, obs) and np.array_equal(m, info["action_mask"])
+        obs, _, _, _, info = env.step(int(rng.choice(np.flatnonzero(m))))
+
+
+@pytest.mark.parametrize(
+    "policy, rotation",
+    [
+        ("max-contact", False),
+        ("bottom-left-fill", True),
+        ("random", True),
+        ("agent:10x10", True),
+    ],
+)
+def test_polyomino_bin__answers_are_the_polyomino_env_episode(client, policy, rotation):
+    """Masks posted to a polyomino bin: the decisions of a fresh policy playing
+    ``DeepPackEnv(items="polyomino", rotation=...)`` on the same items, the rule's grids, the
+    placed cells and orientation, and the mask kept in the history."""
+    items = _poly_items(7)
+    r = client.post(
+        "/v1/bins",
+        json={
+            "width": 10,
+            "height": 10,
+            "policy": policy,
+            "rotation": rotation,
+            "items": "polyomino",
+        },
+    )
+    assert r.status_code == 201, r.text
+    made = r.json()
+    assert made["items"] == "polyomino" and made["policy"] == policy
+    bin_id = made["id"]
+    answers = [place_poly(client, bin_id, it) for it in items]
+    env = DeepPackEnv(10, 10, items="polyomino", rotation=rotation)
+    obs, info = env.reset(options={"items": items})
+    ref = get_policy(policy)
+    ref.reset(Bin(bin_id, 10, 10, policy).seed)
+    turned = 0
+    for ans, item in zip(answers, items, strict=True):
+        assert ans["item"] == [item.width, item.height]
+        assert ans.get("mask") == (None if item.rectangular else item.mask.tolist())
+        if env.current_item is None:
+            assert ans["skip"] or ans["invalid"]
+            continue
+        before = env.free
+        a = int(ref.act(obs, info["action_mask"]))
+        obs, _, _, _, info = env.step(a)
+        assert ans["action"] == a, (policy, ans["step"])
+        assert ans["grid"] == env.free.tolist() and ans["pe"] == pytest.approx(env.pe)
+        if ans["row"] is None:
+            assert ans["orientation"] is None and ans["shape"] is None
+            continue
+        o = info["placement"]["orientation"] if rotation else 0
+        assert ans["orientation"] == o and ans["rotated"] == (o != 0)
+        turned += o != 0
+        cells = np.zeros((10, 10), dtype=np.uint8)
+        placed = item.quarter(o).mask
+        cells[ans["row"] : ans["row"] + ans["height"], ans["col"] : ans["col"] + ans["width"]] = (
+            placed
+        )
+        assert np.array_equal(before - env.free, cells)  # exactly the mask's cells
+        assert ans["shape"] == (None if item.rectangular else placed.tolist())
+    if policy == "bottom-left-fill":
+        assert turned > 0  # the stream needs turns; the four orientations were used
+    doc = client.get(f"/v1/bins/{bin_id}").json()
+    assert doc["items"] == "polyomino" and doc["history"] == answers
+
+
+def test_polyomino_bin__default_policy_is_max_contact_saying_why(client):
+    r = client.post("/v1/bins", json={"width": 10, "height": 10, "items": "polyomino"})
+    assert r.status_code == 201
+    assert r.json()["policy"] == "max-contact" and "polyomino" in r.json()["policy_note"]
+
+
+def test_rect_bin__answers_and_documents_unchanged(client):
+    bin_id = new_bin(client, policy="first-fit")
+    ans = place(client, bin_id, 2, 1)
+    assert list(ans) == [
+        "step", "item", "skip", "invalid", "row", "col", "width", "height", "rotated",
+        "action", "pe", "grid",
+    ]  # fmt: skip
+    doc = client.get(f"/v1/bins/{bin_id}").json()
+    assert "items" not in doc
+    assert "items" not in next(
+        b for b in client.get("/v1/bins").json()["bins"] if b["id"] == bin_id
+    )
+
+
+@pytest.mark.parametrize("policy", ["shelf", "skyline", "maxrects-bssf", "guillotine-bssf-sas"])
+def test_polyomino_bin__rectangle_policies_refused_at_creation(client, policy):
+    r = client.post(
+        "/v1/bins", json={"width": 6, "height": 6, "policy": policy, "items": "polyomino"}
+    )
+    assert r.status_code == 422, r.text
+    err = r.json()["error"]
+    assert f"policy {policy} packs rectangles only" in err and "\n" not in err
+
+
+def test_bins__unknown_items_kind_is_422(client):
+    r = client.post("/v1/bins", json={"width": 6, "height": 6, "items": "hexagons"})
+    assert r.status_code == 422 and "items" in r.json()["error"]
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ({"mask": []}, "the mask is empty"),
+        ({"mask": [[0, 0], [0, 0]]}, "the mask is empty"),
+        ({"mask": [[1, 2]]}, "mask cells must be 0 or 1, got 2"),
+        ({"mask": [[1, True]]}, "mask cells must be 0 or 1, got True"),
+        ({"mask": [[1, 0.5]]}, "mask cells must be 0 or 1"),
+        ({"mask": [[1, 0], [0, 1]]}, "not 4-connected (2 separate parts)"),
+        ({"mask": [[1]] * 7}, "larger than the 6 x 6 bin"),
+        ({"mask": [[1] * 7]}, "larger than the 6 x 6 bin"),
+        ({"mask": [[1, 1], [1]]}, "different lengths"),
+        ({"mask": [[0, 1], [0, 1]]}, "empty border"),
+        ({"mask": [1, 1]}, "mask row 0 is not a list"),
+        ({"mask": "L"}, "mask"),
+        ({"mask": [[1, 1]], "width": 2}, "not both"),
+        ({"mask": [[1, 1]], "width": 2, "height": 1}, "not both"),
+        ({}, "width: required"),
+    ],
+)
+def test_polyomino_bin__bad_mask_is_422_naming_the_problem(client, body, words):
+    r = client.post("/v1/bins", json={"width": 6, "height": 6, "items": "polyomino"})
+    bin_id = r.json()["id"]
+    r = client.post(f"/v1/bins/{bin_id}/items", json=body)
+    assert r.status_code == 422, r.text
+    err = r.json()["error"]
+    assert words in err and "\n" not in err and len(err) < 300
+    assert client.get(f"/v1/bins/{bin_id}").json()["history"] == []
+
+
+def test_rect_bin__a_mask_is_422_saying_to_open_a_polyomino_bin(client):
+    bin_id = new_bin(client)
+    r = client.post(f"/v1/bins/{bin_id}/items", json={"mask": [[1, 0], [1, 1]]})
+    assert r.status_code == 422 and '"items": "polyomino"' in r.json()["error"]
+    assert client.get(f"/v1/bins/{bin_id}").json()["history"] == []
+
+
+def test_polyomino_bin__idempotency_key_retry_returns_the_first_answer(client):
+    r = client.post("/v1/bins", json={"width": 6, "height": 6, "items": "polyomino"})
+    bin_id = r.json()["id"]
+    el = {"mask": [[1, 0], [1, 1]]}
+    a = client.post(f"/v1/bins/{bin_id}/items", json=el, headers={"Idempotency-Key": "m1"})
+    b = client.post(f"/v1/bins/{bin_id}/items", json=el, headers={"Idempotency-Key": "m1"})
+    assert a.json() == b.json() and b.headers["idempotent-replayed"] == "true"
+    c = client.post(
+        f"/v1/bins/{bin_id}/items", json={"mask": [[1, 1]]}, headers={"Idempotency-Key": "m1"}
+    )
+    assert c.status_code == 409
+    assert len(client.get(f"/v1/bins/{bin_id}").json()["history"]) == 1
+
+
+def _reference_poly(bin_id: str, policy: str, items: list, rotation: bool) -> list:
+    b = Bin(bin_id, 10, 10, policy, rotation, items="polyomino")
+    out = []
+    for it in items:
+        ans, nxt = b.decide(PolicyCache(), it)
+        b.commit(ans, nxt, None, None)
+        out.append(ans)
+    return out
+
+
+def test_polyomino_bin__kill9_and_restart_replays_and_continues(tmp_path):
+    items = _poly_items(11)
+    cases = {"random": True, "max-contact": True, "agent:10x10": False}
+    srv = ServerProcess(tmp_path / "bins.db").start()
+    try:
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            bins = {
+                p: new_bin(c, policy=p, rotation=rot, items="polyomino") for p, rot in cases.items()
+            }
+            first = {p: [place_poly(c, b, it) for it in items[:7]] for p, b in bins.items()}
+        srv.kill()
+        srv.start()
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            for p, b in bins.items():
+                doc = c.get(f"/v1/bins/{b}").json()
+                assert doc["items"] == "polyomino" and doc["history"] == first[p], p
+            later = {p: [place_poly(c, b, it) for it in items[7:]] for p, b in bins.items()}
+        for p, b in bins.items():
+            assert first[p] + later[p] == _reference_poly(b, p, items, cases[p]), p
+    finally:
+        srv.stop()
+
+
+V1_SCHEMA = """
+CREATE TABLE bins (id TEXT PRIMARY KEY, width INTEGER NOT NULL, height INTEGER NOT NULL,
+    policy TEXT NOT NULL, rotation INTEGER NOT NULL, created REAL NOT NULL, calibration TEXT,
+    reference BLOB);
+CREATE TABLE steps (bin_id TEXT NOT NULL, step INTEGER NOT NULL, answer TEXT NOT NULL,
+    idem_key TEXT, req_hash TEXT, PRIMARY KEY (bin_id, step));
+CREATE UNIQUE INDEX steps_key ON steps (bin_id, idem_key) WHERE idem_key IS NOT NULL;
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+INSERT INTO meta VALUES ('version', '1');
+"""
+
+
+def test_store__a_version_1_database_is_migrated_and_its_bins_continue(tmp_path):
+    """A database written before polyomino bins (no ``bins.items``) opens, its bins are
+    rectangle bins, and they continue as an uninterrupted server would."""
+    import sqlite3
+
+    db = tmp_path / "v1.db"
+    conn = sqlite3.connect(db)
+    conn.executescript(V1_SCHEMA)
+    old = _reference_answers("oldbin", "max-contact", ITEMS[:4])
+    conn.execute("INSERT INTO bins VALUES ('oldbin', 10, 10, 'max-contact', 0, 1.0, NULL, NULL)")
+    for k, ans in enumerate(old):
+        conn.execute(
+            "INSERT INTO steps VALUES ('oldbin', ?, ?, NULL, NULL)", (k + 1, json.dumps(ans))
+        )
+    conn.commit()
+    conn.close()
+    with ServerProcess(db) as srv, httpx.Client(base_url=srv.url, headers=srv.headers) as c:
+        doc = c.get("/v1/bins/oldbin").json()
+        assert doc["history"] == old and "items" not in doc
+        more = [place(c, "oldbin", *it) for it in ITEMS[4:8]]
+        assert old + more == _reference_answers("oldbin", "max-contact", ITEMS[:8])
+        r = c.post("/v1/bins/oldbin/items", json={"mask": [[1, 0], [1, 1]]})
+        assert r.status_code == 422
+    conn = sqlite3.connect(db)
+    assert conn.execute("SELECT value FROM meta WHERE key = 'version'").fetchone() == ("2",)
+    assert conn.execute("SELECT items FROM bins").fetchall() == [("rect",)]

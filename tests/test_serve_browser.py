@@ -153,3 +153,38 @@ def test_web_view__asks_for_the_token_and_shows_nothing_without_it(tmp_path):
             browser.close()
     finally:
         srv.stop()
+
+
+def test_web_view__draws_a_mask_items_cells_not_its_bounding_box(tmp_path):
+    srv = ServerProcess(tmp_path / "bins.db").start()
+    try:
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            body = {"width": 4, "height": 4, "policy": "first-fit", "items": "polyomino"}
+            bin_id = c.post("/v1/bins", json=body).json()["id"]
+            r = c.post(f"/v1/bins/{bin_id}/items", json={"mask": [[1, 0], [1, 1]]})
+            assert r.status_code == 200 and (r.json()["row"], r.json()["col"]) == (0, 0)
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(
+                executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"]
+            )
+            page = browser.new_page()
+            page.goto(f"{srv.url}/#token={srv.token}")
+            card = page.locator(f'.card[data-id="{bin_id}"][data-steps="1"]')
+            card.wait_for(timeout=15000)
+            assert card.get_attribute("data-coloured") == "3"
+            rgb = page.evaluate(
+                """([id]) => {
+                    const cv = document.querySelector(`.card[data-id="${id}"] canvas`);
+                    const cell = Math.floor(Math.min(cv.width / 4, cv.height / 4));
+                    const at = (r, c) => Array.from(cv.getContext('2d').getImageData(
+                        c * cell + cell / 2, r * cell + cell / 2, 1, 1).data.slice(0, 3));
+                    return [at(0, 0), at(1, 0), at(1, 1), at(0, 1)];
+                }""",
+                [bin_id],
+            )
+            browser.close()
+        *item_cells, gap = rgb
+        assert all(max(px) - min(px) > 40 for px in item_cells), rgb  # coloured
+        assert gap == [255, 255, 255], rgb  # the mask's empty corner stays white
+    finally:
+        srv.stop()

@@ -18,7 +18,7 @@ import threading
 import time
 from collections import OrderedDict
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import FastAPI, File, Form, Header, Request, UploadFile
@@ -41,6 +41,7 @@ from .bins import (
     BinError,
     PolicyCache,
     check_item,
+    check_mask,
     check_policy_name,
     default_policy,
     known_policies,
@@ -67,21 +68,25 @@ def _raw(body: str | bytes, status: int = 200, headers: dict | None = None) -> R
 # ---------------------------------------------------------------------- request bodies
 class BinIn(BaseModel):
     """A new bin: ``width x height`` cells, the policy (default: the shipped agent for the size,
-    else max-contact) and whether items may be turned 90°."""
+    else max-contact; max-contact for a polyomino bin), whether items may be turned (90°; with
+    ``items="polyomino"`` any quarter turn) and whether items may be 0/1 masks."""
 
     model_config = ConfigDict(extra="forbid")
     width: StrictInt
     height: StrictInt
     policy: str | None = None
     rotation: StrictBool = False
+    items: Literal["rect", "polyomino"] = "rect"
 
 
 class ItemIn(BaseModel):
-    """An item of ``width x height`` cells arriving at the bin."""
+    """An item arriving at the bin: ``width x height`` cells, or (a polyomino bin) a ``mask``,
+    rows of 0/1 with 1 on the item's cells (4-connected, no empty border row or column)."""
 
     model_config = ConfigDict(extra="forbid")
-    width: StrictInt
-    height: StrictInt
+    width: StrictInt | None = None
+    height: StrictInt | None = None
+    mask: list[Any] | None = None
 
 
 class BinOut(BaseModel):
@@ -90,6 +95,7 @@ class BinOut(BaseModel):
     height: int
     policy: str
     rotation: bool
+    items: Literal["rect", "polyomino"] | None = None
     policy_note: str | None = None
 
 
@@ -109,6 +115,12 @@ class AnswerOut(BaseModel):
     action: int
     pe: float
     grid: list[list[int]]
+    orientation: int | None = None
+    """A polyomino bin only: counter-clockwise quarter turns from how the item arrived."""
+    shape: list[list[int]] | None = None
+    """A polyomino bin only: a placed mask's cells as placed (turned), rows of 0/1."""
+    mask: list[list[int]] | None = None
+    """A polyomino bin only: the mask as it was posted."""
     frame: dict | None = None
 
 
@@ -275,6 +287,7 @@ class Service:
                 row["policy"],
                 bool(row["rotation"]),
                 row["created"],
+                row["items"],
             )
             if row["calibration"] is not None:
                 b.calibration_doc = {
@@ -340,13 +353,25 @@ class Service:
         if cancelled:
             raise asyncio.CancelledError
 
-    async def place(self, bin_id: str, width: object, height: object, key: str | None) -> tuple:
-        """``(answer JSON, replayed)`` for an item posted to a bin: decided, committed, then
+    async def place(
+        self, bin_id: str, width: object, height: object, key: str | None, mask: object = None
+    ) -> tuple:
+        """``(answer JSON, replayed)`` for an item posted to a bin (``width x height``, or a
+        polyomino bin's 0/1 ``mask`` with ``width = height = None``): decided, committed, then
         answered (or the first answer of a retried Idempotency-Key)."""
         key = _check_key(key)
         b = self.get(bin_id)
-        item = check_item(width, height, b.width, b.height)
-        digest = request_hash({"width": item.width, "height": item.height})
+        if mask is None:
+            item = check_item(width, height, b.width, b.height)
+            digest = request_hash({"width": item.width, "height": item.height})
+        else:
+            if not b.polyomino:
+                raise BinError(
+                    f"bin {b.id} packs rectangles: send width and height (a mask needs a bin "
+                    'created with "items": "polyomino")'
+                )
+            item = check_mask(mask, b.width, b.height)
+            digest = request_hash({"mask": item.mask.tolist()})
         async with b.lock:
             b = self.get(bin_id)
             if key is not None and key in b.keys:
@@ -480,7 +505,7 @@ def create_app(db: str | Path, token: str | None) -> Guard:
             raise BinError(str(exc)) from None
         note = ""
         if body.policy is None:
-            name, note = default_policy(W, H)
+            name, note = default_policy(W, H, body.items)
         else:
             name = check_policy_name(body.policy, W, H)
         if sum(not b.deleted for b in service.bins.values()) >= MAX_BINS:
@@ -489,20 +514,20 @@ def create_app(db: str | Path, token: str | None) -> Guard:
             policy = await run_in_threadpool(service.cache.get, name)
         except (ValueError, FileNotFoundError) as exc:
             raise BinError(f"policy {name}: {exc}") from None
-        await run_in_threadpool(probe, policy, W, H, bool(body.rotation))
-        b = Bin(secrets.token_hex(8), W, H, name, bool(body.rotation), time.time())
+        await run_in_threadpool(probe, policy, W, H, bool(body.rotation), body.items)
+        b = Bin(secrets.token_hex(8), W, H, name, bool(body.rotation), time.time(), body.items)
         b.lock = asyncio.Lock()
         await service.write(
             [
                 (
-                    "INSERT INTO bins (id, width, height, policy, rotation, created) "
-                    "VALUES (?, ?, ?, ?, ?, ?)",
-                    (b.id, W, H, name, int(b.rotation), b.created),
+                    "INSERT INTO bins (id, width, height, policy, rotation, created, items) "
+                    "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                    (b.id, W, H, name, int(b.rotation), b.created, b.items),
                 )
             ]
         )
         service.bins[b.id] = b
-        out = {"id": b.id, "width": W, "height": H, "policy": name, "rotation": b.rotation}
+        out = b.head()
         if note:
             out["policy_note"] = note
         return _raw(json.dumps(out), 201, {"Location": f"/v1/bins/{b.id}"})
@@ -552,7 +577,16 @@ def create_app(db: str | Path, token: str | None) -> Guard:
         idempotency_key: Annotated[str | None, Header()] = None,
     ) -> Response:
         """Decide where the next item goes, commit it, answer. A retry with the same
-        ``Idempotency-Key`` returns the first answer and places nothing."""
+        ``Idempotency-Key`` returns the first answer and places nothing. A polyomino bin also
+        takes ``{"mask": [[1, 0], [1, 1]]}`` and answers ``orientation``, ``shape``, ``mask``."""
+        if body.mask is not None:
+            if body.width is not None or body.height is not None:
+                raise BinError("give the item as width and height or as a mask, not both")
+            text, replayed = await service.place(bin_id, None, None, idempotency_key, body.mask)
+            return _raw(text, headers=REPLAYED if replayed else None)
+        for name in ("width", "height"):
+            if getattr(body, name) is None:
+                raise BinError(f"{name}: required (or give the item as a mask)")
         text, replayed = await service.place(bin_id, body.width, body.height, idempotency_key)
         return _raw(text, headers=REPLAYED if replayed else None)
 

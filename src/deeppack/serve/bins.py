@@ -26,7 +26,13 @@ import numpy as np
 from .. import grid as G
 from .. import transition
 from ..limits import MAX_ITEMS
-from ..types import ActionCodec, Item, PackState
+from ..types import ActionCodec, Item, MaskItem, PackState
+
+ITEM_KINDS = ("rect", "polyomino")
+"""A bin's ``items``: ``"rect"`` (rectangles, the default) or ``"polyomino"`` (0/1 masks too,
+as ``DeepPackEnv(items="polyomino")``: with rotation, four orientations)."""
+PROBE_MASK = ((1, 0), (1, 1))
+"""The L-tromino a polyomino bin's policy is asked to place once at creation."""
 
 MAX_JSON_BODY = 64 * 1024
 """Largest JSON request body, in bytes (413 beyond)."""
@@ -77,9 +83,14 @@ def known_policies() -> dict[str, str]:
     return out
 
 
-def default_policy(width: int, height: int) -> tuple[str, str]:
+def default_policy(width: int, height: int, items: str = "rect") -> tuple[str, str]:
     """``(name, note)``: ``agent:WxH`` when that model is shipped, else max-contact, saying why
-    (the rule of ``deeppack pack``)."""
+    (the rule of ``deeppack pack``). A polyomino bin gets max-contact, the best policy on every
+    polyomino benchmark of the README (the rectangle agents lose 2-5 pp to it there)."""
+    if items == "polyomino":
+        return FALLBACK_POLICY, (
+            f"polyomino bin: using {FALLBACK_POLICY}, the best measured policy on polyominoes"
+        )
     name = f"agent:{width}x{height}"
     if name in shipped_agents():
         return name, ""
@@ -101,20 +112,33 @@ def check_policy_name(name: object, width: int, height: int) -> str:
     return name
 
 
-def probe(policy: Any, width: int, height: int, rotation: bool) -> None:
+def probe(policy: Any, width: int, height: int, rotation: bool, items: str = "rect") -> None:
     """A :class:`BinError` when ``policy`` cannot decide for a ``width x height`` bin (a model
-    trained for another size): one decision on a copy, for a 1 x 1 item in the empty bin."""
-    codec = ActionCodec(width, height, rotation)
-    obs, mask = observe(PackState.empty(width, height), Item(1, 1), codec)
-    try:
-        action = fork(policy, 0).act(obs, mask)
-        codec.check(int(action))
-    except Exception as exc:
-        why = " ".join(str(exc).split())[:200] or type(exc).__name__
-        raise BinError(
-            f"policy {getattr(policy, 'name', '?')} cannot decide for a {width} x {height} "
-            f"bin: {why}"
-        ) from None
+    trained for another size): one decision on a copy, for a 1 x 1 item in the empty bin. For a
+    polyomino bin (at least 2 x 2) also one for an L-tromino: a policy that packs rectangles
+    only is refused here, not at its first mask."""
+    codec = ActionCodec(width, height, rotation, items == "polyomino")
+    name = getattr(policy, "name", "?")
+    probes = [Item(1, 1)]
+    if items == "polyomino" and width >= 2 and height >= 2:
+        probes.append(MaskItem(PROBE_MASK))
+    for item in probes:
+        obs, mask = observe(PackState.empty(width, height), item, codec)
+        try:
+            action = fork(policy, 0).act(obs, mask)
+            codec.check(int(action))
+        except Exception as exc:
+            why = " ".join(str(exc).split())[:200] or type(exc).__name__
+            if not item.rectangular:
+                raise BinError(
+                    f"policy {name} packs rectangles only, not a polyomino bin's masks; use "
+                    "first-fit, max-contact, bottom-left-fill, random or an agent"
+                    if "rectangles only" in why
+                    else f"policy {name} cannot decide irregular items (masks): {why}"
+                ) from None
+            raise BinError(
+                f"policy {name} cannot decide for a {width} x {height} bin: {why}"
+            ) from None
 
 
 class PolicyCache:
@@ -156,17 +180,25 @@ def fork(prototype: Any, seed: int) -> Any:
 # ---------------------------------------------------------------------- observation
 def observe(state: PackState, item: Item, codec: ActionCodec) -> tuple[np.ndarray, np.ndarray]:
     """The env's stacked ``(2, H, W)`` observation and action mask for ``item`` in ``state``
-    (as :class:`~deeppack.env.DeepPackEnv` builds them, both orientations with rotation)."""
+    (as :class:`~deeppack.env.DeepPackEnv` builds them, with ``items="polyomino"`` when
+    ``codec.polyomino``): the item channel by ``grid.item_image`` / ``grid.mask_image``, the
+    mask from ``grid.feasible_map`` / ``grid.mask_feasible_map`` of every orientation."""
     free = state.free
     H, W = free.shape
     w, h = item
     obs = np.empty((2, H, W), dtype=np.uint8)
     obs[0] = free
+    if not getattr(item, "rectangular", True):  # a polyomino: each orientation's mask
+        obs[1] = G.mask_image(item.mask, W, H)
+        maps = [G.mask_feasible_map(free, item.quarter(o).mask) for o in range(codec.orientations)]
+        return obs, codec.mask(*maps)
     obs[1] = G.item_image(w, h, W, H)
     feasible = G.feasible_map(free, w, h)
     if not codec.rotation:
         return obs, codec.mask(feasible)
     turned = feasible if w == h else G.feasible_map(free, h, w)
+    if codec.orientations == 4:  # a rectangle turned twice is itself
+        return obs, codec.mask(feasible, turned, feasible, turned)
     return obs, codec.mask(feasible, turned)
 
 
@@ -191,6 +223,25 @@ def check_item(width: object, height: object, bin_w: int, bin_h: int) -> Item:
     return Item(int(width), int(height))
 
 
+def check_mask(mask: object, bin_w: int, bin_h: int) -> Item:
+    """The item of a 0/1 ``mask`` (rows of 0/1) that fits the bin, checked by
+    :func:`deeppack.grid.validate_mask` (a plain :class:`~deeppack.types.Item` when it is all
+    ones), or a :class:`BinError` naming the problem: empty, not 0/1, ragged, an empty border,
+    not 4-connected, larger than the bin."""
+    try:
+        return Item.from_mask(mask, bin_w, bin_h, name="mask")
+    except ValueError as exc:
+        raise BinError(" ".join(str(exc).split())[:300]) from None
+
+
+def answer_item(ans: dict) -> Item:
+    """The item a stored answer was given: its ``mask`` when it has one, else ``item``'s
+    ``(width, height)``."""
+    if "mask" in ans:
+        return MaskItem(np.asarray(ans["mask"], dtype=np.uint8))
+    return Item(*ans["item"])
+
+
 def request_hash(obj: object) -> str:
     """A stable digest of a request (to tell an idempotent retry from a reused key)."""
     if isinstance(obj, bytes):
@@ -209,6 +260,8 @@ class Bin:
     policy_name: str
     rotation: bool = False
     created: float = 0.0
+    items: str = "rect"
+    """``"rect"`` or ``"polyomino"`` (:data:`ITEM_KINDS`): whether masks may be posted."""
     state: PackState = None  # type: ignore[assignment]
     history: list[dict] = field(default_factory=list)
     keys: dict[str, tuple[str, int]] = field(default_factory=dict)
@@ -232,20 +285,34 @@ class Bin:
 
     @property
     def codec(self) -> ActionCodec:
-        return ActionCodec(self.width, self.height, self.rotation)
+        return ActionCodec(self.width, self.height, self.rotation, self.items == "polyomino")
+
+    @property
+    def polyomino(self) -> bool:
+        return self.items == "polyomino"
 
     @property
     def seed(self) -> int:
         """The seed a randomized policy gets for this bin (from its id)."""
         return int(hashlib.sha256(self.id.encode()).hexdigest()[:8], 16)
 
-    def summary(self) -> dict:
-        return {
+    def head(self) -> dict:
+        """``{"id", "width", "height", "policy", "rotation"}`` and, for a polyomino bin only,
+        ``"items": "polyomino"`` (a rectangle bin's documents are as before)."""
+        out = {
             "id": self.id,
             "width": self.width,
             "height": self.height,
             "policy": self.policy_name,
             "rotation": self.rotation,
+        }
+        if self.polyomino:
+            out["items"] = self.items
+        return out
+
+    def summary(self) -> dict:
+        return {
+            **self.head(),
             "steps": len(self.history),
             "pe": self.state.pe,
             "frames": self.calibration_doc is not None,
@@ -253,11 +320,7 @@ class Bin:
 
     def document(self, since: int = 0) -> dict:
         return {
-            "id": self.id,
-            "width": self.width,
-            "height": self.height,
-            "policy": self.policy_name,
-            "rotation": self.rotation,
+            **self.head(),
             "grid": self.state.free.tolist(),
             "pe": self.state.pe,
             "steps": len(self.history),
@@ -283,10 +346,11 @@ class Bin:
         state = PackState.empty(self.width, self.height)
         for ans in self.history:
             state = self._before(state, ans)
-            obs, mask = observe(state, Item(*ans["item"]), codec)
+            item = answer_item(ans)
+            obs, mask = observe(state, item, codec)
             if int(policy.act(obs, mask)) != ans["action"]:
                 self.mismatches += 1
-            state, _, _ = transition.step(state, Item(*ans["item"]), ans["action"], codec)
+            state, _, _ = transition.step(state, item, ans["action"], codec)
         self.policy = policy
         return policy
 
@@ -318,6 +382,12 @@ class Bin:
             "pe": nxt.pe,
             "grid": nxt.free.tolist(),
         }
+        if self.polyomino:  # quarter turns from how it arrived, the cells as placed, the mask
+            ans["orientation"] = None if placement is None else placement.orientation
+            shape = None if placement is None else placement.shape
+            ans["shape"] = None if shape is None else [list(r) for r in shape]
+            if not item.rectangular:
+                ans["mask"] = item.mask.tolist()
         return ans, nxt
 
     def commit(self, ans: dict, nxt: PackState, key: str | None, digest: str | None) -> None:
@@ -330,7 +400,7 @@ class Bin:
         """Apply a stored answer (loading the database): the state moves by the recorded action;
         a grid that differs from the stored one is an error."""
         state = self._before(self.state, ans)
-        nxt, _, _ = transition.step(state, Item(*ans["item"]), ans["action"], self.codec)
+        nxt, _, _ = transition.step(state, answer_item(ans), ans["action"], self.codec)
         if nxt.free.tolist() != ans["grid"]:
             raise ValueError(f"bin {self.id} step {ans['step']}: the stored grid does not replay")
         self.state = nxt

@@ -28,7 +28,8 @@ CREATE TABLE IF NOT EXISTS bins (
     rotation INTEGER NOT NULL,
     created REAL NOT NULL,
     calibration TEXT,
-    reference BLOB
+    reference BLOB,
+    items TEXT NOT NULL DEFAULT 'rect'
 );
 CREATE TABLE IF NOT EXISTS steps (
     bin_id TEXT NOT NULL,
@@ -42,7 +43,10 @@ CREATE UNIQUE INDEX IF NOT EXISTS steps_key ON steps (bin_id, idem_key)
     WHERE idem_key IS NOT NULL;
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
-VERSION = "1"
+VERSION = "2"
+"""Version 2 added ``bins.items`` (``'rect'`` or ``'polyomino'``); a version-1 database is
+migrated in place when opened (its bins are rectangle bins). A step's answer (``steps.answer``,
+JSON) holds a posted mask under ``"mask"``, so the steps table did not change."""
 
 Statement = tuple[str, tuple]
 
@@ -87,6 +91,11 @@ class Store:
             raise ValueError(f"--db {path}: not a deeppack serve database ({exc})") from None
         if row is None:
             self.conn.execute("INSERT INTO meta VALUES ('version', ?)", (VERSION,))
+        elif row[0] == "1":
+            try:
+                self._migrate_1_to_2()
+            except sqlite3.Error as exc:
+                raise ValueError(f"--db {path}: cannot migrate it to version 2 ({exc})") from None
         elif row[0] != VERSION:
             raise ValueError(f"--db {path}: database version {row[0]}, this server reads {VERSION}")
         self.max_group = max_group
@@ -96,12 +105,26 @@ class Store:
         self._thread = threading.Thread(target=self._writer, name="deeppack-db", daemon=True)
         self._thread.start()
 
+    def _migrate_1_to_2(self) -> None:
+        """Add ``bins.items`` (every existing bin a rectangle bin), in one transaction."""
+        c = self.conn
+        c.execute("BEGIN IMMEDIATE")
+        try:
+            cols = {r[1] for r in c.execute("PRAGMA table_info(bins)")}
+            if "items" not in cols:
+                c.execute("ALTER TABLE bins ADD COLUMN items TEXT NOT NULL DEFAULT 'rect'")
+            c.execute("UPDATE meta SET value = '2' WHERE key = 'version'")
+            c.execute("COMMIT")
+        except sqlite3.Error:
+            c.execute("ROLLBACK")
+            raise
+
     # -------------------------------------------------------------- reading (at start-up)
     def load(self) -> list[tuple[dict, list[tuple[dict, str | None, str | None]]]]:
         """Every bin as ``(row, [(answer, key, hash), ...])`` in creation and step order."""
         bins = []
         cur = self.conn.execute(
-            "SELECT id, width, height, policy, rotation, created, calibration, reference "
+            "SELECT id, width, height, policy, rotation, created, calibration, reference, items "
             "FROM bins ORDER BY created, id"
         )
         cols = [d[0] for d in cur.description]

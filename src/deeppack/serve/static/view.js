@@ -29,6 +29,16 @@ function colour(k) { // the k-th placed item (1-based)
   return `hsl(${(k * 137.508) % 360}, 65%, 58%)`;
 }
 
+// The cells [row, col] an answer covered: a mask's cells as placed (`shape`, polyomino bins),
+// else its whole rectangle.
+function cellsOf(a) {
+  const out = [];
+  for (let r = 0; r < a.height; r++)
+    for (let c = 0; c < a.width; c++)
+      if (!a.shape || a.shape[r][c]) out.push([a.row + r, a.col + c]);
+  return out;
+}
+
 // The bin after `step` answers: placements in colour, cells a camera saw occupied in grey.
 function drawBin(canvas, b, step) {
   const ctx = canvas.getContext("2d");
@@ -44,9 +54,10 @@ function drawBin(canvas, b, step) {
     if (a.row === null) continue;
     placed += 1;
     ctx.fillStyle = colour(placed);
-    ctx.fillRect(a.col * cell, a.row * cell, a.width * cell, a.height * cell);
-    for (let r = a.row; r < a.row + a.height; r++)
-      for (let c = a.col; c < a.col + a.width; c++) covered[r * W + c] = 1;
+    for (const [r, c] of cellsOf(a)) {
+      ctx.fillRect(c * cell, r * cell, cell, cell);
+      covered[r * W + c] = 1;
+    }
     last = a;
   }
   const grid = step > 0 ? b.history[step - 1].grid : null;
@@ -68,10 +79,19 @@ function drawBin(canvas, b, step) {
   for (let r = 0; r <= H && cell >= 6; r++) {
     ctx.beginPath(); ctx.moveTo(0, r * cell + .5); ctx.lineTo(W * cell, r * cell + .5); ctx.stroke();
   }
-  if (last) {
+  if (last) { // outline the last item's cells: every edge not shared with another of them
     ctx.strokeStyle = "#111";
     ctx.lineWidth = 2;
-    ctx.strokeRect(last.col * cell + 1, last.row * cell + 1, last.width * cell - 2, last.height * cell - 2);
+    const mine = new Set(cellsOf(last).map(([r, c]) => r * W + c));
+    ctx.beginPath();
+    for (const k of mine) {
+      const r = Math.floor(k / W), c = k % W, x = c * cell, y = r * cell;
+      if (r === 0 || !mine.has(k - W)) { ctx.moveTo(x, y + 1); ctx.lineTo(x + cell, y + 1); }
+      if (r === H - 1 || !mine.has(k + W)) { ctx.moveTo(x, y + cell - 1); ctx.lineTo(x + cell, y + cell - 1); }
+      if (c === 0 || !mine.has(k - 1)) { ctx.moveTo(x + 1, y); ctx.lineTo(x + 1, y + cell); }
+      if (c === W - 1 || !mine.has(k + 1)) { ctx.moveTo(x + cell - 1, y); ctx.lineTo(x + cell - 1, y + cell); }
+    }
+    ctx.stroke();
   }
   ctx.strokeStyle = "#1d2330";
   ctx.lineWidth = 2;
@@ -119,8 +139,9 @@ function describe(a) {
   if (!a) return "empty bin";
   const what = a.row === null
     ? (a.invalid ? "infeasible: discarded" : "skip")
-    : `row ${a.row}, col ${a.col}${a.rotated ? ", turned" : ""}`;
-  return `step ${a.step}: item ${a.item[0]} x ${a.item[1]} -> ${what}   PE ${(100 * a.pe).toFixed(1)} %`;
+    : `row ${a.row}, col ${a.col}${a.orientation ? `, ${a.orientation * 90}° turned` : a.rotated ? ", turned" : ""}`;
+  const kind = a.mask ? " mask" : "";
+  return `step ${a.step}: item ${a.item[0]} x ${a.item[1]}${kind} -> ${what}   PE ${(100 * a.pe).toFixed(1)} %`;
 }
 
 function renderCards() {
