@@ -807,3 +807,161 @@ def test_store__a_version_1_database_is_migrated_and_its_bins_continue(tmp_path)
     conn = sqlite3.connect(db)
     assert conn.execute("SELECT value FROM meta WHERE key = 'version'").fetchone() == ("2",)
     assert conn.execute("SELECT items FROM bins").fetchall() == [("rect",)]
+
+
+# ---------------------------------------------------------------------- frames on polyomino bins
+L_CELLS = [(0, 0), (1, 0), (1, 1)]
+"""An L of three 100 mm cubes: cells (row, col) of a 6 x 6 bin."""
+
+
+def _cells_scene(cells, off_mm: float = 0.0):
+    from deeppack.vision import Box, Scene
+
+    x0 = y0 = 150.0 + off_mm
+    return Scene(
+        boxes=[Box(x0 + (c + 0.5) * 100, y0 + (r + 0.5) * 100, 100, 100, 90) for r, c in cells]
+    )
+
+
+@pytest.fixture(scope="module")
+def l_frames(tmp_path_factory) -> dict:
+    """Synthetic ``.npy`` frames: the empty bin, the bin with one box at cell (0, 1) (an L fits
+    at (0, 0) around it, its 2 x 2 box does not), and the L alone (its mask is
+    ``[[1, 0], [1, 1]]``); ``paths`` holds them as files for ``deeppack pack``."""
+    import io
+
+    from deeppack.vision import DepthCamera, Scene
+
+    cam = DepthCamera(resolution=(320, 240))
+    rng = np.random.default_rng(3)
+    folder = tmp_path_factory.mktemp("l-frames")
+    out: dict = {"paths": {}}
+    scenes = [
+        ("reference", Scene()),
+        ("depth", _cells_scene([(0, 1)], -150.0)),
+        ("item", _cells_scene(L_CELLS)),
+    ]
+    for name, scene in scenes:
+        frame = cam.render(scene, rng)
+        np.save(folder / f"{name}.npy", frame)
+        buf = io.BytesIO()
+        np.save(buf, frame)
+        out[name] = buf.getvalue()
+        out["paths"][name] = str(folder / f"{name}.npy")
+    return out
+
+
+def _pack_json(capsys, frames: dict, *flags: str) -> dict:
+    from deeppack.cli import main
+
+    p = frames["paths"]
+    args = ["pack", "--depth", p["depth"], "--reference", p["reference"], "--item", p["item"]]
+    assert main([*args, "--no-image", "--json", *flags]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def _post_frame(client, bin_id: str, frames: dict, **data) -> dict:
+    files = {k: frames[k] for k in ("depth", "reference", "item")}
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, data=data)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+@pytest.mark.parametrize("policy", ["first-fit", "max-contact"])
+def test_frames__polyomino_bin_reads_an_l_shaped_item_as_deeppack_pack_does(
+    client, capsys, l_frames, policy
+):
+    cli = _pack_json(capsys, l_frames, "--policy", policy)
+    assert cli["item_mask"] == [[1, 0], [1, 1]]
+    r = client.post(
+        "/v1/bins", json={"width": 6, "height": 6, "policy": policy, "items": "polyomino"}
+    )
+    bin_id = r.json()["id"]
+    ans = _post_frame(client, bin_id, l_frames)
+    assert ans["mask"] == cli["item_mask"] and ans["item"] == cli["item_cells"] == [2, 2]
+    assert ans["action"] == cli["action"] and ans["frame"]["grid"] == cli["grid"]
+    assert [ans["row"], ans["col"]] == [cli["cell"]["row"], cli["cell"]["col"]]
+    assert ans["frame"]["pixel"] == cli["pixel"] and ans["frame"]["region"] == cli["region"]
+    assert ans["orientation"] == 0 and ans["shape"] == [[1, 0], [1, 1]]
+    seen = np.array(cli["grid"], np.uint8)  # the bin after it: the L's three cells taken
+    r0, c0 = ans["row"], ans["col"]
+    seen[r0 : r0 + 2, c0 : c0 + 2] -= np.array([[1, 0], [1, 1]], np.uint8)
+    assert ans["grid"] == seen.tolist() and ans["pe"] == pytest.approx(4 / 36)
+    assert client.get(f"/v1/bins/{bin_id}").json()["history"] == [ans]
+    if policy == "first-fit":
+        assert [r0, c0] == [0, 0]  # the mask fits beside the box; its bounding box does not
+
+
+def test_frames__item_box_rounds_the_l_up_to_its_box_on_a_polyomino_bin(client, capsys, l_frames):
+    cli = _pack_json(capsys, l_frames, "--policy", "first-fit", "--item-box")
+    assert cli["item_mask"] is None and cli["cell"] == {"row": 0, "col": 2}
+    r = client.post(
+        "/v1/bins", json={"width": 6, "height": 6, "policy": "first-fit", "items": "polyomino"}
+    )
+    bin_id = r.json()["id"]
+    files = {k: l_frames[k] for k in ("depth", "reference", "item")}
+    hdr = {"Idempotency-Key": "boxed"}
+    r = client.post(
+        f"/v1/bins/{bin_id}/frames", files=files, data={"item_box": "true"}, headers=hdr
+    )
+    assert r.status_code == 200, r.text
+    ans = r.json()
+    assert "mask" not in ans and ans["item"] == [2, 2] and ans["shape"] is None
+    assert ans["action"] == cli["action"] and [ans["row"], ans["col"]] == [0, 2]
+    # The same key without item_box is another request.
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, headers=hdr)
+    assert r.status_code == 409 and "different request" in r.json()["error"]
+    r = client.post(f"/v1/bins/{bin_id}/frames", files=files, data={"item_box": "maybe"})
+    assert r.status_code == 422 and "item_box" in r.json()["error"]
+    assert len(client.get(f"/v1/bins/{bin_id}").json()["history"]) == 1
+
+
+def test_frames__rect_bin_still_rounds_an_l_up_to_its_box(client, capsys, l_frames):
+    cli = _pack_json(capsys, l_frames, "--policy", "first-fit", "--item-box")
+    bin_id = new_bin(client, width=6, height=6, policy="first-fit")
+    ans = _post_frame(client, bin_id, l_frames)
+    assert list(ans) == [
+        "step", "item", "skip", "invalid", "row", "col", "width", "height", "rotated",
+        "action", "pe", "grid", "frame",
+    ]  # fmt: skip
+    assert ans["item"] == [2, 2] and ans["action"] == cli["action"]
+    assert [ans["row"], ans["col"]] == [0, 2] and ans["frame"]["grid"] == cli["grid"]
+    other = new_bin(client, width=6, height=6, policy="first-fit")
+    assert _post_frame(client, other, l_frames, item_box="true") == ans  # a no-op here
+
+
+def test_frames__polyomino_bin_kill9_and_restart_replays_the_frame_masks(tmp_path, l_frames):
+    """A randomized policy fed L frames and masks, killed and restarted: the history is kept
+    and the next decisions are an uninterrupted bin's (the frame's mask replayed as posted)."""
+    from deeppack.types import MaskItem
+
+    srv = ServerProcess(tmp_path / "bins.db").start()
+    ell = MaskItem(np.array([[1, 0], [1, 1]], np.uint8))
+    posts = [("frame", None), ("item", Item(1, 2)), ("item", ell)]
+    try:
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            r = c.post(
+                "/v1/bins",
+                json={"width": 6, "height": 6, "policy": "random", "items": "polyomino"},
+            )
+            bin_id = r.json()["id"]
+            first = [_post_frame(c, bin_id, l_frames)]
+            first += [place_poly(c, bin_id, it) for _, it in posts[1:]]
+        srv.kill()
+        srv.start()
+        with httpx.Client(base_url=srv.url, headers=srv.headers, timeout=30) as c:
+            assert c.get(f"/v1/bins/{bin_id}").json()["history"] == first
+            files = {"depth": l_frames["depth"], "item": l_frames["item"]}
+            r = c.post(f"/v1/bins/{bin_id}/frames", files=files)
+            assert r.status_code == 200, r.text
+            later = [r.json(), place_poly(c, bin_id, ell)]
+        assert first[0]["mask"] == later[0]["mask"] == [[1, 0], [1, 1]]
+        ref = Bin(bin_id, 6, 6, "random", items="polyomino")
+        for got in first + later:
+            seen = np.array(got["frame"]["grid"], np.uint8) if "frame" in got else None
+            item = ell if "mask" in got else Item(*got["item"])
+            ans, nxt = ref.decide(PolicyCache(), item, seen)
+            ref.commit(ans, nxt, None, None)
+            assert {k: v for k, v in got.items() if k != "frame"} == ans
+    finally:
+        srv.stop()

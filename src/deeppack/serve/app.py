@@ -600,6 +600,13 @@ def create_app(db: str | Path, token: str | None) -> Guard:
         ] = None,
         item_cells: Annotated[str | None, Form(description="the item in cells, WxH")] = None,
         item_mm: Annotated[str | None, Form(description="the item in mm, WxH")] = None,
+        item_box: Annotated[
+            bool,
+            Form(
+                description="a polyomino bin: round the item frame's item up to its bounding "
+                "box (like deeppack pack --item-box; default: an L- or T-shaped item is its mask)"
+            ),
+        ] = False,
         region: Annotated[str | None, Form(description="x0,y0,x1,y1 or 8 corners")] = None,
         bin_mm: Annotated[str | None, Form(description="the floor in mm, WxH")] = None,
         focal_px: Annotated[float | None, Form()] = None,
@@ -611,7 +618,9 @@ def create_app(db: str | Path, token: str | None) -> Guard:
         idempotency_key: Annotated[str | None, Header()] = None,
     ) -> Response:
         """Read the bin's grid from a depth frame (as ``deeppack pack`` does), decide where the
-        item goes, commit, answer with the grid read from the frame."""
+        item goes, commit, answer with the grid read from the frame. On a polyomino bin an
+        ``item`` frame's L- or T-shaped item is read as its mask (answered under ``mask``, as a
+        posted mask is), unless ``item_box`` rounds it up to its bounding box."""
         key = _check_key(idempotency_key)
         b = service.get(bin_id)
         if units not in ("auto", "mm", "m"):
@@ -625,6 +634,8 @@ def create_app(db: str | Path, token: str | None) -> Guard:
             "min_valid": min_valid,
             "flying_mm": flying_mm,
         }
+        if item_box:  # only when set, so a request without it hashes as it always did
+            fields["item_box"] = True
         uploads = {"depth": await depth.read()}
         for name, up in (("item", item), ("reference", reference)):
             if up is not None:
@@ -655,8 +666,10 @@ def create_app(db: str | Path, token: str | None) -> Guard:
                 if cal is None:
                     raise BinError("the bin's first frame needs a 'reference' (the empty bin)")
                 reading = F.read_grid(cal, arrays["depth"], fields)
-                (w, h), src = F.item_cells(cal, fields, arrays.get("item"))
-                return arrays, cal, reading, check_item(w, h, b.width, b.height), src
+                it, src = F.item_cells(cal, fields, arrays.get("item"), b.polyomino)
+                if getattr(it, "rectangular", True):  # a mask was checked against the bin
+                    it = check_item(*it, b.width, b.height)
+                return arrays, cal, reading, it, src
 
             b.check_room()
             try:

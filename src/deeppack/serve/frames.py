@@ -96,9 +96,17 @@ def read_grid(cal: Any, depth: np.ndarray, fields: dict[str, Any]) -> Any:
         raise BinError(f"depth: {exc}") from None
 
 
-def item_cells(cal: Any, fields: dict[str, Any], item_depth: np.ndarray | None) -> tuple:
-    """``((w, h), source)``: the item from its frame, its size in mm or in cells (exactly one)."""
-    from ..vision import VisionError, item_from_depth, item_from_mm
+def item_cells(
+    cal: Any, fields: dict[str, Any], item_depth: np.ndarray | None, shape: bool = False
+) -> tuple:
+    """``((w, h), source)``: the item from its frame, its size in mm or in cells (exactly one).
+
+    With ``shape`` (a polyomino bin) and no ``item_box`` field, an item frame is read as
+    ``deeppack pack`` reads ``--item``: by :func:`~deeppack.vision.item_shape_from_depth`, so an
+    L- or T-shaped item comes back as its :class:`~deeppack.types.MaskItem` (a box as its
+    ``(w, h)``); otherwise (a rectangle bin, or ``item_box`` like ``--item-box``) it is rounded
+    up to its bounding box by :func:`~deeppack.vision.item_from_depth`."""
+    from ..vision import VisionError, item_from_depth, item_from_mm, item_shape_from_depth
 
     given = [k for k in ("item", "item_mm", "item_cells") if fields.get(k) is not None]
     if item_depth is not None:
@@ -111,7 +119,10 @@ def item_cells(cal: Any, fields: dict[str, Any], item_depth: np.ndarray | None) 
         if item_depth is not None:
             thr = fields.get("threshold_mm")
             kw = {} if thr is None else {"threshold_mm": thr}
-            return item_from_depth(item_depth, cal, name="item frame", **kw), "item frame"
+            measure = (
+                item_shape_from_depth if shape and not fields.get("item_box") else item_from_depth
+            )
+            return measure(item_depth, cal, name="item frame", **kw), "item frame"
         if fields.get("item_mm") is not None:
             if cal.cell_mm is None:
                 raise BinError("item_mm needs the bin's size: give bin_mm with the reference")
