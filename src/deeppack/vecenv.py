@@ -91,20 +91,25 @@ class VecPackEnv:
         """
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         for i, a in enumerate(actions):
-            if self.done[i]:
-                continue
-            state = self.states[i]
-            state, placement, invalid = transition.step(
-                state, self.items[i][state.t], int(a), self.codec
-            )
-            reward = self.reward_fn.step(state.free, placement, invalid)
-            self.done[i] = transition.done(state, len(self.items[i]))
-            if self.done[i]:
-                reward += self.reward_fn.terminal(state.free)
-            self.states[i] = state
-            rewards[i] = reward
-            self._observe(i)
+            rewards[i] = self.step_bin(i, int(a))
         return rewards, self.done.copy()
+
+    def step_bin(self, i: int, action: int) -> float:
+        """Move bin ``i`` alone by ``action`` (as :meth:`step` moves it); returns its reward
+        (0 if its episode had already ended). The trainer replays a resumed episode with it."""
+        if self.done[i]:
+            return 0.0
+        state = self.states[i]
+        state, placement, invalid = transition.step(
+            state, self.items[i][state.t], int(action), self.codec
+        )
+        reward = self.reward_fn.step(state.free, placement, invalid)
+        self.done[i] = transition.done(state, len(self.items[i]))
+        if self.done[i]:
+            reward += self.reward_fn.terminal(state.free)
+        self.states[i] = state
+        self._observe(i)
+        return reward
 
     def pe(self, i: int) -> float:
         """Packing efficiency of bin ``i`` so far."""

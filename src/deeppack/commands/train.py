@@ -2,10 +2,11 @@
 
 Presets (:data:`PRESETS`): ``paper``, the paper's Double DQN as the paper reads
 (:mod:`deeppack.training.dqn`); ``deeppack``, the same learner with the deviations that make it
-work, on the vectorised trainer (:mod:`deeppack.training.dqn_vec`; no ``--resume``: it keeps the
-best validated model); ``strong`` (the default), the strong afterstate agent: fitted value iteration
-(:mod:`deeppack.training.afterstate`), or on independent items (``paper-random``) in bins of at
-most 25 cells the staged-DP trainer (:mod:`deeppack.training.expected`); ``afterstate`` and
+work, on the vectorised trainer (:mod:`deeppack.training.dqn_vec`; it keeps the best validated
+model and resumes exactly, as the paper trainer does); ``strong`` (the default), the strong
+afterstate agent: fitted value iteration (:mod:`deeppack.training.afterstate`), or on independent
+items (``paper-random``) in bins of at most 25 cells the staged-DP trainer
+(:mod:`deeppack.training.expected`); ``afterstate`` and
 ``expected`` name those two trainers directly.
 
 What the flags mean is the same for every preset: ``--steps N`` is a budget of N decisions
@@ -29,7 +30,7 @@ HELP = "train an agent: the strong afterstate-value agent (default) or the paper
 
 CLI_DEFAULT_PRESET = "strong"
 """The preset without ``--preset`` (``--resume`` without ``--preset`` continues a Double-DQN
-run with its own saved config)."""
+run, paper or deeppack, with its own saved config)."""
 
 PRESETS: dict[str, str] = {
     "paper": "the paper's Double DQN, as the paper reads (deeppack.training.dqn)",
@@ -50,9 +51,10 @@ DQN_ONLY = {
     "eval_interval": "--eval-interval",
     "checkpoint_interval": "--checkpoint-interval",
 }
-"""Flags (argparse dest -> flag) of the Double-DQN trainer alone: the afterstate and staged-DP
-trainers run on the CPU, validate every round (or every ``val_every`` rounds), keep the best
-validated model instead of checkpoints, and do not resume."""
+"""Flags (argparse dest -> flag) of the Double-DQN trainers (``--preset paper`` and
+``deeppack``) alone: the afterstate and staged-DP trainers run on the CPU, validate every round
+(or every ``val_every`` rounds), keep the best validated model instead of checkpoints, and do
+not resume."""
 
 ROLLOUT_ONLY = {"workers": "--workers", "backend": "--backend", "address": "--address"}
 """Flags (argparse dest -> flag) of the afterstate trainer alone: where its episodes are played
@@ -104,15 +106,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="paper: continue the run in --out from its checkpoint, with its saved config "
-        "(options given here override it; only schedule values may change)",
+        help="paper, deeppack: continue the run in --out from its checkpoint, with its saved "
+        "config (options given here override it; only schedule values may change)",
     )
-    parser.add_argument("--device", default=None, help="paper: cpu (default) or cuda")
+    parser.add_argument("--device", default=None, help="paper, deeppack: cpu (default) or cuda")
     parser.add_argument(
-        "--eval-interval", type=int, default=None, help="paper: steps between validations"
+        "--eval-interval", type=int, default=None, help="paper, deeppack: steps between validations"
     )
     parser.add_argument(
-        "--checkpoint-interval", type=int, default=None, help="paper: steps between checkpoints"
+        "--checkpoint-interval",
+        type=int,
+        default=None,
+        help="paper, deeppack: steps between checkpoints",
     )
     parser.add_argument(
         "--threads", type=int, default=None, help="torch CPU threads (default 1, deterministic)"
@@ -150,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     if not bin_given:
         args.bin = (5, 5)
     if args.preset is None:
-        args.preset = "paper" if args.resume else CLI_DEFAULT_PRESET
+        args.preset = _resumed_preset(args.out) if args.resume else CLI_DEFAULT_PRESET
     if args.preset not in PRESETS:
         listing = "; ".join(f"{name}: {what}" for name, what in PRESETS.items())
         raise ValueError(f"unknown preset {args.preset!r}; the presets are {listing}")
@@ -170,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
             if (args.out / name).is_file():
                 raise ValueError(
                     f"{args.out} already holds a run ({name}); pass another --out "
-                    "(or --resume to continue a paper run)"
+                    "(or --resume to continue a paper or deeppack run)"
                 )
         check_out_dir(args.out, args.force)
     try:
@@ -187,21 +192,14 @@ def run(args: argparse.Namespace) -> int:
         check_workers(args.workers, args.force)
     if args.preset in ("paper", "deeppack"):
         _refuse(args, ROLLOUT_ONLY, "the afterstate trainer's flag (--preset strong/afterstate)")
-    if args.preset == "paper":
-        return _run_dqn(args, bin_given)
-    if args.preset == "deeppack":
-        if args.resume:
-            raise ValueError(
-                "--resume does not apply to --preset deeppack: the vectorised trainer keeps the "
-                "best validated model, not a resumable checkpoint; start a new run"
-            )
         return _run_dqn(args, bin_given)
     for dest, flag in DQN_ONLY.items():
         if args.resume if dest == "resume" else getattr(args, dest) is not None:
             raise ValueError(
-                f"{flag} does not apply to --preset {args.preset} (a --preset paper flag: the "
-                "afterstate and staged-DP trainers run on the CPU, validate every round or "
-                "every val_every rounds, keep the best validated model and do not resume)"
+                f"{flag} does not apply to --preset {args.preset} (a Double-DQN flag, --preset "
+                "paper or deeppack: the afterstate and staged-DP trainers run on the CPU, "
+                "validate every round or every val_every rounds, keep the best validated model "
+                "and do not resume)"
             )
     W, H = args.bin
     trainer = args.preset
@@ -221,6 +219,18 @@ def run(args: argparse.Namespace) -> int:
         _refuse(args, ROLLOUT_ONLY, "the afterstate trainer's flag, not the staged-DP trainer's")
         return _run_expected(args, W, H)
     return _run_afterstate(args, W, H)
+
+
+def _resumed_preset(out: Path | None) -> str:
+    """The Double-DQN preset whose trainer wrote ``out/checkpoint.json`` (``paper`` when there
+    is none: the paper trainer then says what is missing)."""
+    from ..agents.dqn.checkpoint import CHECKPOINT_FORMAT, read_json
+    from ..training.dqn_vec import TRAINER
+
+    if out is None or not (out / "checkpoint.json").is_file():
+        return "paper"
+    saved = read_json(out / "checkpoint.json", CHECKPOINT_FORMAT)
+    return "deeppack" if saved.get("trainer") == TRAINER else "paper"
 
 
 def _refuse(args: argparse.Namespace, flags: dict[str, str], why: str) -> None:
@@ -343,8 +353,8 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
             env,
             cfg.preset,
             cfg.schedule.seed,
-            ("model.json",) if vectorised else ("checkpoint.json",),
-            "" if vectorised else "pass --resume to continue it",
+            ("model.json", "checkpoint.json") if vectorised else ("checkpoint.json",),
+            "pass --resume to continue it",
         )
     with run_lock(out):  # a second run on this directory is refused at once
         if vectorised:
@@ -353,6 +363,7 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
             result = train_vec(
                 cfg,
                 out,
+                resume=args.resume,
                 device=args.device or "cpu",
                 progress=not args.no_progress,
                 command=_command_line(args, cfg),
@@ -368,7 +379,7 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
     last = result.evals[-1] if result.evals else None
     if vectorised and result.evals:
         last = max(result.evals, key=lambda row: row["pe"])
-    written = "best model written" if vectorised else "checkpoint written"
+    written = "checkpoint and best model written" if vectorised else "checkpoint written"
     status = f"interrupted, {written}" if result.interrupted else "done"
     line = f"{status}: {result.step} steps in {result.seconds:.0f} s"
     if last:

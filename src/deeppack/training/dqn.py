@@ -113,6 +113,13 @@ def train(
     dev = torch.device(device)
     if env_cfg.num_envs < 1 or sched.total_steps < 1:
         raise ValueError("num_envs and total_steps must be at least 1")
+    if resume:  # a vectorised run's checkpoint is resumed by its own trainer
+        saved_meta = ckpt.read_json(run_dir / "checkpoint.json", ckpt.CHECKPOINT_FORMAT)
+        if saved_meta.get("trainer", "deeppack.training.dqn") != "deeppack.training.dqn":
+            raise ValueError(
+                f"checkpoint in {run_dir} was written by {saved_meta['trainer']}, not the "
+                "per-env trainer; resume it with --preset deeppack"
+            )
     if cfg.exploration.skip_only_when_stuck:
         raise ValueError(
             "exploration.skip_only_when_stuck is read by the vectorised trainer only "

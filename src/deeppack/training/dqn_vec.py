@@ -12,12 +12,18 @@ the per-env trainer:
   argmax uses the same rule) and in validation;
 - validation runs every bin of the validation set at once (greedy, the policy's own action rule),
   and the model written at the end is the **best validated** network, not the last;
-- no resume: ``checkpoint_interval`` writes the best model so far (``model.json``), and Ctrl-C
-  stops with the best model written. ``deeppack train --resume`` refuses this trainer.
+- every ``checkpoint_interval`` steps (and on Ctrl-C or ``stop_at``) it writes the best model so
+  far (``model.json``) and a training checkpoint (``checkpoint.json``, the per-env trainer's
+  format, :mod:`deeppack.agents.dqn.checkpoint`, with ``trainer: "deeppack.training.dqn_vec"``):
+  online and target networks, Adam, the replay buffer, the RNG state, the best-so-far weights
+  (``best.*``) and their validation row, metrics, evals, and every bin's episode in flight as its
+  items and actions so far (replayed on resume with :meth:`VecPackEnv.step_bin`).
 
-Randomness: the item sequences, exploration and replay sampling all draw from one numpy
-``Generator`` seeded with ``schedule.seed``; torch's initialisation is seeded with it too, so with
-one torch thread a run is reproducible.
+Randomness and exact resumption: the item sequences, exploration and replay sampling all draw
+from one numpy ``Generator`` seeded with ``schedule.seed`` (its state is checkpointed); torch's
+initialisation is seeded with it too, so with one torch thread a run is reproducible, and a run
+stopped and resumed with ``resume=True`` ends with the same weights, evals and best model as
+one that never stopped.
 """
 
 from __future__ import annotations
@@ -49,12 +55,24 @@ from ..generators import make_generator
 from ..types import ActionCodec
 from ..vecenv import VecPackEnv
 from .common import RunLog, SigintFlag, crossed, progress_bar
-from .dqn import EVAL_FIELDS, METRIC_FIELDS, TrainResult, validation_sequences
+from .dqn import (
+    EVAL_FIELDS,
+    METRIC_FIELDS,
+    TrainResult,
+    _load_optimizer,
+    _optimizer_state,
+    _prefixed,
+    validation_sequences,
+)
+
+TRAINER = "deeppack.training.dqn_vec"
+"""The ``trainer`` field of this trainer's ``checkpoint.json``."""
 
 
 def train(
     cfg: TrainConfig,
     run_dir: str | Path,
+    resume: bool = False,
     device: str = "cpu",
     progress: bool = True,
     stop_at: int | None = None,
@@ -65,10 +83,14 @@ def train(
     Args:
         cfg: the run's configuration (``--preset deeppack``'s, or any :class:`TrainConfig`).
         run_dir: output directory (created): ``metrics.csv``, ``eval.csv``, ``curves.png`` and
-            ``model.json`` / ``model.safetensors`` (the best validated network).
+            ``model.json`` / ``model.safetensors`` (the best validated network) and
+            ``checkpoint.json`` with its ``weights-STEP`` / ``state-STEP`` safetensors.
+        resume: continue from ``run_dir/checkpoint.json`` (written by this trainer); its config
+            must match ``cfg`` in everything but ``schedule``.
         device: ``"cpu"`` or ``"cuda"``.
         progress: show a tqdm progress bar.
-        stop_at: stop once this many env steps are done, as Ctrl-C would.
+        stop_at: stop once this many env steps are done, as Ctrl-C would (a checkpoint and the
+            best model so far, then ``interrupted=True``); the run can be resumed.
         command: the command line that started the run, recorded in ``model.json``.
     """
     run_dir = Path(run_dir)
@@ -81,6 +103,9 @@ def train(
         raise ValueError("num_envs and total_steps must be at least 1")
     if explore.skip_only_when_stuck and not explore.mask_actions:
         raise ValueError("exploration.skip_only_when_stuck needs exploration.mask_actions")
+    if resume:  # refuse another trainer, bin or network before building anything
+        saved_meta = ckpt.read_json(run_dir / "checkpoint.json", ckpt.CHECKPOINT_FORMAT)
+        _check_resumable(saved_meta, run_dir, cfg)
 
     def allowed(masks: np.ndarray) -> np.ndarray:  # (N, A) bool: the actions the agent may take
         return skip_only_when_stuck(masks) if explore.skip_only_when_stuck else masks.copy()
@@ -102,15 +127,53 @@ def train(
     )
     lr = LinearSchedule(cfg.optim.lr, cfg.optim.lr_end, sched.total_steps)
     val_sequences = validation_sequences(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    for i in range(N):
-        envs.reset(i, generator(rng, W, H).items)
 
     step = updates = episodes_done = 0
+    seconds_before = 0.0
+    metrics: list[dict[str, Any]] = []
+    evals: list[dict[str, Any]] = []
     recent_pe: list[float] = []
     recent_invalid: list[int] = []
     losses: list[float] = []
     best: dict[str, Any] = {"pe": -math.inf, "weights": None, "row": None}
+    actions_so_far: list[list[int]] = [[] for _ in range(N)]  # each bin's episode in flight
+
+    def new_episode(i: int) -> None:
+        envs.reset(i, generator(rng, W, H).items)
+        accumulators[i].reset()
+        actions_so_far[i] = []
+
+    # ---------------------------------------------------------------- start or resume
+    if resume:
+        meta, weights, state = ckpt.load_checkpoint(run_dir)
+        _check_resumable(meta, run_dir, cfg)
+        online.load_state_dict(weights)
+        target.load_state_dict(_prefixed(state, "target."))
+        _load_optimizer(optimizer, state, meta["optimizer"])
+        replay.load_state_arrays({k: v.numpy() for k, v in _prefixed(state, "replay.").items()})
+        rng.bit_generator.state = meta["rng"]
+        step, updates, episodes_done = meta["step"], meta["updates"], meta["episodes"]
+        seconds_before = meta["seconds"]
+        metrics, evals = meta["metrics"], meta["evals"]
+        recent_pe, recent_invalid = meta["recent_pe"], meta["recent_invalid"]
+        losses = list(meta["losses_since_log"])
+        if meta["best"]["row"] is not None:
+            best.update(
+                pe=meta["best"]["pe"], row=meta["best"]["row"], weights=_prefixed(state, "best.")
+            )
+        in_flight = meta["episodes_in_flight"]
+        if len(in_flight) != N:
+            raise ValueError(
+                f"checkpoint in {run_dir} holds {len(in_flight)} bins in flight, "
+                f"the config steps {N}"
+            )
+        for i, episode in enumerate(in_flight):
+            _replay_episode(envs, i, accumulators[i], episode, allowed)
+            actions_so_far[i] = list(episode["actions"])
+    else:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for i in range(N):
+            envs.reset(i, generator(rng, W, H).items)
 
     def validate() -> None:
         pe, invalid, skipped = greedy_pe(
@@ -118,7 +181,7 @@ def train(
         )
         row = {
             "step": step,
-            "seconds": round(time.perf_counter() - t_start, 3),
+            "seconds": round(seconds_before + time.perf_counter() - t_start, 3),
             "pe": float(pe.mean()),
             "ci95": float(1.96 * pe.std(ddof=1) / math.sqrt(len(pe))) if len(pe) > 1 else 0.0,
             "invalid": float(invalid.mean()),
@@ -143,7 +206,7 @@ def train(
                 "steps": step,
                 "updates": updates,
                 "episodes": episodes_done,
-                "seconds": round(time.perf_counter() - t_start, 1),
+                "seconds": round(seconds_before + time.perf_counter() - t_start, 1),
                 "torch_threads": torch.get_num_threads(),
                 "validation": evals,
             },
@@ -151,13 +214,44 @@ def train(
         ckpt.save_model(run_dir / "model", weights, meta)
         log.write()
 
+    def save_checkpoint() -> None:
+        tensors = {f"target.{k}": v for k, v in target.state_dict().items()}
+        opt_tensors, opt_meta = _optimizer_state(optimizer)
+        tensors.update(opt_tensors)
+        tensors.update(
+            {f"replay.{k}": torch.from_numpy(v) for k, v in replay.state_arrays().items()}
+        )
+        if best["weights"] is not None:
+            tensors.update({f"best.{k}": v for k, v in best["weights"].items()})
+        meta = {
+            "trainer": TRAINER,
+            "config": cfg.to_dict(),
+            "bin": [W, H],
+            "updates": updates,
+            "episodes": episodes_done,
+            "seconds": seconds_before + (time.perf_counter() - t_start),
+            "optimizer": opt_meta,
+            "rng": rng.bit_generator.state,
+            "episodes_in_flight": [
+                {"items": [list(it) for it in envs.items[i]], "actions": actions_so_far[i]}
+                for i in range(N)
+            ],
+            "recent_pe": recent_pe,
+            "recent_invalid": recent_invalid,
+            "losses_since_log": losses,  # the next metrics row's loss is their mean
+            "best": {"pe": best["pe"] if best["row"] else None, "row": best["row"]},
+            "metrics": metrics,
+            "evals": evals,
+        }
+        ckpt.save_checkpoint(run_dir, step, online.state_dict(), tensors, meta)
+
     # ---------------------------------------------------------------- the loop
-    log = RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, f"{cfg.preset} {W}x{H}", "pe")
-    metrics, evals = log.metrics, log.evals
+    log = RunLog(run_dir, METRIC_FIELDS, EVAL_FIELDS, f"{cfg.preset} {W}x{H}", "pe", metrics, evals)
+    metrics, evals = log.metrics, log.evals  # the same lists, saved in every checkpoint
     stop = SigintFlag()
-    bar = progress_bar(progress, sched.total_steps, 0)
+    bar = progress_bar(progress, sched.total_steps, step)
     t_start = time.perf_counter()
-    t_log, step_log = t_start, 0
+    t_log, step_log = t_start, step
     with stop:
         while step < sched.total_steps and not stop.raised:
             if stop_at is not None and step >= stop_at:
@@ -175,6 +269,7 @@ def train(
             rewards, dones = envs.step(actions)  # (N,), (N,)
             next_masks = allowed(envs.masks)  # (N, A): the target's argmax uses the same rule
             for i in range(N):
+                actions_so_far[i].append(int(actions[i]))
                 for tr in accumulators[i].push(
                     obs[i], int(actions[i]), float(rewards[i]), envs.obs[i], bool(dones[i]),
                     next_masks[i],
@@ -185,8 +280,7 @@ def train(
                     recent_pe = [*recent_pe, envs.pe(i)][-sched.recent_episodes :]
                     recent_invalid = [*recent_invalid, envs.states[i].invalid]
                     recent_invalid = recent_invalid[-sched.recent_episodes :]
-                    accumulators[i].reset()
-                    envs.reset(i, generator(rng, W, H).items)
+                    new_episode(i)
             prev, step = step, step + N
 
             # learn: one gradient step every train_frequency env steps after learning_starts
@@ -206,7 +300,7 @@ def train(
                     "step": step,
                     "updates": updates,
                     "episodes": episodes_done,
-                    "seconds": round(now - t_start, 3),
+                    "seconds": round(seconds_before + now - t_start, 3),
                     "steps_per_s": round((step - step_log) / max(now - t_log, 1e-9), 1),
                     "epsilon": round(eps, 5),
                     "lr": lr(step),
@@ -226,21 +320,24 @@ def train(
                 )  # fmt: skip
             if crossed(prev, step, sched.checkpoint_interval) and step < sched.total_steps:
                 save_best()
+                save_checkpoint()
             bar.update(step - prev)
 
     bar.close()
-    if not evals:
+    if not evals and not stop.raised:
         validate()
-    save_best()
+    save_best()  # stopped before the first validation: the current network, unvalidated
+    save_checkpoint()
     log.close()
-    online.load_state_dict(best["weights"])
+    if best["weights"] is not None:
+        online.load_state_dict(best["weights"])
     return TrainResult(
         run_dir,
         step,
         stop.raised,
         metrics,
         evals,
-        time.perf_counter() - t_start,
+        seconds_before + time.perf_counter() - t_start,
         AgentPolicy(
             online,
             W,
@@ -285,3 +382,34 @@ def greedy_pe(
     invalid = np.array([envs.states[i].invalid for i in range(envs.num_envs)], dtype=float)
     skipped = np.array([envs.states[i].skipped for i in range(envs.num_envs)], dtype=float)
     return pe, invalid, skipped
+
+
+def _check_resumable(meta: dict[str, Any], run_dir: Path, cfg: TrainConfig) -> None:
+    """Refuse a checkpoint of another trainer, bin, network or config (schedule aside)."""
+    if meta.get("trainer") != TRAINER:
+        raise ValueError(
+            f"checkpoint in {run_dir} was written by the per-env trainer (--preset paper), "
+            "not the vectorised one; resume it with --preset paper"
+        )
+    meta["source"] = f"checkpoint in {run_dir}"
+    ckpt.check_compatible(meta, cfg.env.width, cfg.env.height, cfg.to_dict()["network"])
+    saved = TrainConfig.from_dict(meta["config"]).replace(schedule=vars(cfg.schedule).copy())
+    if saved.to_dict() != cfg.to_dict():
+        raise ValueError(
+            f"checkpoint in {run_dir} was made with another config (only schedule values "
+            "may change on --resume); start a new run with another --out"
+        )
+
+
+def _replay_episode(
+    envs: VecPackEnv, i: int, acc: NStepAccumulator, saved: dict[str, Any], allowed: Any
+) -> None:
+    """Rebuild bin ``i``'s episode in flight by replaying its actions (their transitions are
+    already in the replay buffer; the accumulator gets back the ones still pending)."""
+    envs.reset(i, [tuple(it) for it in saved["items"]])
+    acc.reset()
+    for a in saved["actions"]:
+        obs = envs.obs[i].copy()
+        reward = float(np.float32(envs.step_bin(i, int(a))))  # as step() stores it
+        next_mask = allowed(envs.masks[i : i + 1])[0]
+        acc.push(obs, int(a), reward, envs.obs[i].copy(), bool(envs.done[i]), next_mask)

@@ -90,11 +90,17 @@ def save_model(stem: Path, weights: dict[str, torch.Tensor], meta: dict[str, Any
 
 def model_files(path: Path) -> tuple[dict[str, Any], Path]:
     """``(meta, weights_path)`` for a model path (``.json``, ``.safetensors`` or the stem) or a
-    run directory (its latest checkpoint's weights)."""
+    run directory (its latest checkpoint's weights; a vectorised run's best validated model,
+    ``model.json``, once written)."""
     path = Path(path)
     if path.is_dir():
         meta = read_json(path / "checkpoint.json", CHECKPOINT_FORMAT)
-        return meta, path / meta["weights"]
+        if (
+            meta.get("trainer") != "deeppack.training.dqn_vec"
+            or not (path / "model.json").is_file()
+        ):
+            return meta, path / meta["weights"]
+        path = path / "model.json"
     stem = path.with_suffix("") if path.suffix in (".json", ".safetensors") else path
     json_path = stem.with_suffix(".json")
     if not json_path.is_file():
