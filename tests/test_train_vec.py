@@ -98,7 +98,7 @@ def small(steps: int = 400):
         env={"num_envs": 8},
         network={"upscale": 1},
         dqn={"batch_size": 8, "learning_starts": 50, "target_update_interval": 40,
-             "train_frequency": 1},
+             "train_frequency": 1, "n_step": 3},  # n_step: pending transitions are replayed
         optim={"lr": 1e-2, "lr_end": 1e-2},  # validation PE moves: the best is not the last
         schedule={"total_steps": steps, "eval_interval": 100, "eval_episodes": 10,
                   "checkpoint_interval": 200, "log_interval": 50},
