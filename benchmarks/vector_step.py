@@ -5,7 +5,8 @@ Usage: python benchmarks/vector_step.py [--envs 256] [--steps 200]
 Both run ``gymnasium.make_vec("deeppack/DeepPack-v0", num_envs=N, ...)`` with the Deep-Pack
 reward and a random feasible action per bin (the same action sampler for both), one process;
 ``vectorization_mode="vector_entry_point"`` is :class:`deeppack.vector.DeepPackVectorEnv`,
-``"sync"`` steps N separate envs. Prints total env steps per second and the ratio, in one run.
+``"sync"`` steps N separate envs. Prints total env steps per second (the median of three
+interleaved runs of each, after 5 untimed warm-up steps) and the ratio, in one run.
 Goal: the batched env at least 20x the sync env at N = 256 on 5x5 and 10x10.
 """
 
@@ -39,6 +40,8 @@ def steps_per_second(mode: str, n: int, side: int, generator: str, steps: int) -
     )
     rng = np.random.default_rng(0)
     _, info = vec.reset(seed=0)
+    for _ in range(5):  # warm-up, not timed
+        _, _, _, _, info = vec.step(random_feasible(rng, info["action_mask"]))
     t0 = time.perf_counter()
     for _ in range(steps):
         _, _, _, _, info = vec.step(random_feasible(rng, info["action_mask"]))
@@ -59,8 +62,16 @@ def main() -> None:
     print("| bin | generator | sync steps/s | batched steps/s | ratio |")
     print("| --- | --- | ---: | ---: | ---: |")
     for side, generator in ((5, "paper-random"), (5, "cut"), (10, "paper-random"), (10, "strip")):
-        sync = steps_per_second("sync", args.envs, side, generator, max(1, args.steps // 10))
-        fast = steps_per_second("vector_entry_point", args.envs, side, generator, args.steps)
+        # the median of three runs of each, interleaved, so a burst of load hits both alike
+        sync_runs, fast_runs = [], []
+        for _ in range(3):
+            sync_runs.append(
+                steps_per_second("sync", args.envs, side, generator, max(1, args.steps // 10))
+            )
+            fast_runs.append(
+                steps_per_second("vector_entry_point", args.envs, side, generator, args.steps)
+            )
+        sync, fast = float(np.median(sync_runs)), float(np.median(fast_runs))
         print(f"| {side}x{side} | {generator} | {sync:,.0f} | {fast:,.0f} | {fast / sync:.1f}x |")
 
 

@@ -117,6 +117,8 @@ class DeepPackVectorEnv(VectorEnv):
         self._seq = np.zeros((N, 1, 2), np.int64)  # (N, L, 2): each bin's items, w and h
         self._n = np.zeros(N, np.int64)
         self._free = np.ones((N, H, W), np.uint8)
+        self._nfree = np.full(N, H * W, np.int64)  # free cells per bin
+        self._mask_now = np.ones((N, W * H + 1), np.int8)  # the masks last handed out
         self._ids = np.zeros((N, H, W), np.int32)
         self._t = np.zeros(N, np.int64)
         self._counts = np.zeros((N, 3), np.int64)  # placed, skipped, invalid
@@ -201,6 +203,7 @@ class DeepPackVectorEnv(VectorEnv):
         self._seq[i, : len(arr)] = arr
         self._n[i] = len(arr)
         self._free[i] = 1
+        self._nfree[i] = self.width * self.height
         self._ids[i] = 0
         self._t[i] = 0
         self._counts[i] = 0
@@ -229,6 +232,7 @@ class DeepPackVectorEnv(VectorEnv):
             self._seq[i, : len(arr)] = arr
         self._n[idx] = lens
         self._free[idx] = 1
+        self._nfree[idx] = self.width * self.height
         self._ids[idx] = 0
         self._t[idx] = 0
         self._counts[idx] = 0
@@ -260,26 +264,25 @@ class DeepPackVectorEnv(VectorEnv):
         w, h = w[idx], h[idx]
         skip = a == self.codec.skip
         r, c = np.divmod(np.where(skip, 0, a), W)
-        inside = (r + h <= H) & (c + w <= W)
-        cover = (
-            (self._rr >= r[:, None, None])
-            & (self._rr < (r + h)[:, None, None])
-            & (self._cc >= c[:, None, None])
-            & (self._cc < (c + w)[:, None, None])
-        )  # (K, H, W)
-        free = self._free[idx]
-        overlap = (cover & (free == 0)).any(axis=(1, 2))
-        put = ~skip & inside & ~overlap
+        # feasible = the mask handed out with this item (inside the bin, on free cells)
+        put = ~skip & (self._mask_now[idx, a] == 1)
         bad = ~skip & ~put
         k = idx[put]
-        cov = cover[put]
+        rp, cp, wp, hp = r[put], c[put], w[put], h[put]
+        cov = (
+            (self._rr >= rp[:, None, None])
+            & (self._rr < (rp + hp)[:, None, None])
+            & (self._cc >= cp[:, None, None])
+            & (self._cc < (cp + wp)[:, None, None])
+        )  # (K placing, H, W)
         self._free[k] = np.where(cov, 0, self._free[k])
         self._ids[k] = np.where(cov, (self._counts[k, 0] + 1)[:, None, None], self._ids[k])
+        self._nfree[k] -= wp * hp
         self._counts[idx, 0] += put
         self._counts[idx, 1] += skip
         self._counts[idx, 2] += bad
         self._t[idx] += 1
-        self._done[idx] = (self._t[idx] >= self._n[idx]) | ~self._free[idx].any(axis=(1, 2))
+        self._done[idx] = (self._t[idx] >= self._n[idx]) | (self._nfree[idx] == 0)
         placement["placed"][k] = True
         for key, v in (("row", r), ("col", c), ("width", w), ("height", h)):
             placement[key][k] = v[put]
@@ -296,7 +299,7 @@ class DeepPackVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ views
     def _pe(self) -> np.ndarray:
         cells = self.width * self.height
-        return (cells - self._free.reshape(self.num_envs, -1).sum(1)) / cells
+        return (cells - self._nfree) / cells
 
     def _masks(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
         """``(N, W*H + 1)`` int8 action masks for items ``(w, h)`` (skip always 1)."""
@@ -376,12 +379,13 @@ class DeepPackVectorEnv(VectorEnv):
 
     def _info(self, placement: dict[str, np.ndarray], w: np.ndarray, h: np.ndarray) -> dict:
         left = np.where(self._done, 0, self._n - self._t)
+        self._mask_now = self._masks(w, h)  # the next step checks its actions against these
         info: dict[str, Any] = {
             "pe": self._pe(),
             "placed": self._counts[:, 0].copy(),
             "skipped": self._counts[:, 1].copy(),
             "invalid": self._counts[:, 2].copy(),
-            "action_mask": self._masks(w, h),
+            "action_mask": self._mask_now.copy(),
             "item": np.stack([w, h], axis=1),
             "items_left": left,
             "episode_over": self._done.copy(),
