@@ -248,15 +248,9 @@ class BufferPolicy(Policy):
     def _pick(self, view: StreamView, codec: BufferCodec):
         raise NotImplementedError
 
-
-class BufferLargestArea(BufferPolicy):
-    """Largest area first: the largest buffer item that fits (ties: the lowest slot), placed by
-    max contact."""
-
-    name = "buffer-largest-area"
-    description = "largest buffer item that fits, placed by max contact (buffer env option)"
-
-    def _pick(self, view, codec):
+    def _best_contact(self, view: StreamView, codec: BufferCodec, key) -> tuple | None:
+        """``(slot, row, col, orientation)`` of the best buffer item by ``key(area, contact)``,
+        each item at its max-contact cell (ties: the lowest slot, then row-major)."""
         best = None
         for i, o, w, h, feasible in self._options(view, codec):
             scores = np.where(
@@ -266,10 +260,21 @@ class BufferLargestArea(BufferPolicy):
             )
             k = int(np.argmax(scores))
             r, c = divmod(k, scores.shape[1])
-            key = (w * h, int(scores.flat[k]))
-            if best is None or key > best[0]:
-                best = (key, (i, r, c, o))
+            rank = key(w * h, int(scores.flat[k]))
+            if best is None or rank > best[0]:
+                best = (rank, (i, r, c, o))
         return None if best is None else best[1]
+
+
+class BufferLargestArea(BufferPolicy):
+    """Largest area first: the largest buffer item that fits (ties: the lowest slot), placed by
+    max contact."""
+
+    name = "buffer-largest-area"
+    description = "largest buffer item that fits, placed by max contact (buffer env option)"
+
+    def _pick(self, view, codec):
+        return self._best_contact(view, codec, lambda area, contact: (area, contact))
 
 
 class BufferMaxContact(BufferPolicy):
@@ -280,19 +285,7 @@ class BufferMaxContact(BufferPolicy):
     description = "placement touching the most, over all buffer items (buffer env option)"
 
     def _pick(self, view, codec):
-        best = None
-        for i, o, w, h, feasible in self._options(view, codec):
-            scores = np.where(
-                feasible[: feasible.shape[0] - h + 1, : feasible.shape[1] - w + 1],
-                contact_scores(view.bins[0], w, h),
-                -1,
-            )
-            k = int(np.argmax(scores))
-            r, c = divmod(k, scores.shape[1])
-            key = (int(scores.flat[k]), w * h)
-            if best is None or key > best[0]:
-                best = (key, (i, r, c, o))
-        return None if best is None else best[1]
+        return self._best_contact(view, codec, lambda area, contact: (contact, area))
 
 
 class BufferBSSF(BufferPolicy):
