@@ -180,11 +180,7 @@ def train(
                 f"checkpoint in {run_dir} was made with another config (only schedule values "
                 "may change on --resume); start a new run with another --out"
             )
-        online.load_state_dict(weights)
-        target.load_state_dict(_prefixed(state, "target."))
-        _load_optimizer(optimizer, state, meta["optimizer"])
-        replay.load_state_arrays({k: v.numpy() for k, v in _prefixed(state, "replay.").items()})
-        rng.bit_generator.state = meta["rng"]
+        _restore_learner(meta, weights, state, online, target, optimizer, replay, rng)
         step, updates, episodes_done = meta["step"], meta["updates"], meta["episodes"]
         seconds_before = meta["seconds"]
         metrics, evals = meta["metrics"], meta["evals"]
@@ -291,21 +287,11 @@ def train(
                 validate()
             if crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
                 now = time.perf_counter()
-                row = {
-                    "step": step,
-                    "updates": updates,
-                    "episodes": episodes_done,
-                    "seconds": round(seconds_before + now - t_start, 3),
-                    "steps_per_s": round((step - step_log) / max(now - t_log, 1e-9), 1),
-                    "epsilon": round(eps, 5),
-                    "lr": lr(step),
-                    "loss": float(np.mean(losses)) if losses else math.nan,
-                    "recent_pe": float(np.mean(recent_pe)) if recent_pe else math.nan,
-                    "recent_invalid": float(np.mean(recent_invalid))
-                    if recent_invalid
-                    else math.nan,
-                    "eval_pe": evals[-1]["pe"] if evals else math.nan,
-                }
+                row = metric_row(
+                    step, updates, episodes_done, seconds_before + now - t_start,
+                    (step - step_log) / max(now - t_log, 1e-9), eps, lr(step), losses,
+                    recent_pe, recent_invalid, evals,
+                )  # fmt: skip
                 log.metric(row, ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"))
                 losses = []
                 t_log, step_log = now, step
@@ -375,6 +361,55 @@ def _replay_episode(env: DeepPackEnv, acc: NStepAccumulator, saved: dict[str, An
         acc.push(obs, a, reward, next_obs, terminated, info["action_mask"].astype(bool))
         obs = next_obs
     return _Episode(items, list(saved["actions"]), obs, info["action_mask"])
+
+
+def metric_row(
+    step: int,
+    updates: int,
+    episodes: int,
+    seconds: float,
+    steps_per_s: float,
+    eps: float,
+    lr: float,
+    losses: list[float],
+    recent_pe: list[float],
+    recent_invalid: list[float],
+    evals: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """One ``metrics.csv`` row of a Double-DQN run (both trainers): the means of the losses
+    since the last row and of the recent episodes, the latest validation PE."""
+    return {
+        "step": step,
+        "updates": updates,
+        "episodes": episodes,
+        "seconds": round(seconds, 3),
+        "steps_per_s": round(steps_per_s, 1),
+        "epsilon": round(eps, 5),
+        "lr": lr,
+        "loss": float(np.mean(losses)) if losses else math.nan,
+        "recent_pe": float(np.mean(recent_pe)) if recent_pe else math.nan,
+        "recent_invalid": float(np.mean(recent_invalid)) if recent_invalid else math.nan,
+        "eval_pe": evals[-1]["pe"] if evals else math.nan,
+    }
+
+
+def _restore_learner(
+    meta: dict[str, Any],
+    weights: dict[str, torch.Tensor],
+    state: dict[str, torch.Tensor],
+    online: torch.nn.Module,
+    target: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    replay: Any,
+    rng: np.random.Generator,
+) -> None:
+    """Put a checkpoint's networks, Adam state, replay buffer and random stream back (both
+    trainers' ``--resume``)."""
+    online.load_state_dict(weights)
+    target.load_state_dict(_prefixed(state, "target."))
+    _load_optimizer(optimizer, state, meta["optimizer"])
+    replay.load_state_arrays({k: v.numpy() for k, v in _prefixed(state, "replay.").items()})
+    rng.bit_generator.state = meta["rng"]
 
 
 def _optimizer_state(

@@ -59,9 +59,10 @@ from .dqn import (
     EVAL_FIELDS,
     METRIC_FIELDS,
     TrainResult,
-    _load_optimizer,
     _optimizer_state,
     _prefixed,
+    _restore_learner,
+    metric_row,
     validation_sequences,
 )
 
@@ -147,11 +148,7 @@ def train(
     if resume:
         meta, weights, state = ckpt.load_checkpoint(run_dir)
         _check_resumable(meta, run_dir, cfg)
-        online.load_state_dict(weights)
-        target.load_state_dict(_prefixed(state, "target."))
-        _load_optimizer(optimizer, state, meta["optimizer"])
-        replay.load_state_arrays({k: v.numpy() for k, v in _prefixed(state, "replay.").items()})
-        rng.bit_generator.state = meta["rng"]
+        _restore_learner(meta, weights, state, online, target, optimizer, replay, rng)
         step, updates, episodes_done = meta["step"], meta["updates"], meta["episodes"]
         seconds_before = meta["seconds"]
         metrics, evals = meta["metrics"], meta["evals"]
@@ -296,21 +293,11 @@ def train(
                 validate()
             if crossed(prev, step, sched.log_interval) or step >= sched.total_steps:
                 now = time.perf_counter()
-                row = {
-                    "step": step,
-                    "updates": updates,
-                    "episodes": episodes_done,
-                    "seconds": round(seconds_before + now - t_start, 3),
-                    "steps_per_s": round((step - step_log) / max(now - t_log, 1e-9), 1),
-                    "epsilon": round(eps, 5),
-                    "lr": lr(step),
-                    "loss": float(np.mean(losses)) if losses else math.nan,
-                    "recent_pe": float(np.mean(recent_pe)) if recent_pe else math.nan,
-                    "recent_invalid": (
-                        float(np.mean(recent_invalid)) if recent_invalid else math.nan
-                    ),
-                    "eval_pe": evals[-1]["pe"] if evals else math.nan,
-                }
+                row = metric_row(
+                    step, updates, episodes_done, seconds_before + now - t_start,
+                    (step - step_log) / max(now - t_log, 1e-9), eps, lr(step), losses,
+                    recent_pe, recent_invalid, evals,
+                )  # fmt: skip
                 log.metric(row, ("epsilon", "lr", "loss", "recent_pe", "recent_invalid"))
                 losses = []
                 t_log, step_log = now, step
