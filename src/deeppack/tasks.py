@@ -28,6 +28,20 @@ def check_backend(backend: str, address: str | None) -> None:
         raise ValueError("an address needs backend='ray'")
 
 
+def start_ray(workers: int, address: str | None) -> bool:
+    """Connect to the Ray cluster at ``address``, or start a local Ray with ``workers`` CPUs,
+    unless Ray is already up; ``True`` when this call started it (so the caller shuts it down)."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
+    if address is None:
+        kwargs["num_cpus"] = workers
+    ray.init(address=address, **kwargs)
+    return True
+
+
 def init_worker() -> None:
     """Workers use one thread each for torch, so that workers do not oversubscribe the cores."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -62,12 +76,7 @@ class TaskPool:
                 import ray
             except ModuleNotFoundError:
                 raise ValueError("backend 'ray' needs ray: pip install 'deeppack[ray]'") from None
-            if not ray.is_initialized():
-                kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
-                if self.address is None:
-                    kwargs["num_cpus"] = self.workers
-                ray.init(address=self.address, **kwargs)
-                self._ray_started = True
+            self._ray_started = start_ray(self.workers, self.address)
             self._remote = ray.remote(num_cpus=1)(_on_worker)
         elif self.workers > 1:
             self._executor = ProcessPoolExecutor(max_workers=self.workers, initializer=init_worker)

@@ -22,6 +22,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..tasks import start_ray
 from .afterstate import StrongTrainConfig, train
 from .common import apply_overrides
 
@@ -105,12 +106,7 @@ def sweep(
 
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    started = not ray.is_initialized()
-    if started:
-        kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
-        if address is None:
-            kwargs["num_cpus"] = workers
-        ray.init(address=address, **kwargs)
+    started = start_ray(workers, address)
     try:
         space = {
             "base": base,
