@@ -196,18 +196,7 @@ class DeepPackVectorEnv(VectorEnv):
                     "DeepPackEnv(items='polyomino') or vectorization_mode='sync'"
                 )
             arr = np.array(parsed, np.int64).reshape(-1, 2)
-        if len(arr) > self._seq.shape[1]:  # grow the padded sequence table
-            grown = np.zeros((self.num_envs, len(arr), 2), np.int64)
-            grown[:, : self._seq.shape[1]] = self._seq
-            self._seq = grown
-        self._seq[i, : len(arr)] = arr
-        self._n[i] = len(arr)
-        self._free[i] = 1
-        self._nfree[i] = self.width * self.height
-        self._ids[i] = 0
-        self._t[i] = 0
-        self._counts[i] = 0
-        self._done[i] = len(arr) == 0
+        self._load(np.array([i]), [arr])
 
     def _restart(self, idx: np.ndarray) -> None:
         """:meth:`_start` bins ``idx`` on their generators' next sequences, in bulk."""
@@ -223,8 +212,12 @@ class DeepPackVectorEnv(VectorEnv):
             ok = False
         if not ok:  # something unexpected: bin by bin, through the env's own item check
             arrs = [self._parse(a) for a in drawn]
+        self._load(idx, arrs)
+
+    def _load(self, idx: np.ndarray, arrs: list[np.ndarray]) -> None:
+        """Empty bins ``idx`` and give bin ``idx[j]`` the checked items ``arrs[j]``."""
         lens = np.array([len(a) for a in arrs], np.int64)
-        if lens.max(initial=0) > self._seq.shape[1]:
+        if lens.max(initial=0) > self._seq.shape[1]:  # grow the padded sequence table
             grown = np.zeros((self.num_envs, int(lens.max()), 2), np.int64)
             grown[:, : self._seq.shape[1]] = self._seq
             self._seq = grown
