@@ -1,6 +1,7 @@
 """The default agent for each bin against the best heuristic, family by family, paired.
 
 Usage: python benchmarks/generalist_table.py [--episodes 300] [--workers 2] [--benchmark NAME ...]
+       [--agent agent:{bin}]
 
 For every benchmark (default: the paper's cuts, random items, unit items and squares at 5x5,
 the strip cuts in both orientations, the larger and upright cut bins, random and small items on
@@ -63,6 +64,12 @@ def main() -> None:
         help="load the agents with this symmetry (none, transpose, flips, d4; default: each "
         "model's own); runs in this process",
     )
+    parser.add_argument(
+        "--agent",
+        default="agent:{bin}",
+        help="the agent's policy name; {bin} becomes WxH (default agent:{bin}, the bin's "
+        "default model); e.g. agent:generalist or agent:PATH",
+    )
     args = parser.parse_args()
     names = args.benchmark or list(DEFAULT)
     heuristics = [n for n in policies.available() if n != "random"]
@@ -75,7 +82,7 @@ def main() -> None:
     for name in names:
         b = BENCHMARKS[name]
         seqs = b.sequences(args.episodes)
-        spec = f"agent:{b.width}x{b.height}"
+        spec = args.agent.replace("{bin}", f"{b.width}x{b.height}")
         kwargs = {} if args.symmetry is None else {"symmetry": args.symmetry}
         try:
             agent = policies.get(spec, **kwargs)

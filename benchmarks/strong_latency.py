@@ -1,6 +1,8 @@
 """Decision latency of the shipped strong models: median / p90 / p99 per decision, one item.
 
-Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N]``. Timed is
+Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N] [--policy NAME@BENCHMARK ...]``
+(with ``--policy``, those policies on those benchmarks instead of the shipped models, e.g.
+``--policy agent:generalist@strip-40x40``). Timed is
 ``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
 benchmark episodes (so the bins are as full as they are in use), one thread.
 """
@@ -15,6 +17,7 @@ import time
 import numpy as np
 
 from deeppack import benchmarks as B
+from deeppack import policies
 from deeppack.agents.afterstate import load_model, shipped
 from deeppack.env import DeepPackEnv
 
@@ -52,6 +55,7 @@ def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, boo
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--decisions", type=int, default=3000)
+    p.add_argument("--policy", action="append", default=[], metavar="NAME@BENCHMARK")
     a = p.parse_args()
     try:
         import torch
@@ -65,15 +69,18 @@ def main() -> None:
     )
     print("| model | benchmark | decisions | median µs | p90 µs | p99 µs |")
     print("| --- | --- | ---: | ---: | ---: | ---: |")
-    for name, bench in MODELS.items():
+    runs = []
+    for spec in a.policy:
+        name, _, bench = spec.rpartition("@")
+        b = B.get(bench)
+        runs.append((f"{name} ({b.width}x{b.height})", policies.get(name), bench))
+    for name, bench in () if a.policy else MODELS.items():
         path = shipped(name)
-        if path is None:
+        if path is None or bench is None:
             continue
         policy = load_model(path)
-        c = policy.config
-        bench = bench or f"file:{path}"
-        if bench.startswith("file:"):
-            continue
+        runs.append((f"{name} ({policy.config.width}x{policy.config.height})", policy, bench))
+    for label, policy, bench in runs:
         steps = record(policy, bench, a.decisions)
         times = []
         for obs, mask, first in steps:
@@ -84,7 +91,7 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
         us = 1e6 * np.array(times)
         print(
-            f"| {name} ({c.width}x{c.height}) | {bench} | {len(us)} | {np.median(us):.0f} "
+            f"| {label} | {bench} | {len(us)} | {np.median(us):.0f} "
             f"| {np.percentile(us, 90):.0f} | {np.percentile(us, 99):.0f} |"
         )
 

@@ -189,6 +189,7 @@ def _builtin() -> dict[str, Benchmark]:
         "at its camera experiment's grid",
     )
     out.update(_generalist())
+    out.update(_sizes())
     out.update(_rotation())
     out.update(_polyomino())
     out.update(_multibin())
@@ -341,6 +342,37 @@ def _generalist() -> dict[str, Benchmark]:
     return out
 
 
+def _sizes() -> dict[str, Benchmark]:
+    """Bins no shipped model was trained for (``deeppack.load("WxH")`` plays them with the
+    smallest default model whose bin holds them, :mod:`deeppack.agents.afterstate.embed`):
+    odd squares, rectangles in both orientations, and sizes between the shipped ones. Seeds
+    861..869, disjoint from the other benchmarks and from training and validation seeds."""
+    specs = [
+        ("cut-7x7", 7, 7, GuillotineCut, "guillotine cuts of a 7 x 7 bin, sides <= half the bin's"),
+        ("random-7x7", 7, 7, PaperRandom, "49 random items on 7 x 7 (the paper's rule)"),
+        ("cut-12x9", 12, 9, GuillotineCut, "guillotine cuts of a 12 x 9 bin, sides <= half"),
+        ("cut-9x12", 9, 12, GuillotineCut, "guillotine cuts of a 9 x 12 bin, sides <= half"),
+        ("strip-15x15", 15, 15, StripCut, "strip cuts of a 15 x 15 bin"),
+        ("hstrip-15x15", 15, 15, partial(Turned, StripCut()), "horizontal strips of 15 x 15"),
+        ("strip-30x30", 30, 30, StripCut, "strip cuts of a 30 x 30 bin"),
+    ]
+    out: dict[str, Benchmark] = {}
+    for k, (name, w, h, make, what) in enumerate(specs):
+        random = make is PaperRandom
+        out[name] = Benchmark(
+            name,
+            w,
+            h,
+            make,
+            1000,
+            seed=861 + k,
+            description=what,
+            optimum="unknown" if random else "1.0",
+            tags=("sizes", "random" if random else "cut"),
+        )
+    return out
+
+
 PAT_DIR = Path(__file__).resolve().parent / "data" / "pat"
 """The published strip-cut files (``strip-{10,20,40}x*.jsonl``), their LICENSE and SOURCE."""
 
@@ -353,6 +385,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "paper-squares": ("paper-squares-3x3", "paper-squares-4x4", "paper-squares-5x5"),
     "strip": ("strip-10x10", "strip-20x20", "strip-40x40"),
     "generalist": tuple(sorted(_generalist())),
+    "sizes": tuple(_sizes()),
     "rotation": tuple(sorted(_rotation())),
     "polyomino": tuple(_polyomino()),
     "pat": ("pat-10x10", "pat-20x20", "pat-40x40"),

@@ -125,6 +125,35 @@ class PaperRandom(Generator):
         return np.stack([ws, hs], axis=1).astype(np.int64, copy=False)
 
 
+class SmallItems(PaperRandom):
+    """Many small items: sides uniform in ``1..max_side`` (default 3), ``round(0.4 * W * H)``
+    of them (about 1.6 bins' area at the default). ``small-10x10`` is this stream on 10 x 10
+    (40 items); ``make_generator("small")`` names it, so a mixture can include it.
+
+    Args:
+        n_items: number of items (``None``: ``round(0.4 * W * H)``).
+        max_side: cap on both sides.
+    """
+
+    name = "small"
+
+    def __init__(self, n_items: int | None = None, max_side: int = 3) -> None:
+        super().__init__(n_items, max_side)
+
+    def item_array(self, rng: np.random.Generator, width: int, height: int) -> np.ndarray:
+        n = self.n_items or max(1, round(0.4 * width * height))
+        mw, mh = self._sides(width, height)
+        ws = rng.integers(1, mw + 1, size=n)
+        hs = rng.integers(1, mh + 1, size=n)
+        return np.stack([ws, hs], axis=1).astype(np.int64, copy=False)
+
+    def item_distribution(
+        self, width: int, height: int
+    ) -> tuple[list[Item], list[float], int] | None:
+        types, probs, _ = super().item_distribution(width, height)
+        return types, probs, self.n_items or max(1, round(0.4 * width * height))
+
+
 class Unit(Generator):
     """``W*H`` unit (1 x 1) items; a perfect packing is row-major order."""
 
@@ -836,6 +865,7 @@ GENERATORS: dict[str, type[Generator]] = {
     "paper-random": PaperRandom,
     "random": PaperRandom,
     "unit": Unit,
+    "small": SmallItems,
     "squares": Squares,
     "table1": PaperTable1,
     "cut": GuillotineCut,

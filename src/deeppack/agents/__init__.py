@@ -15,7 +15,7 @@ from typing import Any
 
 from .afterstate.io import MODELS_DIR, is_strong_checkpoint, load_model, read_model_json
 
-__all__ = ["check_dqn_files", "load", "shipped_models"]
+__all__ = ["check_dqn_files", "default_host", "load", "shipped_models"]
 
 
 def shipped_models() -> list[str]:
@@ -43,6 +43,48 @@ def _resolve(name_or_path: str | Path) -> tuple[Path, str]:
             f"no model named {name_or_path!r} and no such path; shipped models: {known}"
         )
     raise FileNotFoundError(f"no model or checkpoint at {name_or_path}")
+
+
+def default_host(width: int, height: int) -> tuple[str, bool] | None:
+    """The shipped default model that plays a ``width x height`` bin, ``(name, turned)``: the
+    bin's own ``"WxH"`` model when one ships, else the smallest whose bin holds it (see
+    :func:`deeppack.agents.afterstate.embed.host_for`); ``None`` when none does."""
+    from .afterstate.embed import host_for
+
+    names = shipped_models()
+    if f"{width}x{height}" in names:
+        return f"{width}x{height}", False
+    return host_for(width, height, names)
+
+
+def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
+    """``load("WxH")`` for a bin with no model of its own (and no such path): the smallest
+    default model that holds it, as an :class:`~.afterstate.embed.EmbeddedPolicy`; else
+    ``None`` (the name is resolved as usual)."""
+    from .afterstate.embed import DEFAULT_NAME, EmbeddedPolicy
+
+    if (
+        not isinstance(name_or_path, str)
+        or len(name_or_path) > 16
+        or not DEFAULT_NAME.match(name_or_path)
+    ):
+        return None
+    if (MODELS_DIR / f"{name_or_path}.json").is_file() or Path(name_or_path).exists():
+        return None
+    from ..limits import check_bin
+
+    W, H = check_bin(*(int(v) for v in name_or_path.split("x")), what=f"model {name_or_path!r}")
+    host = default_host(W, H)
+    if host is None:
+        return None  # no model holds the bin: _resolve says which models ship
+    symmetry = kwargs.pop("symmetry", None)
+    if symmetry not in (None, "none"):
+        raise ValueError(
+            f"agent:{name_or_path} plays the {host[0]} model inside its bin: symmetry "
+            f"{symmetry!r} is not offered there (only 'none')"
+        )
+    inner = load_model(MODELS_DIR / f"{host[0]}.json", name=f"agent:{host[0]}", **kwargs)
+    return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
 
 
 def check_dqn_files(path: str | Path) -> None:
@@ -122,7 +164,16 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
         ImportError: a Double-DQN model and no torch (``pip install deeppack[train]``).
     """
+    embedded = _embedded(name_or_path, kwargs)
+    if embedded is not None:
+        return embedded
     path, name = _resolve(name_or_path)
+    from .generalist import is_generalist, load_generalist
+
+    if is_generalist(path):
+        if kwargs:
+            raise ValueError(f"a generalist model takes no options, got {sorted(kwargs)}")
+        return load_generalist(path, name=name)
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)
         policy = load_model(path, name=name, **kwargs)

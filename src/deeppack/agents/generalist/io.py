@@ -1,0 +1,145 @@
+"""Generalist model files: safetensors weights beside a JSON file (format
+``deeppack-generalist-v1``) with the config and metadata; every field and tensor shape is checked
+before any weight is read."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...fileio import atomic_write_bytes
+from ..afterstate.io import read_model_json
+from .net import ConvValueNet, GeneralistConfig
+from .policy import GeneralistPolicy
+
+FORMAT = "deeppack-generalist-v1"
+"""The ``format`` field of a generalist model's JSON file."""
+
+MAX_CHANNELS = 1024
+"""The widest convolution a model file may ask for."""
+
+
+def _stem(path: str | Path) -> Path:
+    path = Path(path)
+    return path.with_suffix("") if path.suffix in (".json", ".safetensors") else path
+
+
+def is_generalist(path: str | Path) -> bool:
+    """Whether ``path`` (``.json``, ``.safetensors`` or the stem) is a generalist model."""
+    js = _stem(path).with_suffix(".json")
+    try:
+        return js.is_file() and read_model_json(js).get("format") == FORMAT
+    except (OSError, ValueError):
+        return False
+
+
+def save_generalist(net: ConvValueNet, path: str | Path, meta: dict | None = None) -> Path:
+    """Write the weights and the config + ``meta`` atomically; returns the JSON path."""
+    from safetensors.numpy import save
+
+    stem = _stem(path)
+    atomic_write_bytes(stem.with_suffix(".safetensors"), save(net.tensors()))
+    cfg = asdict(net.config)
+    doc = {"format": FORMAT, "net": cfg, "meta": meta or {}}
+    atomic_write_bytes(stem.with_suffix(".json"), (json.dumps(doc, indent=2) + "\n").encode())
+    return stem.with_suffix(".json")
+
+
+def check_config(d: object, where: str) -> GeneralistConfig:
+    """A :class:`GeneralistConfig` from a model file's ``net`` object, every field checked.
+
+    Raises:
+        ValueError: naming ``where`` and the field.
+    """
+    from ...limits import MAX_HIDDEN, MAX_LAYERS, check_finite
+
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: 'net' must be an object, got {d!r:.60}")
+    unknown = set(d) - set(GeneralistConfig.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"{where}: unknown net fields {sorted(unknown)}")
+    base = GeneralistConfig()
+    out: dict[str, Any] = {}
+    for name, hi in (("channels", MAX_CHANNELS), ("hidden", MAX_HIDDEN)):
+        v = d.get(name, list(getattr(base, name)))
+        if (
+            not isinstance(v, (list, tuple))
+            or not 1 <= len(v) <= MAX_LAYERS
+            or any(isinstance(x, bool) or not isinstance(x, int) or not 1 <= x <= hi for x in v)
+        ):
+            raise ValueError(
+                f"{where}: net {name} must be a list of 1 .. {MAX_LAYERS} integers in 1 .. {hi}, "
+                f"got {v!r:.60}"
+            )
+        out[name] = tuple(v)
+    top_k = d.get("top_k", base.top_k)
+    if isinstance(top_k, bool) or not isinstance(top_k, int) or not 0 <= top_k <= 4096:
+        raise ValueError(f"{where}: net top_k must be an integer in 0 .. 4096, got {top_k!r}")
+    out["top_k"] = top_k
+    try:
+        out["prior"] = check_finite("net prior", d.get("prior", base.prior), lo=0.0)
+        out["residual_scale"] = check_finite(
+            "net residual_scale", d.get("residual_scale", base.residual_scale), lo=0.0
+        )
+        out["column_bias"] = check_finite("net column_bias", d.get("column_bias", base.column_bias))
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    return GeneralistConfig(**out)
+
+
+def load_generalist(path: str | Path, name: str | None = None) -> GeneralistPolicy:
+    """Load a generalist model as a :class:`GeneralistPolicy` (any bin).
+
+    Raises:
+        FileNotFoundError: a file of the pair is missing.
+        ValueError: not a generalist model, a bad config field, missing, extra, misshapen or
+            non-finite tensors.
+    """
+    from safetensors import safe_open
+    from safetensors.numpy import load_file
+
+    from ...limits import MAX_PARAMETERS
+
+    stem = _stem(path)
+    js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
+    for p in (js, st):
+        if not p.is_file():
+            raise FileNotFoundError(f"generalist model file {p} not found")
+    doc = read_model_json(js)
+    if doc.get("format") != FORMAT:
+        raise ValueError(f"{js} is not a generalist model (format {doc.get('format')!r})")
+    cfg = check_config(doc.get("net"), str(js))
+    meta = doc.get("meta", {})
+    if not isinstance(meta, dict):
+        raise ValueError(f"{js}: 'meta' must be an object")
+    expected = cfg.shapes()
+    n_params = sum(int(np.prod(s)) for s in expected.values())
+    if n_params > MAX_PARAMETERS:
+        raise ValueError(f"{js}: the config claims {n_params} parameters, over {MAX_PARAMETERS}")
+    try:  # the header only, before any tensor is read
+        with safe_open(str(st), framework="np") as fh:
+            shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in fh.keys()}  # noqa: SIM118
+    except Exception as e:  # safetensors raises its own error types for corrupt files
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    missing = sorted(set(expected) - set(shapes))
+    extra = sorted(set(shapes) - set(expected))
+    if missing or extra:
+        raise ValueError(
+            f"{st}: tensors do not match the config in {js} (missing {missing[:3]}, "
+            f"extra {extra[:3]})"
+        )
+    for k, shape in expected.items():
+        if shapes[k] != shape:
+            raise ValueError(f"{st}: {k} has shape {shapes[k]}, the config needs {shape}")
+    try:
+        tensors = load_file(str(st))
+    except Exception as e:
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    for k, t in tensors.items():
+        if t.dtype.kind != "f" or not np.isfinite(t).all():
+            raise ValueError(f"{st}: {k} is not a finite float tensor")
+    return GeneralistPolicy(ConvValueNet(cfg, tensors), name=name or stem.name, meta=meta)

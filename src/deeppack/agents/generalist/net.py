@@ -1,0 +1,289 @@
+"""The size-generic afterstate value: a small convolutional net, mean-pooled, with stream features.
+
+``V(afterstate) = residual_scale * MLP([mean over cells of CNN(bin), g]) - prior * perimeter``
+
+- The bin enters as two ``(H, W)`` planes, *free* and *inside* (all ones), zero-padded: to the
+  convolutions a wall looks like an occupied cell, and the *inside* plane tells them where the
+  walls are. ``3 x 3`` convolutions with ReLU, then the mean over the bin's cells: the same
+  weights read a bin of any size, and the mean keeps the value in units of the bin's area.
+- ``g`` (:data:`GLOBALS`) holds the afterstate's free share and free perimeter, the bin's sides,
+  and what the stream has shown so far (:class:`StreamStats`): how many items, their mean sides
+  and area relative to the bin, the share of full-width and full-height items, and the share of
+  the area seen that was discarded. These let one value tell strips from random items without
+  being told the family.
+- The prior is the strong agent's (:class:`~deeppack.agents.afterstate.StrongNetConfig`): with
+  the MLP at zero, the lookahead picks max contact's placement, and training learns the
+  correction.
+
+numpy only (:class:`ConvValueNet`); :func:`torch_value` builds the trainable twin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+GLOBALS = (
+    "free_share",
+    "perimeter",
+    "width",
+    "height",
+    "items_seen",
+    "mean_width",
+    "mean_height",
+    "mean_area",
+    "full_width",
+    "full_height",
+    "area_seen",
+    "discarded_share",
+)
+"""The names of ``g``, in order (see :func:`global_features`)."""
+
+N_GLOBALS = len(GLOBALS)
+SIDE_SCALE = 40.0
+"""Sides enter ``g`` over this (the largest shipped bin's side)."""
+
+
+@dataclass(frozen=True)
+class GeneralistConfig:
+    """The shape of the size-generic value and the lookahead's settings."""
+
+    channels: tuple[int, ...] = (8, 16)
+    """Output channels of the ``3 x 3`` convolutions, in order (input: 2 planes)."""
+    hidden: tuple[int, ...] = (64,)
+    """Hidden widths of the MLP on the pooled features and ``g``."""
+    top_k: int = 3
+    """Score only the ``top_k`` placements with the most contact (0 = all of them)."""
+    prior: float = 0.25
+    """``V = MLP - prior * perimeter / (W*H)`` (the max-contact prior)."""
+    residual_scale: float = 1.0
+    """Weight of the MLP in ``V``."""
+    column_bias: float = 0.003
+    """Scale each placement's reward by ``1 - column_bias * (col + row / H) / W``: ties and
+    near-ties go to the leftmost column, then the top row, and never to skip (the strong
+    agent subtracts the bias outright, which on a large bin can outweigh a small item's
+    reward)."""
+
+    def shapes(self) -> dict[str, tuple[int, ...]]:
+        """Every weight tensor's name and shape, in the model file's layout."""
+        out: dict[str, tuple[int, ...]] = {}
+        cin = 2
+        for i, c in enumerate(self.channels):
+            out[f"conv.{i}.weight"] = (c, cin, 3, 3)
+            out[f"conv.{i}.bias"] = (c,)
+            cin = c
+        sizes = [cin + N_GLOBALS, *self.hidden, 1]
+        for i in range(len(sizes) - 1):
+            out[f"mlp.{i}.weight"] = (sizes[i], sizes[i + 1])
+            out[f"mlp.{i}.bias"] = (sizes[i + 1],)
+        return out
+
+
+@dataclass
+class StreamStats:
+    """What an episode's stream has shown so far (the items seen, this one included once
+    :meth:`see` has been called), for :func:`global_features`."""
+
+    n: int = 0
+    sum_w: float = 0.0
+    sum_h: float = 0.0
+    sum_area: float = 0.0
+    full_w: int = 0
+    full_h: int = 0
+    seen_area: int = 0
+    discarded: int = 0
+    sides: tuple[int, int] = field(default=(0, 0))
+
+    def see(self, w: int, h: int, area: int, width: int, height: int) -> StreamStats:
+        """These stats with one more item (``w x h`` bounding box, ``area`` cells)."""
+        return StreamStats(
+            self.n + 1,
+            self.sum_w + w / width,
+            self.sum_h + h / height,
+            self.sum_area + area / (width * height),
+            self.full_w + (w == width),
+            self.full_h + (h == height),
+            self.seen_area + area,
+            self.discarded,
+            (width, height),
+        )
+
+    def discard(self, area: int) -> StreamStats:
+        """These stats with ``area`` more cells discarded."""
+        out = StreamStats(**self.__dict__)
+        out.discarded += area
+        return out
+
+
+def global_features(
+    free_share: np.ndarray, perimeter: np.ndarray, width: int, height: int, stats: StreamStats
+) -> np.ndarray:
+    """``g`` for afterstates: ``(K, N_GLOBALS)`` float32.
+
+    Args:
+        free_share: ``(K,)`` free cells over ``W*H`` of each afterstate.
+        perimeter: ``(K,)`` free perimeter over ``W*H`` (the prior's quantity).
+        width, height: the bin.
+        stats: the stream so far (this item seen; discarded area included for a skip).
+    """
+    n = max(stats.n, 1)
+    HW = width * height
+    row = np.array(
+        [
+            width / SIDE_SCALE,
+            height / SIDE_SCALE,
+            math.log1p(stats.n) / math.log1p(HW),
+            stats.sum_w / n,
+            stats.sum_h / n,
+            stats.sum_area / n,
+            stats.full_w / n,
+            stats.full_h / n,
+            math.log1p(stats.seen_area / HW),
+            stats.discarded / max(stats.seen_area, 1),
+        ],
+        np.float32,
+    )
+    K = len(free_share)
+    out = np.empty((K, N_GLOBALS), np.float32)
+    out[:, 0] = free_share
+    out[:, 1] = perimeter
+    out[:, 2:] = row
+    return out
+
+
+class ConvValueNet:
+    """The numpy value: :meth:`values` of a batch of afterstates of one bin.
+
+    Args:
+        config: the shape.
+        tensors: name -> float array, as :meth:`GeneralistConfig.shapes` lists them (conv
+            weights ``(out, in, 3, 3)`` as torch stores them; MLP weights ``(in, out)``).
+    """
+
+    def __init__(self, config: GeneralistConfig, tensors: dict[str, np.ndarray]) -> None:
+        shapes = config.shapes()
+        for name, shape in shapes.items():
+            if name not in tensors or tuple(tensors[name].shape) != shape:
+                got = None if name not in tensors else tuple(tensors[name].shape)
+                raise ValueError(f"tensor {name}: expected shape {shape}, got {got}")
+        self.config = config
+        self.convs = []
+        for i, c in enumerate(config.channels):
+            w = np.asarray(tensors[f"conv.{i}.weight"], np.float32)
+            # (out, in, 3, 3) -> (in * 9, out), matching the (in, 3, 3) window order below
+            self.convs.append(
+                (
+                    np.ascontiguousarray(w.reshape(c, -1).T),
+                    np.asarray(tensors[f"conv.{i}.bias"], np.float32),
+                )
+            )
+        n_mlp = len(config.hidden) + 1
+        self.mlp = [
+            (
+                np.ascontiguousarray(tensors[f"mlp.{i}.weight"], np.float32),
+                np.asarray(tensors[f"mlp.{i}.bias"], np.float32),
+            )
+            for i in range(n_mlp)
+        ]
+
+    def tensors(self) -> dict[str, np.ndarray]:
+        """The weights by name, in the model file's layout."""
+        out = {}
+        for i, (w, b) in enumerate(self.convs):
+            out[f"conv.{i}.weight"] = w.T.reshape(w.shape[1], -1, 3, 3).copy()
+            out[f"conv.{i}.bias"] = b.copy()
+        for i, (w, b) in enumerate(self.mlp):
+            out[f"mlp.{i}.weight"] = w.copy()
+            out[f"mlp.{i}.bias"] = b.copy()
+        return out
+
+    def pooled(self, grids: np.ndarray) -> np.ndarray:
+        """Mean over the cells of the last convolution's output: ``(B, C)`` for ``(B, H, W)``
+        0/1 free maps."""
+        B, H, W = grids.shape
+        x = np.empty((B, H, W, 2), np.float32)
+        x[..., 0] = grids
+        x[..., 1] = 1.0
+        for w, b in self.convs:
+            xp = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
+            win = sliding_window_view(xp, (3, 3), axis=(1, 2))  # (B, H, W, C, 3, 3)
+            x = win.reshape(B * H * W, -1) @ w
+            x += b
+            np.maximum(x, 0, out=x)
+            x = x.reshape(B, H, W, -1)
+        return x.mean(axis=(1, 2))
+
+    def values(self, grids: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``V`` of each afterstate: ``(B,)`` float32 for ``(B, H, W)`` free maps and their
+        ``(B, N_GLOBALS)`` ``g``."""
+        z = np.concatenate([self.pooled(grids), g], axis=1)
+        for i, (w, b) in enumerate(self.mlp):
+            z = z @ w + b
+            if i < len(self.mlp) - 1:
+                np.maximum(z, 0, out=z)
+        v = z[:, 0] * np.float32(self.config.residual_scale)
+        if self.config.prior:
+            v = v - np.float32(self.config.prior) * g[:, 1]
+        return v.astype(np.float32, copy=False)
+
+
+def torch_value(config: GeneralistConfig):
+    """The trainable torch twin of :class:`ConvValueNet` (without the prior and the residual
+    scale): ``module(planes (B, 2, H, W), g (B, N_GLOBALS)) -> (B,)``."""
+    import torch
+    from torch import nn
+
+    class _Value(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            cin, convs = 2, []
+            for c in config.channels:
+                convs.append(nn.Conv2d(cin, c, 3, padding=1))
+                cin = c
+            self.conv = nn.ModuleList(convs)
+            sizes = [cin + N_GLOBALS, *config.hidden, 1]
+            self.mlp = nn.ModuleList(
+                nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+            )
+
+        def forward(self, planes: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+            x = planes
+            for conv in self.conv:
+                x = torch.relu(conv(x))
+            z = torch.cat([x.mean(dim=(2, 3)), g], dim=1)
+            for i, lin in enumerate(self.mlp):
+                z = lin(z)
+                if i < len(self.mlp) - 1:
+                    z = torch.relu(z)
+            return z[:, 0]
+
+    return _Value()
+
+
+def from_torch(module, config: GeneralistConfig) -> ConvValueNet:
+    """The numpy net with the torch twin's weights (copied)."""
+    t = {}
+    for i, conv in enumerate(module.conv):
+        t[f"conv.{i}.weight"] = conv.weight.detach().numpy().copy()
+        t[f"conv.{i}.bias"] = conv.bias.detach().numpy().copy()
+    for i, lin in enumerate(module.mlp):
+        t[f"mlp.{i}.weight"] = lin.weight.detach().numpy().T.copy()
+        t[f"mlp.{i}.bias"] = lin.bias.detach().numpy().copy()
+    return ConvValueNet(config, t)
+
+
+def to_torch(net: ConvValueNet, module) -> None:
+    """Copy the numpy net's weights into the torch twin."""
+    import torch
+
+    t = net.tensors()
+    with torch.no_grad():
+        for i, conv in enumerate(module.conv):
+            conv.weight.copy_(torch.from_numpy(t[f"conv.{i}.weight"]))
+            conv.bias.copy_(torch.from_numpy(t[f"conv.{i}.bias"]))
+        for i, lin in enumerate(module.mlp):
+            lin.weight.copy_(torch.from_numpy(t[f"mlp.{i}.weight"].T.copy()))
+            lin.bias.copy_(torch.from_numpy(t[f"mlp.{i}.bias"]))

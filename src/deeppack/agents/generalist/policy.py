@@ -1,0 +1,117 @@
+"""The generalist as a policy: one object for every bin, which it reads from the observation.
+
+For the current item it takes the ``top_k`` feasible placements with the most contact (as the
+strong agent does for 10 x 10 and larger), builds each afterstate and skip's, and picks
+
+    argmax_a  placed_area(a) / (W*H)  +  V(afterstate(a))  -  column bias
+
+with ``V`` the size-generic :class:`~.net.ConvValueNet` (:func:`score_item`, which the trainer
+plays with too).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..afterstate.policy import AfterstatePolicy
+from ..afterstate.scoring import Decision, candidate_perimeters, select_candidates
+from .net import ConvValueNet, StreamStats, global_features
+
+
+def afterstates(free: np.ndarray, w: int, h: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``(K+1, H, W)`` uint8: the bin after each placement ``(rows[k], cols[k])`` of a ``w x h``
+    item, then the bin as it is (skip)."""
+    K = rows.size
+    out = np.repeat(free[None], K + 1, axis=0)
+    for k in range(K):
+        out[k, rows[k] : rows[k] + h, cols[k] : cols[k] + w] = 0
+    return out
+
+
+def score_item(
+    net: ConvValueNet,
+    free: np.ndarray,
+    w: int,
+    h: int,
+    feasible: np.ndarray,
+    stats: StreamStats,
+) -> Decision:
+    """Score the ``top_k`` placements of a ``w x h`` item and skip (the item not yet in
+    ``stats``; at least one feasible placement).
+
+    Returns:
+        The :class:`~deeppack.agents.afterstate.scoring.Decision` (scores: placements, then
+        skip).
+    """
+    cfg = net.config
+    H, W = free.shape
+    rows, cols, contact = select_candidates(free, w, h, feasible, cfg.top_k, True)
+    after = afterstates(free, w, h, rows, cols)
+    per = candidate_perimeters(free, w, h, contact).astype(np.float32)
+    share = after.reshape(after.shape[0], -1).mean(axis=1, dtype=np.float32)
+    seen = stats.see(w, h, w * h, W, H)
+    g = global_features(share, per, W, H, seen)
+    g[-1] = global_features(share[-1:], per[-1:], W, H, seen.discard(w * h))[0]
+    v = net.values(after, g)
+    # the reward, less a leftmost-column tie-break in proportion to it (so that on a large bin
+    # the tie-break never outweighs a small item's reward and turns a placement into a skip)
+    v[:-1] += (w * h / (W * H)) * (1.0 - cfg.column_bias * (cols + rows / H) / W)
+    return Decision(rows, cols, v)
+
+
+@dataclass
+class _Bin:
+    """The bin the policy is acting in (read from each observation)."""
+
+    width: int
+    height: int
+
+
+class GeneralistPolicy(AfterstatePolicy):
+    """The size-generic strong agent: any bin, read from the observation (rectangular items,
+    without rotation).
+
+    Args:
+        net: the value.
+        name: the policy's name in tables.
+        meta: the model file's metadata.
+    """
+
+    description = "size-generic convolutional afterstate value + lookahead over top placements"
+
+    def __init__(self, net: ConvValueNet, name: str = "generalist", meta: dict | None = None):
+        self.net = net
+        self.stats = StreamStats()
+        super().__init__(_Bin(0, 0), name=name, meta=meta)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the episode's counters and stream statistics."""
+        super().reset(seed)
+        self.stats = StreamStats()
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        """The best-scoring feasible action (skip when skip scores best or nothing fits)."""
+        free, item = self.decode_item(observation)
+        H, W = free.shape
+        self.config = _Bin(W, H)
+        if item is None:
+            return super().act(observation, action_mask)
+        if not item.rectangular:
+            raise ValueError(
+                "the generalist packs rectangles only; the item is irregular (a mask): use the "
+                "numpy strong agent (deeppack.load('poly-cut-6x6')) or max-contact"
+            )
+        if free.all():  # an empty bin starts a new episode (as the counters do)
+            self.stats = StreamStats()
+        action = super().act(observation, action_mask)
+        w, h = item.width, item.height
+        self.stats = self.stats.see(w, h, w * h, W, H)
+        if action == self.codec(free, action_mask).skip:
+            self.stats = self.stats.discard(w * h)
+        return action
+
+    def score(self, free: np.ndarray, items: list[tuple]) -> list[Decision]:
+        """:func:`score_item` for each orientation offered."""
+        return [score_item(self.net, free, e[0], e[1], e[2], self.stats) for e in items]

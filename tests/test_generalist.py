@@ -1,0 +1,206 @@
+"""The generalist: one size-generic value for every bin. Its numpy net is its torch twin, one
+policy object plays any bin it is handed, its lookahead is the trainer's, and its model files are
+checked field by field before anything is read."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from deeppack import grid as G
+from deeppack.agents.generalist import (
+    ConvValueNet,
+    GeneralistConfig,
+    GeneralistPolicy,
+    StreamStats,
+    load_generalist,
+    save_generalist,
+    score_item,
+)
+from deeppack.agents.generalist.net import N_GLOBALS, from_torch, torch_value
+from deeppack.env import DeepPackEnv
+from deeppack.evaluate import run_episode
+from deeppack.generators import make_generator
+
+torch = pytest.importorskip("torch")
+
+
+DEFAULT = GeneralistConfig()
+
+
+def _random_net(cfg: GeneralistConfig = DEFAULT, seed: int = 0) -> ConvValueNet:
+    torch.manual_seed(seed)
+    module = torch_value(cfg)
+    for p in module.parameters():
+        torch.nn.init.normal_(p, std=0.2)
+    return from_torch(module, cfg)
+
+
+def test_numpy_value__equals_the_torch_twin_on_bins_of_any_size():
+    cfg = GeneralistConfig(channels=(4, 6, 5), hidden=(7, 3), prior=0.0)
+    torch.manual_seed(1)
+    module = torch_value(cfg)
+    for p in module.parameters():
+        torch.nn.init.normal_(p, std=0.3)
+    net = from_torch(module, cfg)
+    rng = np.random.default_rng(0)
+    for H, W in ((3, 3), (5, 9), (12, 4)):
+        grids = (rng.random((4, H, W)) < 0.5).astype(np.uint8)
+        g = rng.random((4, N_GLOBALS)).astype(np.float32)
+        planes = np.stack([grids, np.ones_like(grids)], 1).astype(np.float32)
+        want = module(torch.from_numpy(planes), torch.from_numpy(g)).detach().numpy()
+        np.testing.assert_allclose(net.values(grids, g), want, rtol=1e-4, atol=1e-5)
+
+
+def _prior_only(cfg: GeneralistConfig = DEFAULT) -> ConvValueNet:
+    """A net whose MLP outputs zero: V is the perimeter prior alone (how training starts)."""
+    t = _random_net(cfg).tensors()
+    last = len(cfg.hidden)
+    t[f"mlp.{last}.weight"][:] = 0
+    t[f"mlp.{last}.bias"][:] = 0
+    return ConvValueNet(cfg, t)
+
+
+def test_prior_only__places_where_contact_is_greatest():
+    """With the MLP at zero, each placement picked has the most contact of all feasible ones."""
+    policy = GeneralistPolicy(_prior_only())
+    env = DeepPackEnv(9, 7, generator="cut")
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        obs, info = env.reset(seed=int(rng.integers(1 << 30)))
+        policy.reset()
+        done = False
+        while not done:
+            free, mask = obs[0], info["action_mask"]
+            w, h = int((obs[1] == 0).any(0).sum()), int((obs[1] == 0).any(1).sum())
+            a = policy.act(obs, mask)
+            feas = mask[:-1].reshape(7, 9).astype(bool)
+            if feas.any():
+                contact = G.contact_map(free, w, h)
+                assert a != 63 and contact.flat[a] == contact[feas].max()
+            obs, _, done, _, info = env.step(a)
+
+
+def test_column_bias__never_turns_a_small_item_on_a_large_bin_into_a_skip():
+    """The tie-break scales the reward, so on a 40 x 40 bin a unit item is still placed (the
+    strong agent's subtracted bias outweighs a unit item's 1/1600 there)."""
+    net = _prior_only()
+    free = np.zeros((40, 40), np.uint8)
+    free[:, 39] = 1  # only the last column is free: the largest bias
+    dec = score_item(net, free, 1, 1, free.astype(bool), StreamStats())
+    assert dec.scores[:-1].max() > dec.scores[-1]
+
+
+def test_one_policy__plays_bins_of_every_size_and_shape_with_valid_moves():
+    policy = GeneralistPolicy(_random_net())
+    gen = make_generator("cut")
+    rng = np.random.default_rng(5)
+    for W, H in ((3, 3), (5, 8), (8, 5), (13, 7), (21, 21)):
+        items = gen(rng, W, H).items
+        rec, _ = run_episode(DeepPackEnv(W, H), policy, items)
+        assert rec.invalid == 0 and 0.0 < rec.pe <= 1.0
+
+
+def test_trainer_play__decides_as_the_policy_does():
+    """The trainer's episode and the policy's, on the same items, place the same cells."""
+    from deeppack.training.generalist import play
+
+    net = _random_net(seed=3)
+    policy = GeneralistPolicy(net)
+    gen = make_generator("paper-random")
+    rng = np.random.default_rng(6)
+    for W, H in ((5, 5), (9, 6)):
+        for _ in range(3):
+            items = gen(rng, W, H).items
+            state, stats = play(net, items, W, H)
+            rec, env = run_episode(DeepPackEnv(W, H), policy, items)
+            np.testing.assert_array_equal(env.state.free, state.free)
+            assert stats == policy.stats
+
+
+def test_branch_sample__options_share_one_future():
+    """Each option of the branched decision is played out on the same remaining items: the
+    returns differ only by what the options leave, and the greedy option's return is the
+    greedy episode's."""
+    from deeppack.training.generalist import branch_sample, play
+
+    net = _random_net(seed=4)
+    gen = make_generator("cut")
+    for seed in range(6):
+        items = gen(np.random.default_rng(seed), 8, 6).items
+        sample = branch_sample(net, items, 8, 6, 0.0, np.random.default_rng(100 + seed))
+        if sample is None:
+            continue
+        grids, g, future = sample
+        assert grids.shape[1:] == (6, 8) and len(g) == len(future) == len(grids) >= 2
+        assert (future >= 0).all()
+        assert (future <= grids.reshape(len(grids), -1).mean(1) + 1e-6).all()
+        np.testing.assert_array_equal(grids[-1].sum() >= grids[:-1].sum((1, 2)), True)
+        state, _ = play(net, items, 8, 6)
+        final_free = state.free.sum() / 48
+        # the greedy option (one of the scored ones) ends where the greedy episode ends
+        ends = grids.reshape(len(grids), -1).mean(1) - future
+        assert np.isclose(ends, final_free, atol=1e-6).any()
+
+
+def test_model_file__round_trips(tmp_path):
+    net = _random_net()
+    path = save_generalist(net, tmp_path / "g.json", {"note": "x"})
+    policy = load_generalist(path)
+    for k, v in net.tensors().items():
+        np.testing.assert_array_equal(policy.net.tensors()[k], v)
+    assert policy.meta == {"note": "x"}
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda d: d["net"].update(channels=[8, "x"]), "net channels must be a list"),
+        (lambda d: d["net"].update(channels=[10**9]), "net channels must be a list"),
+        (lambda d: d["net"].update(prior=float("nan")), "net prior"),
+        (lambda d: d["net"].update(extra=1), "unknown net fields"),
+        (lambda d: d["net"].update(hidden=[65]), "tensors do not match|has shape"),
+        (lambda d: d.update(format="other"), "not a generalist model"),
+    ],
+)
+def test_model_file__bad_fields_are_one_line_errors(tmp_path, change, message):
+    path = save_generalist(_random_net(), tmp_path / "g.json")
+    doc = json.loads(path.read_text())
+    change(doc)
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message):
+        load_generalist(path)
+
+
+def test_model_file__non_finite_weights_are_refused(tmp_path):
+    net = _random_net()
+    t = net.tensors()
+    t["conv.0.weight"][0, 0, 0, 0] = np.nan
+    bad = dataclasses.replace(net.config)
+    path = save_generalist(ConvValueNet(bad, t), tmp_path / "g.json")
+    with pytest.raises(ValueError, match="not a finite float tensor"):
+        load_generalist(path)
+
+
+def test_train__a_tiny_run_writes_a_model_that_loads(tmp_path):
+    from deeppack.training.generalist import GeneralistTrainConfig, train
+
+    cfg = GeneralistTrainConfig(
+        net=GeneralistConfig(channels=(4,), hidden=(8,)),
+        families=("cut", "paper-random"),
+        sides=(3, 6),
+        big_share=0.0,
+        rounds=2,
+        episodes_per_round=6,
+        updates_per_round=3,
+        batch_size=8,
+        val_every=1,
+        val_per_cell=1,
+    )
+    best = train(cfg, tmp_path / "m.json")
+    assert 0.0 < best["val_pe"] <= 1.0
+    policy = load_generalist(tmp_path / "m.json")
+    assert policy.meta["best"]["round"] == best["round"]
+    rec, _ = run_episode(DeepPackEnv(7, 4), policy, [(2, 2), (3, 1), (1, 4)])
+    assert rec.invalid == 0
