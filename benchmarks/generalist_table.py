@@ -116,10 +116,14 @@ def main() -> None:
             )
             continue
         d, half = paired(pe[spec], pe[best])
-        win = "yes" if d - half > 0 else ("tie" if d + half >= 0 else "no")
+        if len(pe[spec]) == 1:  # one sequence (unit items): the difference is exact
+            win = "yes" if d > 0 else ("tie" if d == 0 else "no")
+        else:
+            win = "yes" if d - half > 0 else ("tie" if d + half >= 0 else "no")
         print(
             f"| {name} | {b.width}x{b.height} | {spec} | {100 * pe[spec].mean():.2f} | {best} | "
-            f"{100 * pe[best].mean():.2f} | {100 * d:+.2f} | ± {100 * half:.2f} | {win} |"
+            f"{100 * pe[best].mean():.2f} | {100 * d:+.2f} | "
+            f"{'—' if math.isnan(half) else f'± {100 * half:.2f}'} | {win} |"
         )
     print(f"\n{len(jobs)} policy x benchmark runs in {seconds:.0f} s")
 

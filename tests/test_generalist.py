@@ -204,3 +204,19 @@ def test_train__a_tiny_run_writes_a_model_that_loads(tmp_path):
     assert policy.meta["best"]["round"] == best["round"]
     rec, _ = run_episode(DeepPackEnv(7, 4), policy, [(2, 2), (3, 1), (1, 4)])
     assert rec.invalid == 0
+
+
+@pytest.mark.parametrize("channels", [(8, 16), (4, 6, 5)])
+def test_pooled_placements__the_local_update_equals_the_full_pass(channels):
+    """Each afterstate's pooled features, computed only around the item, are those of the whole
+    afterstate bin (walls and corners included)."""
+    from deeppack.agents.generalist.policy import afterstates
+
+    net = _random_net(GeneralistConfig(channels=channels))
+    rng = np.random.default_rng(7)
+    for H, W, w, h in ((10, 10, 3, 2), (5, 8, 5, 1), (23, 17, 7, 9), (3, 3, 3, 3)):
+        free = (rng.random((H, W)) < 0.7).astype(np.uint8)
+        rows, cols = rng.integers(0, H - h + 1, 6), rng.integers(0, W - w + 1, 6)
+        local = net.pooled_placements(free, rows, cols, w, h)
+        full = net.pooled(afterstates(free, w, h, rows, cols))
+        np.testing.assert_allclose(local, full, atol=1e-5)

@@ -317,6 +317,27 @@ def _generalist() -> dict[str, Benchmark]:
             description=f"guillotine cuts of a {w} x {h} bin, sides <= half the bin's",
             tags=("generalist", "cut"),
         )
+    for k, side in enumerate((10, 20, 40)):
+        out[f"unit-{side}x{side}"] = Benchmark(
+            f"unit-{side}x{side}",
+            side,
+            side,
+            Unit,
+            1,
+            seed=870 + k,
+            description=f"{side * side} unit items on {side} x {side} (one sequence)",
+            tags=("generalist", "unit"),
+        )
+        out[f"squares-{side}x{side}"] = Benchmark(
+            f"squares-{side}x{side}",
+            side,
+            side,
+            Squares,
+            1000,
+            seed=873 + k,
+            description=f"random square tilings of a {side} x {side} bin, sides <= half",
+            tags=("generalist", "squares"),
+        )
     out["random-10x10"] = Benchmark(
         "random-10x10",
         10,

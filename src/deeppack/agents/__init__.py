@@ -15,7 +15,7 @@ from typing import Any
 
 from .afterstate.io import MODELS_DIR, is_strong_checkpoint, load_model, read_model_json
 
-__all__ = ["check_dqn_files", "default_host", "load", "shipped_models"]
+__all__ = ["check_dqn_files", "default_host", "has_default", "load", "shipped_models"]
 
 
 def shipped_models() -> list[str]:
@@ -57,10 +57,19 @@ def default_host(width: int, height: int) -> tuple[str, bool] | None:
     return host_for(width, height, names)
 
 
+GENERALIST = "generalist"
+"""The shipped size-generic model's name (``models/generalist.json``), when one ships."""
+
+
 def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
-    """``load("WxH")`` for a bin with no model of its own (and no such path): the smallest
-    default model that holds it, as an :class:`~.afterstate.embed.EmbeddedPolicy`; else
-    ``None`` (the name is resolved as usual)."""
+    """``load("WxH")`` for a bin with no model of its own (and no such path); ``None`` when the
+    name is to be resolved as usual.
+
+    In order: a default model whose bin is this one turned (an exact fit, played turned); the
+    shipped generalist (any bin); else the smallest default model whose bin holds it, padded
+    with occupied cells (:class:`~.afterstate.embed.EmbeddedPolicy`). ``embed=True`` asks for
+    the padded embedding even when a generalist ships.
+    """
     from .afterstate.embed import DEFAULT_NAME, EmbeddedPolicy
 
     if (
@@ -75,9 +84,22 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
 
     W, H = check_bin(*(int(v) for v in name_or_path.split("x")), what=f"model {name_or_path!r}")
     host = default_host(W, H)
-    if host is None:
-        return None  # no model holds the bin: _resolve says which models ship
+    if host is None and not (MODELS_DIR / f"{GENERALIST}.json").is_file():
+        return None  # nothing holds the bin: _resolve says which models ship
+    embed = kwargs.pop("embed", False)
     symmetry = kwargs.pop("symmetry", None)
+    exact = host is not None and host[1] and host[0] == f"{H}x{W}"
+    if not exact and not embed and (MODELS_DIR / f"{GENERALIST}.json").is_file():
+        from .generalist import load_generalist
+
+        if kwargs or symmetry not in (None, "none"):
+            raise ValueError(
+                f"agent:{name_or_path} is the generalist, which takes no options "
+                f"(got {sorted([*kwargs, *(['symmetry'] if symmetry else [])])})"
+            )
+        return load_generalist(MODELS_DIR / f"{GENERALIST}.json", name=f"agent:{name_or_path}")
+    if host is None:
+        return None
     if symmetry not in (None, "none"):
         raise ValueError(
             f"agent:{name_or_path} plays the {host[0]} model inside its bin: symmetry "
@@ -85,6 +107,12 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
         )
     inner = load_model(MODELS_DIR / f"{host[0]}.json", name=f"agent:{host[0]}", **kwargs)
     return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
+
+
+def has_default(width: int, height: int) -> bool:
+    """Whether ``load("WxH")`` gives an agent for this bin (its own model, a turned or padded
+    default model, or the generalist)."""
+    return default_host(width, height) is not None or (MODELS_DIR / f"{GENERALIST}.json").is_file()
 
 
 def check_dqn_files(path: str | Path) -> None:

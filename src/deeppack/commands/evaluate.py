@@ -24,14 +24,16 @@ STREAM_BASELINES = {
 
 
 def default_policies(width: int, height: int, mode: str | None = None) -> list[str]:
-    """Without ``--policy``: the shipped strong model for the bin (if one ships) and max contact;
+    """Without ``--policy``: the bin's default agent (``agent:WxH``, when one loads: see
+    :func:`deeppack.agents.has_default`) and max contact;
     with a stream option (``mode``), that option's agent and heuristics."""
+    from ..agents import has_default
     from ..agents.afterstate import shipped
 
     name = f"{width}x{height}"
     if mode is not None:
         return ([f"{mode}-agent:{name}"] if shipped(name) else []) + STREAM_BASELINES[mode]
-    return ([f"agent:{name}"] if shipped(name) else []) + [DEFAULT_BASELINE]
+    return ([f"agent:{name}"] if has_default(width, height) else []) + [DEFAULT_BASELINE]
 
 
 def stream_mode(options: dict) -> str | None:

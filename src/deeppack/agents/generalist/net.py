@@ -62,10 +62,10 @@ class GeneralistConfig:
     residual_scale: float = 1.0
     """Weight of the MLP in ``V``."""
     column_bias: float = 0.003
-    """Scale each placement's reward by ``1 - column_bias * (col + row / H) / W``: ties and
-    near-ties go to the leftmost column, then the top row, and never to skip (the strong
-    agent subtracts the bias outright, which on a large bin can outweigh a small item's
-    reward)."""
+    """Subtract ``column_bias * (col + row / H) / W`` from each placement's score: ties and
+    near-ties go to the leftmost column, then the top row (as the strong agent's). Skip is
+    judged against the chosen placement's score without it, so the tie-break never turns a
+    placement into a skip (on a large bin it outweighs a small item's reward)."""
 
     def shapes(self) -> dict[str, tuple[int, ...]]:
         """Every weight tensor's name and shape, in the model file's layout."""
@@ -200,26 +200,84 @@ class ConvValueNet:
             out[f"mlp.{i}.bias"] = b.copy()
         return out
 
-    def pooled(self, grids: np.ndarray) -> np.ndarray:
-        """Mean over the cells of the last convolution's output: ``(B, C)`` for ``(B, H, W)``
-        0/1 free maps."""
-        B, H, W = grids.shape
-        x = np.empty((B, H, W, 2), np.float32)
+    def _conv(self, i: int, x: np.ndarray, pad: bool) -> np.ndarray:
+        """Convolution ``i`` (ReLU after) of ``(B, h, w, C)`` planes: the same size with
+        ``pad`` (zeros around), else the ``(B, h-2, w-2, C')`` valid part."""
+        w, b = self.convs[i]
+        if pad:
+            x = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
+        B, h, wd = x.shape[0], x.shape[1] - 2, x.shape[2] - 2
+        win = sliding_window_view(x, (3, 3), axis=(1, 2))  # (B, h, w, C, 3, 3)
+        y = win.reshape(B * h * wd, -1) @ w
+        y += b
+        np.maximum(y, 0, out=y)
+        return y.reshape(B, h, wd, -1)
+
+    @staticmethod
+    def _planes(grids: np.ndarray) -> np.ndarray:
+        x = np.empty((*grids.shape, 2), np.float32)
         x[..., 0] = grids
         x[..., 1] = 1.0
-        for w, b in self.convs:
-            xp = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
-            win = sliding_window_view(xp, (3, 3), axis=(1, 2))  # (B, H, W, C, 3, 3)
-            x = win.reshape(B * H * W, -1) @ w
-            x += b
-            np.maximum(x, 0, out=x)
-            x = x.reshape(B, H, W, -1)
-        return x.mean(axis=(1, 2))
+        return x
 
-    def values(self, grids: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """``V`` of each afterstate: ``(B,)`` float32 for ``(B, H, W)`` free maps and their
-        ``(B, N_GLOBALS)`` ``g``."""
-        z = np.concatenate([self.pooled(grids), g], axis=1)
+    def feature_maps(self, grids: np.ndarray) -> np.ndarray:
+        """The last convolution's output: ``(B, H, W, C)`` for ``(B, H, W)`` 0/1 free maps."""
+        x = self._planes(grids)
+        for i in range(len(self.convs)):
+            x = self._conv(i, x, True)
+        return x
+
+    def pooled(self, grids: np.ndarray) -> np.ndarray:
+        """Mean over the cells of the last convolution's output: ``(B, C)``."""
+        return self.feature_maps(grids).mean(axis=(1, 2))
+
+    def pooled_placements(
+        self, free: np.ndarray, rows: np.ndarray, cols: np.ndarray, w: int, h: int
+    ) -> np.ndarray:
+        """:meth:`pooled` of the bin after each placement of a ``w x h`` item at ``(rows[k],
+        cols[k])``, then of the bin itself: ``(K+1, C)``, computed locally.
+
+        A placement changes the last of ``L`` convolutions' outputs only within ``L`` cells of
+        the item, so each afterstate's sum is the bin's, less the old outputs there, plus the
+        new ones, computed on a window ``2L`` cells around the item. Outside the bin every
+        layer's input is zero, as in :meth:`feature_maps`.
+        """
+        H, W = free.shape
+        L = len(self.convs)
+        M = 2 * L
+        base = self.feature_maps(free[None])[0]  # (H, W, C)
+        total = base.sum(axis=(0, 1))
+        K = rows.size
+        if K == 0:
+            return (total / (H * W))[None]
+        based = np.pad(base, ((L, L), (L, L), (0, 0)))
+        x_pad = np.zeros((H + 2 * M, W + 2 * M, 2), np.float32)
+        x_pad[M : M + H, M : M + W] = self._planes(free)
+        inside = x_pad[..., 1:]
+        hh, ww = h + 2 * M, w + 2 * M
+        x = np.stack([x_pad[r : r + hh, c : c + ww] for r, c in zip(rows, cols, strict=True)])
+        x[:, M : M + h, M : M + w, 0] = 0.0  # the item placed
+        for i in range(L):
+            x = self._conv(i, x, False)
+            o = i + 1
+            x *= np.stack(
+                [
+                    inside[r + o : r + hh - o, c + o : c + ww - o]
+                    for r, c in zip(rows, cols, strict=True)
+                ]
+            )
+        old = np.stack(
+            [
+                based[r : r + h + 2 * L, c : c + w + 2 * L].sum(axis=(0, 1))
+                for r, c in zip(rows, cols, strict=True)
+            ]
+        )
+        sums = total[None] - old + x.sum(axis=(1, 2))
+        return np.concatenate([sums, total[None]]) / (H * W)
+
+    def head(self, pooled: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``V`` from pooled features ``(B, C)`` and ``g`` ``(B, N_GLOBALS)``: ``(B,)``."""
+        z = np.concatenate([pooled, g], axis=1)
         for i, (w, b) in enumerate(self.mlp):
             z = z @ w + b
             if i < len(self.mlp) - 1:
@@ -228,6 +286,11 @@ class ConvValueNet:
         if self.config.prior:
             v = v - np.float32(self.config.prior) * g[:, 1]
         return v.astype(np.float32, copy=False)
+
+    def values(self, grids: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``V`` of each afterstate: ``(B,)`` float32 for ``(B, H, W)`` free maps and their
+        ``(B, N_GLOBALS)`` ``g``."""
+        return self.head(self.pooled(grids), g)
 
 
 def torch_value(config: GeneralistConfig):

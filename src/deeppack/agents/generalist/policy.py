@@ -6,7 +6,8 @@ strong agent does for 10 x 10 and larger), builds each afterstate and skip's, an
     argmax_a  placed_area(a) / (W*H)  +  V(afterstate(a))  -  column bias
 
 with ``V`` the size-generic :class:`~.net.ConvValueNet` (:func:`score_item`, which the trainer
-plays with too).
+plays with too), its convolutions recomputed only around each placement
+(:meth:`~.net.ConvValueNet.pooled_placements`).
 """
 
 from __future__ import annotations
@@ -48,16 +49,22 @@ def score_item(
     cfg = net.config
     H, W = free.shape
     rows, cols, contact = select_candidates(free, w, h, feasible, cfg.top_k, True)
-    after = afterstates(free, w, h, rows, cols)
     per = candidate_perimeters(free, w, h, contact).astype(np.float32)
-    share = after.reshape(after.shape[0], -1).mean(axis=1, dtype=np.float32)
+    n_free = int(free.sum())
+    share = np.full(rows.size + 1, (n_free - w * h) / (W * H), np.float32)
+    share[-1] = n_free / (W * H)
     seen = stats.see(w, h, w * h, W, H)
     g = global_features(share, per, W, H, seen)
     g[-1] = global_features(share[-1:], per[-1:], W, H, seen.discard(w * h))[0]
-    v = net.values(after, g)
-    # the reward, less a leftmost-column tie-break in proportion to it (so that on a large bin
-    # the tie-break never outweighs a small item's reward and turns a placement into a skip)
-    v[:-1] += (w * h / (W * H)) * (1.0 - cfg.column_bias * (cols + rows / H) / W)
+    v = net.head(net.pooled_placements(free, rows, cols, w, h), g)
+    v[:-1] += w * h / (W * H)
+    if cfg.column_bias and rows.size:
+        # leftmost-column ties among the placements; skip is judged against the chosen
+        # placement's score without the tie-break (which on a large bin outweighs a small
+        # item's reward): shift skip by the chosen one's bias
+        bias = cfg.column_bias * (cols + rows / H) / W
+        v[:-1] -= bias
+        v[-1] -= bias[int(np.argmax(v[:-1]))]
     return Decision(rows, cols, v)
 
 
