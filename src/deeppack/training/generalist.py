@@ -351,8 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
     for f in ("abs_weight", "eps_start", "eps_end", "lr", "time_budget_s", "big_share"):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
+    p.add_argument("--skip-margin", type=float, default=GeneralistConfig.skip_margin)
     a = p.parse_args(argv)
     net = GeneralistConfig(
+        skip_margin=a.skip_margin,
         channels=tuple(int(v) for v in a.channels.split(",")),
         hidden=tuple(int(v) for v in a.hidden.split(",")),
     )

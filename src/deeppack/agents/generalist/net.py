@@ -67,6 +67,11 @@ class GeneralistConfig:
     judged against the chosen placement's score without it, so the tie-break never turns a
     placement into a skip (on a large bin it outweighs a small item's reward)."""
 
+    skip_margin: float = 0.02
+    """Skip only when its value beats the chosen placement's score by more than this (a share
+    of the bin's area). A unit item on a 40 x 40 bin is worth 1/1600 of it, far below the
+    value's error, so a plain comparison skips small items it should place."""
+
     def shapes(self) -> dict[str, tuple[int, ...]]:
         """Every weight tensor's name and shape, in the model file's layout."""
         out: dict[str, tuple[int, ...]] = {}

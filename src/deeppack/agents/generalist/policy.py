@@ -65,6 +65,7 @@ def score_item(
         bias = cfg.column_bias * (cols + rows / H) / W
         v[:-1] -= bias
         v[-1] -= bias[int(np.argmax(v[:-1]))]
+    v[-1] -= cfg.skip_margin
     return Decision(rows, cols, v)
 
 
