@@ -1,7 +1,7 @@
 """The default agent for each bin against the best heuristic, family by family, paired.
 
 Usage: python benchmarks/generalist_table.py [--episodes 300] [--workers 2] [--benchmark NAME ...]
-       [--agent agent:{bin}]
+       [--agent agent:{bin} ...] [--json OUT]
 
 For every benchmark (default: the paper's cuts, random items, unit items and squares at 5x5,
 the strip cuts in both orientations, the larger and upright cut bins, random and small items on
@@ -66,12 +66,15 @@ def main() -> None:
     )
     parser.add_argument(
         "--agent",
-        default="agent:{bin}",
-        help="the agent's policy name; {bin} becomes WxH (default agent:{bin}, the bin's "
-        "default model); e.g. agent:generalist or agent:PATH",
+        action="append",
+        default=None,
+        help="an agent's policy name (repeatable); {bin} becomes WxH (default agent:{bin}, the "
+        "bin's default model); e.g. agent:generalist or agent:PATH",
     )
+    parser.add_argument("--json", default=None, help="also write every figure to this file")
     args = parser.parse_args()
     names = args.benchmark or list(DEFAULT)
+    specs = args.agent or ["agent:{bin}"]
     heuristics = [n for n in policies.available() if n != "random"]
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
@@ -79,19 +82,20 @@ def main() -> None:
         f"{args.workers} workers, agents' symmetry: {args.symmetry or 'their own'}"
     )
     jobs, agents = [], {}
+    kwargs = {} if args.symmetry is None else {"symmetry": args.symmetry}
     for name in names:
         b = BENCHMARKS[name]
         seqs = b.sequences(args.episodes)
-        spec = args.agent.replace("{bin}", f"{b.width}x{b.height}")
-        kwargs = {} if args.symmetry is None else {"symmetry": args.symmetry}
-        try:
-            agent = policies.get(spec, **kwargs)
-            agents[name] = spec
-        except Exception as exc:  # no model for this bin: the row says so
-            agents[name] = f"none ({type(exc).__name__})"
         for p in heuristics:
             jobs.append(Job((name, p), p, b.width, b.height, seqs, dedupe=True))
-        if agents[name] == spec:
+        for template in specs:
+            spec = template.replace("{bin}", f"{b.width}x{b.height}")
+            try:
+                agent = policies.get(spec, **kwargs)
+            except Exception as exc:  # no model for this bin: the row says so
+                agents[(name, template)] = f"none ({type(exc).__name__})"
+                continue
+            agents[(name, template)] = spec
             policy = agent if kwargs else spec
             jobs.append(Job((name, spec), policy, b.width, b.height, seqs, dedupe=True, name=spec))
     t0 = time.perf_counter()
@@ -104,28 +108,39 @@ def main() -> None:
         "paired diff (pp) | 95 % CI | win |"
     )
     print("| --- | --- | --- | ---: | --- | ---: | ---: | ---: | --- |")
+    rows = []
     for name in names:
         b = BENCHMARKS[name]
         pe = {p: np.array([r.pe for r in results[(name, p)]]) for (n, p) in results if n == name}
         best = max(heuristics, key=lambda p: pe[p].mean())
-        spec = agents[name]
-        if spec not in pe:
+        for template in specs:
+            spec = agents[(name, template)]
+            row = {"benchmark": name, "agent": spec, "best": best, "best_pe": pe[best].mean()}
+            rows.append(row)
+            if spec not in pe:
+                print(
+                    f"| {name} | {b.width}x{b.height} | {spec} | — | {best} | "
+                    f"{100 * pe[best].mean():.2f} | — | — | — |"
+                )
+                continue
+            d, half = paired(pe[spec], pe[best])
+            if len(pe[spec]) == 1:  # one sequence (unit items): the difference is exact
+                win = "yes" if d > 0 else ("tie" if d == 0 else "no")
+            else:
+                win = "yes" if d - half > 0 else ("tie" if d + half >= 0 else "no")
+            row.update(pe=pe[spec].mean(), diff=d, half=half, win=win)
             print(
-                f"| {name} | {b.width}x{b.height} | {spec} | — | {best} | "
-                f"{100 * pe[best].mean():.2f} | — | — | — |"
+                f"| {name} | {b.width}x{b.height} | {spec} | {100 * pe[spec].mean():.2f} | "
+                f"{best} | {100 * pe[best].mean():.2f} | {100 * d:+.2f} | "
+                f"{'—' if math.isnan(half) else f'± {100 * half:.2f}'} | {win} |"
             )
-            continue
-        d, half = paired(pe[spec], pe[best])
-        if len(pe[spec]) == 1:  # one sequence (unit items): the difference is exact
-            win = "yes" if d > 0 else ("tie" if d == 0 else "no")
-        else:
-            win = "yes" if d - half > 0 else ("tie" if d + half >= 0 else "no")
-        print(
-            f"| {name} | {b.width}x{b.height} | {spec} | {100 * pe[spec].mean():.2f} | {best} | "
-            f"{100 * pe[best].mean():.2f} | {100 * d:+.2f} | "
-            f"{'—' if math.isnan(half) else f'± {100 * half:.2f}'} | {win} |"
-        )
     print(f"\n{len(jobs)} policy x benchmark runs in {seconds:.0f} s")
+    if args.json:
+        import json
+
+        clean = [{k: (None if v != v else v) for k, v in r.items()} for r in rows]  # NaN -> null
+        with open(args.json, "w") as fh:
+            json.dump({"episodes": args.episodes, "rows": clean}, fh, indent=1, default=float)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from deeppack.agents.generalist import (
     save_generalist,
     score_item,
 )
-from deeppack.agents.generalist.net import N_GLOBALS, from_torch, torch_value
+from deeppack.agents.generalist.net import N_GLOBALS, from_torch, planes, torch_value
 from deeppack.env import DeepPackEnv
 from deeppack.evaluate import run_episode
 from deeppack.generators import make_generator
@@ -37,8 +37,9 @@ def _random_net(cfg: GeneralistConfig = DEFAULT, seed: int = 0) -> ConvValueNet:
     return from_torch(module, cfg)
 
 
-def test_numpy_value__equals_the_torch_twin_on_bins_of_any_size():
-    cfg = GeneralistConfig(channels=(4, 6, 5), hidden=(7, 3), prior=0.0)
+@pytest.mark.parametrize("coords", [False, True])
+def test_numpy_value__equals_the_torch_twin_on_bins_of_any_size(coords):
+    cfg = GeneralistConfig(channels=(4, 6, 5), hidden=(7, 3), prior=0.0, coords=coords)
     torch.manual_seed(1)
     module = torch_value(cfg)
     for p in module.parameters():
@@ -48,8 +49,8 @@ def test_numpy_value__equals_the_torch_twin_on_bins_of_any_size():
     for H, W in ((3, 3), (5, 9), (12, 4)):
         grids = (rng.random((4, H, W)) < 0.5).astype(np.uint8)
         g = rng.random((4, N_GLOBALS)).astype(np.float32)
-        planes = np.stack([grids, np.ones_like(grids)], 1).astype(np.float32)
-        want = module(torch.from_numpy(planes), torch.from_numpy(g)).detach().numpy()
+        x = np.ascontiguousarray(planes(grids, coords).transpose(0, 3, 1, 2))
+        want = module(torch.from_numpy(x), torch.from_numpy(g)).detach().numpy()
         np.testing.assert_allclose(net.values(grids, g), want, rtol=1e-4, atol=1e-5)
 
 
@@ -206,13 +207,13 @@ def test_train__a_tiny_run_writes_a_model_that_loads(tmp_path):
     assert rec.invalid == 0
 
 
-@pytest.mark.parametrize("channels", [(8, 16), (4, 6, 5)])
-def test_pooled_placements__the_local_update_equals_the_full_pass(channels):
+@pytest.mark.parametrize("channels, coords", [((8, 16), False), ((4, 6, 5), True)])
+def test_pooled_placements__the_local_update_equals_the_full_pass(channels, coords):
     """Each afterstate's pooled features, computed only around the item, are those of the whole
     afterstate bin (walls and corners included)."""
     from deeppack.agents.generalist.policy import afterstates
 
-    net = _random_net(GeneralistConfig(channels=channels))
+    net = _random_net(GeneralistConfig(channels=channels, coords=coords))
     rng = np.random.default_rng(7)
     for H, W, w, h in ((10, 10, 3, 2), (5, 8, 5, 1), (23, 17, 7, 9), (3, 3, 3, 3)):
         free = (rng.random((H, W)) < 0.7).astype(np.uint8)

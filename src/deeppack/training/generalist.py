@@ -46,7 +46,7 @@ from ..agents.generalist import (
     score_item,
     torch_value,
 )
-from ..agents.generalist.net import N_GLOBALS, from_torch, global_features, to_torch
+from ..agents.generalist.net import N_GLOBALS, from_torch, global_features, planes, to_torch
 from ..generators import make_generator
 from ..types import ActionCodec, PackState
 from .common import SigintFlag
@@ -248,9 +248,9 @@ def fit_step(module, opt, batch: tuple[np.ndarray, ...], cfg: GeneralistTrainCon
     grids, g, y, valid = batch
     B, K = y.shape
     flat = grids.reshape(B * K, *grids.shape[2:])
-    planes = torch.from_numpy(np.stack([flat, np.ones_like(flat)], 1).astype(np.float32))
+    x = torch.from_numpy(np.ascontiguousarray(planes(flat, cfg.net.coords).transpose(0, 3, 1, 2)))
     gt = torch.from_numpy(g.reshape(B * K, -1))
-    v = (module(planes, gt) - cfg.net.prior * gt[:, 1]).view(B, K)
+    v = (module(x, gt) - cfg.net.prior * gt[:, 1]).view(B, K)
     yt, m = torch.from_numpy(y), torch.from_numpy(valid.astype(np.float32))
     err = (v - yt) * m
     pair_m = m[:, :, None] * m[:, None, :]
@@ -351,10 +351,12 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
     for f in ("abs_weight", "eps_start", "eps_end", "lr", "time_budget_s", "big_share"):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
+    p.add_argument("--coords", action="store_true", help="add the coordinate input planes")
     p.add_argument("--skip-margin", type=float, default=GeneralistConfig.skip_margin)
     a = p.parse_args(argv)
     net = GeneralistConfig(
         skip_margin=a.skip_margin,
+        coords=a.coords,
         channels=tuple(int(v) for v in a.channels.split(",")),
         hidden=tuple(int(v) for v in a.hidden.split(",")),
     )

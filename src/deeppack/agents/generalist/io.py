@@ -76,6 +76,10 @@ def check_config(d: object, where: str) -> GeneralistConfig:
                 f"got {v!r:.60}"
             )
         out[name] = tuple(v)
+    coords = d.get("coords", base.coords)
+    if not isinstance(coords, bool):
+        raise ValueError(f"{where}: net coords must be true or false, got {coords!r:.20}")
+    out["coords"] = coords
     top_k = d.get("top_k", base.top_k)
     if isinstance(top_k, bool) or not isinstance(top_k, int) or not 0 <= top_k <= 4096:
         raise ValueError(f"{where}: net top_k must be an integer in 0 .. 4096, got {top_k!r}")

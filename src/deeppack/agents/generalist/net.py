@@ -52,7 +52,10 @@ class GeneralistConfig:
     """The shape of the size-generic value and the lookahead's settings."""
 
     channels: tuple[int, ...] = (8, 16)
-    """Output channels of the ``3 x 3`` convolutions, in order (input: 2 planes)."""
+    """Output channels of the ``3 x 3`` convolutions, in order (input: :func:`planes`)."""
+    coords: bool = False
+    """Add two input planes, each cell's column over ``W`` and row over ``H``, so that the
+    value can prefer where the free space is (the column tie-break's preference, learned)."""
     hidden: tuple[int, ...] = (64,)
     """Hidden widths of the MLP on the pooled features and ``g``."""
     top_k: int = 3
@@ -75,7 +78,7 @@ class GeneralistConfig:
     def shapes(self) -> dict[str, tuple[int, ...]]:
         """Every weight tensor's name and shape, in the model file's layout."""
         out: dict[str, tuple[int, ...]] = {}
-        cin = 2
+        cin = n_planes(self)
         for i, c in enumerate(self.channels):
             out[f"conv.{i}.weight"] = (c, cin, 3, 3)
             out[f"conv.{i}.bias"] = (c,)
@@ -159,6 +162,25 @@ def global_features(
     return out
 
 
+def n_planes(config: GeneralistConfig) -> int:
+    """Input planes per cell: free, inside, and the two coordinates with ``coords``."""
+    return 4 if config.coords else 2
+
+
+def planes(grids: np.ndarray, coords: bool = False) -> np.ndarray:
+    """The convolutions' input, channels last: ``(..., H, W, n_planes)`` float32 for ``(..., H,
+    W)`` free maps: free, inside (ones), and with ``coords`` the column over ``W`` and the row
+    over ``H`` (cell centres)."""
+    H, W = grids.shape[-2:]
+    x = np.empty((*grids.shape, 4 if coords else 2), np.float32)
+    x[..., 0] = grids
+    x[..., 1] = 1.0
+    if coords:
+        x[..., 2] = (np.arange(W, dtype=np.float32) + 0.5) / W
+        x[..., 3] = ((np.arange(H, dtype=np.float32) + 0.5) / H)[:, None]
+    return x
+
+
 class ConvValueNet:
     """The numpy value: :meth:`values` of a batch of afterstates of one bin.
 
@@ -218,16 +240,9 @@ class ConvValueNet:
         np.maximum(y, 0, out=y)
         return y.reshape(B, h, wd, -1)
 
-    @staticmethod
-    def _planes(grids: np.ndarray) -> np.ndarray:
-        x = np.empty((*grids.shape, 2), np.float32)
-        x[..., 0] = grids
-        x[..., 1] = 1.0
-        return x
-
     def feature_maps(self, grids: np.ndarray) -> np.ndarray:
         """The last convolution's output: ``(B, H, W, C)`` for ``(B, H, W)`` 0/1 free maps."""
-        x = self._planes(grids)
+        x = planes(grids, self.config.coords)
         for i in range(len(self.convs)):
             x = self._conv(i, x, True)
         return x
@@ -256,9 +271,9 @@ class ConvValueNet:
         if K == 0:
             return (total / (H * W))[None]
         based = np.pad(base, ((L, L), (L, L), (0, 0)))
-        x_pad = np.zeros((H + 2 * M, W + 2 * M, 2), np.float32)
-        x_pad[M : M + H, M : M + W] = self._planes(free)
-        inside = x_pad[..., 1:]
+        x_pad = np.zeros((H + 2 * M, W + 2 * M, n_planes(self.config)), np.float32)
+        x_pad[M : M + H, M : M + W] = planes(free, self.config.coords)
+        inside = x_pad[..., 1:2]
         hh, ww = h + 2 * M, w + 2 * M
         x = np.stack([x_pad[r : r + hh, c : c + ww] for r, c in zip(rows, cols, strict=True)])
         x[:, M : M + h, M : M + w, 0] = 0.0  # the item placed
@@ -300,14 +315,15 @@ class ConvValueNet:
 
 def torch_value(config: GeneralistConfig):
     """The trainable torch twin of :class:`ConvValueNet` (without the prior and the residual
-    scale): ``module(planes (B, 2, H, W), g (B, N_GLOBALS)) -> (B,)``."""
+    scale): ``module(planes (B, n_planes, H, W), g (B, N_GLOBALS)) -> (B,)``, the planes
+    of :func:`planes` channels first."""
     import torch
     from torch import nn
 
     class _Value(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            cin, convs = 2, []
+            cin, convs = n_planes(config), []
             for c in config.channels:
                 convs.append(nn.Conv2d(cin, c, 3, padding=1))
                 cin = c
