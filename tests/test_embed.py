@@ -112,3 +112,32 @@ def test_padded__each_decision_is_the_host_models_on_the_padded_frame():
             obs, _, done, _, info = env.step(action)
             assert info["invalid"] == 0
     assert checked > 20
+
+
+def test_load__a_shipped_generalist_plays_bins_without_an_exact_fit(tmp_path, monkeypatch):
+    """With a generalist among the models, load("7x7") is the generalist (named agent:7x7);
+    the turned exact fit (5x8) stays the turned 8x5 model; embed=True still pads."""
+    import shutil
+
+    import deeppack.agents as agents
+    from deeppack.agents.generalist import GeneralistPolicy
+
+    torch = pytest.importorskip("torch")
+    from deeppack.agents.generalist import GeneralistConfig, save_generalist, torch_value
+    from deeppack.agents.generalist.net import from_torch
+
+    for name in ("8x5", "10x10"):
+        for suffix in (".json", ".safetensors"):
+            shutil.copy(agents.MODELS_DIR / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    torch.manual_seed(0)
+    cfg = GeneralistConfig()
+    save_generalist(from_torch(torch_value(cfg), cfg), tmp_path / "generalist.json")
+    monkeypatch.setattr(agents, "MODELS_DIR", tmp_path)
+    seven = agents.load("7x7")
+    assert isinstance(seven, GeneralistPolicy) and seven.name == "agent:7x7"
+    assert isinstance(agents.load("5x8"), EmbeddedPolicy)
+    padded = agents.load("7x7", embed=True)
+    assert isinstance(padded, EmbeddedPolicy) and padded.meta["embedded"]["model"] == "agent:10x10"
+    assert agents.has_default(33, 2)  # the generalist plays any bin
+    rec, _ = run_episode(DeepPackEnv(33, 2), agents.load("33x2"), [(3, 2), (1, 1), (33, 1)])
+    assert rec.invalid == 0

@@ -1,0 +1,73 @@
+"""Choose the generalist to ship on held-out sequences: candidate models x residual scales.
+
+Usage: python benchmarks/generalist_select.py MODEL.json [MODEL.json ...] [--kappa 0,0.5,1]
+       [--per-cell 20] [--seed 77000]
+
+The selection set is the trainer's validation layout (every training family on each of
+``deeppack.training.generalist.VAL_BINS``) drawn from ``--seed``, disjoint from the trainer's
+validation seed, its training seeds and every named benchmark's. Each candidate is played on the
+same sequences; ``kappa`` scales the learned part of ``V`` (0 = the max-contact prior alone).
+Printed: mean PE per family and overall, and the paired difference to the prior with its 95 %
+CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import platform
+import time
+
+import numpy as np
+
+from deeppack import grid as G
+from deeppack.agents.generalist import ConvValueNet, load_generalist
+from deeppack.training.generalist import GeneralistTrainConfig, play, validation_set
+
+
+def pes(net: ConvValueNet, seqs: list) -> np.ndarray:
+    return np.array([G.packing_efficiency(play(net, it, W, H)[0].free) for W, H, _, it in seqs])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("models", nargs="+")
+    p.add_argument("--kappa", default="0,0.5,1")
+    p.add_argument("--per-cell", type=int, default=20)
+    p.add_argument("--seed", type=int, default=77_000)
+    a = p.parse_args()
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
+        f"{platform.python_version()}; selection seed {a.seed}, {a.per_cell} per cell"
+    )
+    seqs = validation_set(GeneralistTrainConfig(val_per_cell=a.per_cell, val_seed=a.seed))
+    fams = sorted({f for _, _, f, _ in seqs})
+    fam_of = np.array([f for _, _, f, _ in seqs])
+    rows = []
+    base = None
+    for path in a.models:
+        net = load_generalist(path).net
+        for kappa in (float(k) for k in a.kappa.split(",")):
+            cfg = dataclasses.replace(net.config, residual_scale=kappa)
+            t0 = time.perf_counter()
+            v = pes(ConvValueNet(cfg, net.tensors()), seqs)
+            if kappa == 0 and base is None:
+                base = v
+            rows.append((f"{path} kappa={kappa:g}", v, time.perf_counter() - t0))
+    assert base is not None, "include kappa 0 (the prior) as the paired baseline"
+    print("| candidate | " + " | ".join(fams) + " | mean | vs prior (pp) | s |")
+    print("| --- |" + " ---: |" * (len(fams) + 3))
+    for name, v, sec in rows:
+        d = v - base
+        half = 1.96 * d.std(ddof=1) / math.sqrt(len(d))
+        per = " | ".join(f"{100 * v[fam_of == f].mean():.2f}" for f in fams)
+        print(
+            f"| {name} | {per} | {100 * v.mean():.2f} | {100 * d.mean():+.2f} ± {100 * half:.2f}"
+            f" | {sec:.0f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
