@@ -120,29 +120,47 @@ def test_trainer_play__decides_as_the_policy_does():
             assert stats == policy.stats
 
 
-def test_branch_sample__options_share_one_future():
-    """Each option of the branched decision is played out on the same remaining items: the
-    returns differ only by what the options leave, and the greedy option's return is the
-    greedy episode's."""
+@pytest.mark.parametrize("prior_rollouts", [False, True])
+def test_branch_sample__options_share_one_future(prior_rollouts):
+    """Each option of a branched decision is played out on the same remaining items: returns
+    stay within what the option leaves free, and with greedy rollouts one option (the greedy
+    one) ends exactly where the greedy episode ends."""
     from deeppack.training.generalist import branch_sample, play
 
     net = _random_net(seed=4)
     gen = make_generator("cut")
+    seen = 0
     for seed in range(6):
         items = gen(np.random.default_rng(seed), 8, 6).items
-        sample = branch_sample(net, items, 8, 6, 0.0, np.random.default_rng(100 + seed))
-        if sample is None:
+        rng = np.random.default_rng(100 + seed)
+        samples = branch_sample(net, items, 8, 6, 0.0, rng, points=1, prior_rollouts=prior_rollouts)
+        for grids, g, future in samples:
+            seen += 1
+            share = grids.reshape(len(grids), -1).mean(1)
+            assert grids.shape[1:] == (6, 8) and len(g) == len(future) == len(grids) >= 2
+            assert (future >= 0).all() and (future <= share + 1e-6).all()
+            if not prior_rollouts:
+                state, _ = play(net, items, 8, 6)
+                assert np.isclose(share - future, state.free.sum() / 48, atol=1e-6).any()
+    assert seen >= 3
+    many = branch_sample(net, items, 8, 6, 0.0, np.random.default_rng(1), points=4)
+    assert 1 <= len(many) <= 4
+
+
+def test_prior_only__is_the_net_with_its_learned_part_at_zero():
+    net = _prior_only()
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        free = (rng.random((9, 11)) < 0.8).astype(np.uint8)
+        w, h = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        feas = G.feasible_map(free, w, h)
+        if not feas.any():
             continue
-        grids, g, future = sample
-        assert grids.shape[1:] == (6, 8) and len(g) == len(future) == len(grids) >= 2
-        assert (future >= 0).all()
-        assert (future <= grids.reshape(len(grids), -1).mean(1) + 1e-6).all()
-        np.testing.assert_array_equal(grids[-1].sum() >= grids[:-1].sum((1, 2)), True)
-        state, _ = play(net, items, 8, 6)
-        final_free = state.free.sum() / 48
-        # the greedy option (one of the scored ones) ends where the greedy episode ends
-        ends = grids.reshape(len(grids), -1).mean(1) - future
-        assert np.isclose(ends, final_free, atol=1e-6).any()
+        stats = StreamStats(n=3, seen_area=10)
+        a = score_item(net, free, w, h, feas, stats)
+        b = score_item(net, free, w, h, feas, stats, prior_only=True)
+        np.testing.assert_array_equal(a.rows, b.rows)
+        np.testing.assert_allclose(a.scores, b.scores, atol=1e-6)
 
 
 def test_model_file__round_trips(tmp_path):

@@ -78,6 +78,11 @@ class GeneralistTrainConfig:
     """Most recent branch samples kept for each bin size."""
     abs_weight: float = 0.1
     """Weight of the absolute error in the loss (the within-sample differences weigh 1)."""
+    branch_points: int = 1
+    """Decisions branched per episode."""
+    prior_rollouts: bool = False
+    """Play the branches out with the prior policy (fast, and a fixed target: ``V`` learns the
+    prior's action values) instead of the current greedy one."""
     eps_start: float = 0.05
     """Chance of a random placement among the scored ones, at the first round ..."""
     eps_end: float = 0.01
@@ -104,10 +109,12 @@ def play(
     rng: np.random.Generator | None = None,
     start: tuple[PackState, StreamStats] | None = None,
     stop_at: int | None = None,
+    prior_only: bool = False,
 ) -> tuple[PackState, StreamStats]:
     """Play ``items`` greedily (epsilon-greedy with ``rng``) from ``start`` (default: an empty
     bin), up to the decision ``stop_at`` (default: the end, or a full bin); returns the state
-    and the stream statistics there."""
+    and the stream statistics there. ``prior_only`` plays the prior policy (max contact on the
+    top placements, leftmost ties) without the net."""
     codec = ActionCodec(width, height)
     state, stats = start or (PackState.empty(width, height), StreamStats())
     for i, item in enumerate(items):
@@ -117,7 +124,7 @@ def play(
         feas = G.feasible_map(state.free, w, h)
         action = codec.skip
         if feas.any():
-            dec = score_item(net, state.free, w, h, feas, stats)
+            dec = score_item(net, state.free, w, h, feas, stats, prior_only)
             best = int(np.argmax(dec.scores))
             if rng is not None and eps > 0 and rng.random() < eps:
                 best = int(rng.integers(dec.rows.size))
@@ -136,37 +143,58 @@ def _step(state: PackState, stats: StreamStats, item, action: int, codec: Action
 
 
 def branch_sample(
-    net: ConvValueNet, items: list, width: int, height: int, eps: float, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Every option of one decision played out on the same future (common random numbers).
+    net: ConvValueNet,
+    items: list,
+    width: int,
+    height: int,
+    eps: float,
+    rng: np.random.Generator,
+    points: int = 1,
+    prior_rollouts: bool = False,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every option of a decision played out on the same future (common random numbers), at
+    ``points`` random decisions of one episode.
 
-    Plays epsilon-greedily to a random decision, takes each scored placement and skip there,
-    and plays the rest of the same sequence greedily from each afterstate. Returns the
-    afterstates' ``(n, H, W)`` bins, their ``(n, N_GLOBALS)`` ``g`` and the area (over
-    ``W*H``) placed after each; ``None`` when that decision has nothing to place.
+    Plays epsilon-greedily; at each chosen decision takes every scored placement and skip, and
+    plays the rest of the *same* sequence greedily from each afterstate (with the prior policy
+    when ``prior_rollouts``: then ``V`` learns the prior's action values, and acting on them is a
+    step of policy improvement over it). Returns one ``(bins (n, H, W), g (n, N_GLOBALS), area
+    placed after each over W*H (n,))`` per decision that had something to place.
     """
     codec = ActionCodec(width, height)
     HW = width * height
-    t = int(rng.integers(len(items)))
-    state, stats = play(net, items, width, height, eps, rng, stop_at=t)
-    if state.full or t >= len(items):
-        return None
-    w, h = (int(v) for v in items[t])
-    feas = G.feasible_map(state.free, w, h)
-    if not feas.any():
-        return None
-    dec = score_item(net, state.free, w, h, feas, stats)
-    actions = [codec.encode(r, c) for r, c in zip(dec.rows, dec.cols, strict=True)]
-    grids, gs, future = [], [], []
-    for action in [*actions, codec.skip]:
-        after, seen = _step(state, stats, (w, h), action, codec)
-        end, _ = play(net, items[t + 1 :], width, height, start=(after, seen))
-        free = after.free
-        per = np.array([free_perimeter(free) / HW], np.float32)
-        grids.append(free.copy())
-        gs.append(global_features(np.array([free.mean()], np.float32), per, width, height, seen))
-        future.append((int(free.sum()) - int(end.free.sum())) / HW)
-    return np.stack(grids).astype(np.uint8), np.concatenate(gs), np.array(future, np.float32)
+    n = len(items)
+    at = sorted(set(int(t) for t in rng.integers(n, size=points))) if n else []
+    state, stats = PackState.empty(width, height), StreamStats()
+    done = 0
+    out = []
+    for t in at:
+        state, stats = play(net, items[done:t], width, height, eps, rng, start=(state, stats))
+        done = t
+        if state.full:
+            break
+        w, h = (int(v) for v in items[t])
+        feas = G.feasible_map(state.free, w, h)
+        if not feas.any():
+            continue
+        dec = score_item(net, state.free, w, h, feas, stats)
+        actions = [codec.encode(r, c) for r, c in zip(dec.rows, dec.cols, strict=True)]
+        grids, gs, future = [], [], []
+        for action in [*actions, codec.skip]:
+            after, seen = _step(state, stats, (w, h), action, codec)
+            end, _ = play(
+                net, items[t + 1 :], width, height, start=(after, seen), prior_only=prior_rollouts
+            )
+            free = after.free
+            per = np.array([free_perimeter(free) / HW], np.float32)
+            share = np.array([free.mean()], np.float32)
+            grids.append(free.copy())
+            gs.append(global_features(share, per, width, height, seen))
+            future.append((int(free.sum()) - int(end.free.sum())) / HW)
+        out.append(
+            (np.stack(grids).astype(np.uint8), np.concatenate(gs), np.array(future, np.float32))
+        )
+    return out
 
 
 class GroupReplay:
@@ -315,8 +343,9 @@ def train(cfg: GeneralistTrainConfig, out: str | Path, log: str | Path | None = 
                 W, H = draw_bin(cfg, rng)
                 fam = cfg.families[int(rng.integers(len(cfg.families)))]
                 items = [tuple(it) for it in gens[fam](rng, W, H).items]
-                sample = branch_sample(net, items, W, H, eps, rng)
-                if sample is not None:
+                for sample in branch_sample(
+                    net, items, W, H, eps, rng, cfg.branch_points, cfg.prior_rollouts
+                ):
                     replay.add(*sample)
             losses = []
             for _ in range(cfg.updates_per_round if len(replay) else 0):
@@ -347,11 +376,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hidden", default="64")
     p.add_argument("--init", default="")
     ints = ("rounds", "episodes_per_round", "updates_per_round", "batch_size", "val_every")
+    ints += ("branch_points",)
     for f in (*ints, "replay_per_size", "val_per_cell", "seed", "val_seed"):
         p.add_argument("--" + f.replace("_", "-"), type=int, default=None)
     for f in ("abs_weight", "eps_start", "eps_end", "lr", "time_budget_s", "big_share"):
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
     p.add_argument("--coords", action="store_true", help="add the coordinate input planes")
+    p.add_argument("--prior-rollouts", action="store_true", help="play branches out with the prior")
     p.add_argument("--skip-margin", type=float, default=GeneralistConfig.skip_margin)
     a = p.parse_args(argv)
     net = GeneralistConfig(
@@ -360,7 +391,12 @@ def main(argv: list[str] | None = None) -> int:
         channels=tuple(int(v) for v in a.channels.split(",")),
         hidden=tuple(int(v) for v in a.hidden.split(",")),
     )
-    cfg = GeneralistTrainConfig(net=net, families=tuple(a.families.split(",")), init=a.init)
+    cfg = GeneralistTrainConfig(
+        net=net,
+        families=tuple(a.families.split(",")),
+        init=a.init,
+        prior_rollouts=a.prior_rollouts,
+    )
     for k, v in vars(a).items():
         if v is not None and k not in ("net", "families", "init") and hasattr(cfg, k):
             setattr(cfg, k, v)

@@ -38,9 +38,11 @@ def score_item(
     h: int,
     feasible: np.ndarray,
     stats: StreamStats,
+    prior_only: bool = False,
 ) -> Decision:
     """Score the ``top_k`` placements of a ``w x h`` item and skip (the item not yet in
-    ``stats``; at least one feasible placement).
+    ``stats``; at least one feasible placement). ``prior_only`` scores with the prior alone
+    (the learned part at zero, as training starts), without computing the net.
 
     Returns:
         The :class:`~deeppack.agents.afterstate.scoring.Decision` (scores: placements, then
@@ -56,7 +58,10 @@ def score_item(
     seen = stats.see(w, h, w * h, W, H)
     g = global_features(share, per, W, H, seen)
     g[-1] = global_features(share[-1:], per[-1:], W, H, seen.discard(w * h))[0]
-    v = net.head(net.pooled_placements(free, rows, cols, w, h), g)
+    if prior_only:
+        v = -np.float32(cfg.prior) * per
+    else:
+        v = net.head(net.pooled_placements(free, rows, cols, w, h), g)
     v[:-1] += w * h / (W * H)
     if cfg.column_bias and rows.size:
         # leftmost-column ties among the placements; skip is judged against the chosen
