@@ -179,7 +179,7 @@ def test_model_file__round_trips(tmp_path):
         (lambda d: d["net"].update(channels=[10**9]), "net channels must be a list"),
         (lambda d: d["net"].update(prior=float("nan")), "net prior"),
         (lambda d: d["net"].update(extra=1), "unknown net fields"),
-        (lambda d: d["net"].update(hidden=[65]), "tensors do not match|has shape"),
+        (lambda d: d["net"].update(hidden=[65]), "has shape"),
         (lambda d: d.update(format="other"), "not a generalist model"),
     ],
 )
@@ -198,7 +198,7 @@ def test_model_file__non_finite_weights_are_refused(tmp_path):
     t["conv.0.weight"][0, 0, 0, 0] = np.nan
     bad = dataclasses.replace(net.config)
     path = save_generalist(ConvValueNet(bad, t), tmp_path / "g.json")
-    with pytest.raises(ValueError, match="not a finite float tensor"):
+    with pytest.raises(ValueError, match="holds NaN or infinite values"):
         load_generalist(path)
 
 

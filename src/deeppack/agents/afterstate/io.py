@@ -168,6 +168,68 @@ def _expected_shapes(cfg: StrongNetConfig, prefix: str) -> dict[str, tuple[int, 
     return out
 
 
+def model_files(path: str | Path, kind: str) -> tuple[Path, Path]:
+    """``(JSON, safetensors)`` paths of a model (``.json``, ``.safetensors`` or the stem).
+
+    Raises:
+        FileNotFoundError: one of the pair is missing (``kind`` names the model kind).
+    """
+    stem = _stem(path)
+    js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
+    for p in (js, st):
+        if not p.is_file():
+            raise FileNotFoundError(f"{kind} model file {p} not found")
+    return js, st
+
+
+def read_tensors(
+    st: Path,
+    js: Path,
+    expected: dict[str, tuple[int, ...]],
+    missing_hint: str = "",
+    shape_hint: str = "",
+    extra_hint: str = "",
+) -> dict[str, np.ndarray]:
+    """The tensors of a safetensors file, checked against ``expected`` names and shapes from
+    the header before any tensor is read, then each for a float dtype and finite values.
+
+    Raises:
+        ValueError: naming the file and the tensor (the hints say what the config implies).
+    """
+    from safetensors import safe_open
+    from safetensors.numpy import load_file
+
+    try:  # the header only: names and shapes, checked before any tensor is read
+        with safe_open(str(st), framework="np") as fh:
+            names = list(fh.keys())  # noqa: SIM118 (a safe_open handle is not a dict)
+            shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in names}
+    except Exception as e:  # safetensors raises its own error types for corrupt files
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    missing = [k for k in expected if k not in shapes]
+    if missing:
+        raise ValueError(
+            f"{st}: missing tensors {missing[:3]} for the config in {js}{missing_hint}"
+        )
+    extra = sorted(set(shapes) - set(expected))
+    if extra:
+        raise ValueError(f"{st}: tensors {extra[:3]} not in the config of {js}{extra_hint}")
+    for k, shape in expected.items():
+        if shapes[k] != shape:
+            raise ValueError(
+                f"{st}: {k} has shape {shapes[k]}, the config in {js} needs {shape}{shape_hint}"
+            )
+    try:
+        tensors = load_file(str(st))
+    except Exception as e:
+        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
+    for k, t in tensors.items():
+        if t.dtype.kind != "f":
+            raise ValueError(f"{st}: {k} is {t.dtype}, not a float tensor")
+        if not np.isfinite(t).all():
+            raise ValueError(f"{st}: {k} holds NaN or infinite values")
+    return tensors
+
+
 def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> StrongPolicy:
     """Load a strong model written by :func:`save_model` as a :class:`StrongPolicy`.
 
@@ -180,16 +242,9 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
         FileNotFoundError: a file of the pair is missing.
         ValueError: not a strong model, unknown config fields, corrupt or mismatched weights.
     """
-    from safetensors import safe_open
-    from safetensors.numpy import load_file
-
     from ...limits import MAX_MEMBERS, MAX_PARAMETERS
 
-    stem = _stem(path)
-    js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
-    for p in (js, st):
-        if not p.is_file():
-            raise FileNotFoundError(f"strong model file {p} not found")
+    js, st = model_files(path, "strong")
     doc = read_model_json(js)
     if doc.get("format") != FORMAT:
         raise ValueError(f"{js} is not a strong-agent model (format {doc.get('format')!r})")
@@ -223,42 +278,20 @@ def load_model(path: str | Path, name: str | None = None, **overrides: Any) -> S
         raise ValueError(
             f"{js}: the config claims {n_params} parameters, more than {MAX_PARAMETERS}"
         )
-    try:  # the header only: names and shapes, checked before any tensor is read
-        with safe_open(str(st), framework="np") as fh:
-            names = list(fh.keys())  # noqa: SIM118 (a safe_open handle is not a dict)
-            shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in names}
-    except Exception as e:  # safetensors raises its own error types for corrupt files
-        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
-    missing = [k for k in expected if k not in shapes]
-    if missing:
-        raise ValueError(
-            f"{st}: missing tensors {missing[:3]} for the config in {js} "
-            f"({n_members} member{'s' if n_members > 1 else ''})"
-        )
-    extra = sorted(set(shapes) - set(expected))
-    if extra:
-        raise ValueError(f"{st}: tensors {extra[:3]} not in the config of {js} (members?)")
-    for k, shape in expected.items():
-        if shapes[k] != shape:
-            raise ValueError(
-                f"{st}: {k} has shape {shapes[k]}, the config in {js} needs {shape} "
-                f"(a {cfg.width} x {cfg.height} bin, hidden {list(cfg.hidden)})"
-            )
-    try:
-        tensors = load_file(str(st))
-    except Exception as e:
-        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
-    for k, t in tensors.items():
-        if t.dtype.kind != "f":
-            raise ValueError(f"{st}: {k} is {t.dtype}, not a float tensor")
-        if not np.isfinite(t).all():
-            raise ValueError(f"{st}: {k} holds NaN or infinite values")
+    tensors = read_tensors(
+        st,
+        js,
+        expected,
+        f" ({n_members} member{'s' if n_members > 1 else ''})",
+        f" (a {cfg.width} x {cfg.height} bin, hidden {list(cfg.hidden)})",
+        " (members?)",
+    )
     n = len(cfg.hidden) + 1
     nets = []
     for prefix in prefixes:
         keys = [(f"{prefix}layers.{i}.weight", f"{prefix}layers.{i}.bias") for i in range(n)]
         nets.append(ValueNet(cfg, [(tensors[a], tensors[b]) for a, b in keys]))
-    return StrongPolicy(nets, name=name or stem.name, meta=meta)
+    return StrongPolicy(nets, name=name or js.stem, meta=meta)
 
 
 def combine_models(

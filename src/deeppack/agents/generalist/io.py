@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ...fileio import atomic_write_bytes
-from ..afterstate.io import read_model_json
+from ..afterstate.io import model_files, read_model_json, read_tensors
 from .net import ConvValueNet, GeneralistConfig
 from .policy import GeneralistPolicy
 
@@ -103,16 +103,9 @@ def load_generalist(path: str | Path, name: str | None = None) -> GeneralistPoli
         ValueError: not a generalist model, a bad config field, missing, extra, misshapen or
             non-finite tensors.
     """
-    from safetensors import safe_open
-    from safetensors.numpy import load_file
-
     from ...limits import MAX_PARAMETERS
 
-    stem = _stem(path)
-    js, st = stem.with_suffix(".json"), stem.with_suffix(".safetensors")
-    for p in (js, st):
-        if not p.is_file():
-            raise FileNotFoundError(f"generalist model file {p} not found")
+    js, st = model_files(path, "generalist")
     doc = read_model_json(js)
     if doc.get("format") != FORMAT:
         raise ValueError(f"{js} is not a generalist model (format {doc.get('format')!r})")
@@ -124,26 +117,5 @@ def load_generalist(path: str | Path, name: str | None = None) -> GeneralistPoli
     n_params = sum(int(np.prod(s)) for s in expected.values())
     if n_params > MAX_PARAMETERS:
         raise ValueError(f"{js}: the config claims {n_params} parameters, over {MAX_PARAMETERS}")
-    try:  # the header only, before any tensor is read
-        with safe_open(str(st), framework="np") as fh:
-            shapes = {k: tuple(fh.get_slice(k).get_shape()) for k in fh.keys()}  # noqa: SIM118
-    except Exception as e:  # safetensors raises its own error types for corrupt files
-        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
-    missing = sorted(set(expected) - set(shapes))
-    extra = sorted(set(shapes) - set(expected))
-    if missing or extra:
-        raise ValueError(
-            f"{st}: tensors do not match the config in {js} (missing {missing[:3]}, "
-            f"extra {extra[:3]})"
-        )
-    for k, shape in expected.items():
-        if shapes[k] != shape:
-            raise ValueError(f"{st}: {k} has shape {shapes[k]}, the config needs {shape}")
-    try:
-        tensors = load_file(str(st))
-    except Exception as e:
-        raise ValueError(f"{st}: not a readable safetensors file ({e})") from None
-    for k, t in tensors.items():
-        if t.dtype.kind != "f" or not np.isfinite(t).all():
-            raise ValueError(f"{st}: {k} is not a finite float tensor")
-    return GeneralistPolicy(ConvValueNet(cfg, tensors), name=name or stem.name, meta=meta)
+    tensors = read_tensors(st, js, expected)
+    return GeneralistPolicy(ConvValueNet(cfg, tensors), name=name or js.stem, meta=meta)

@@ -4,8 +4,9 @@
 
 - The bin enters as two ``(H, W)`` planes, *free* and *inside* (all ones), zero-padded: to the
   convolutions a wall looks like an occupied cell, and the *inside* plane tells them where the
-  walls are (with ``coords``, two more: each cell's column and row over the bin's sides). ``3 x 3`` convolutions with ReLU, then the mean over the bin's cells: the same
-  weights read a bin of any size, and the mean keeps the value in units of the bin's area.
+  walls are (with ``coords``, two more: each cell's column and row over the bin's sides).
+  ``3 x 3`` convolutions with ReLU, then the mean over the bin's cells: the same weights read
+  a bin of any size, and the mean keeps the value in units of the bin's area.
 - ``g`` (:data:`GLOBALS`) holds the afterstate's free share and free perimeter, the bin's sides,
   and what the stream has shown so far (:class:`StreamStats`): how many items, their mean sides
   and area relative to the bin, the share of full-width and full-height items, and the share of
