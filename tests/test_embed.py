@@ -32,8 +32,10 @@ def test_default_host__a_bin_with_its_own_model_keeps_it():
     assert default_host(7, 7) == ("10x10", False)
 
 
-def test_load__an_unshipped_bin_gets_the_embedded_host_model():
-    agent = deeppack.load("7x7")
+def test_load__an_unshipped_bin_is_padded_only_when_asked():
+    with pytest.raises(ValueError, match="no model named '7x7'"):
+        deeppack.load("7x7")
+    agent = deeppack.load("7x7", embed=True)
     assert isinstance(agent, EmbeddedPolicy)
     assert agent.name == "agent:7x7"
     assert agent.meta["embedded"] == {"model": "agent:10x10", "bin": [7, 7], "turned": False}
@@ -43,7 +45,7 @@ def test_load__an_unshipped_bin_gets_the_embedded_host_model():
 
 def test_load__embedded_refuses_symmetry_and_too_large_bins_in_one_line():
     with pytest.raises(ValueError, match="symmetry 'transpose' is not offered"):
-        deeppack.load("7x7", symmetry="transpose")
+        deeppack.load("7x7", symmetry="transpose", embed=True)
     with pytest.raises(ValueError, match="no model named '41x3'"):
         deeppack.load("41x3")
     with pytest.raises(ValueError, match="no model named"):
@@ -69,8 +71,8 @@ def test_turned_exact_fit__plays_the_transposed_episode_of_the_host_model():
 
 
 def test_same_size_unturned__is_the_model_itself():
-    inner = deeppack.load("5x5")
-    wrapped = EmbeddedPolicy(deeppack.load("5x5"), 5, 5)
+    inner = deeppack.load("5x5", gate=False)
+    wrapped = EmbeddedPolicy(deeppack.load("5x5", gate=False), 5, 5)
     gen = make_generator("paper-random")
     rng = np.random.default_rng(4)
     for _ in range(6):
@@ -84,7 +86,7 @@ def test_same_size_unturned__is_the_model_itself():
 def test_padded__each_decision_is_the_host_models_on_the_padded_frame():
     """On a 7x7 bin, each action is the argmax of the 10x10 model's scores on the bin drawn
     top-left in its frame with the rest occupied, and every episode stays valid."""
-    agent = deeppack.load("7x7")
+    agent = deeppack.load("7x7", embed=True)
     host = deeppack.load("10x10")
     env = DeepPackEnv(7, 7, generator="cut")
     checked = 0

@@ -66,9 +66,9 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
     name is to be resolved as usual.
 
     In order: a default model whose bin is this one turned (an exact fit, played turned); the
-    shipped generalist (any bin); else the smallest default model whose bin holds it, padded
-    with occupied cells (:class:`~.afterstate.embed.EmbeddedPolicy`). ``embed=True`` asks for
-    the padded embedding even when a generalist ships.
+    shipped generalist (any bin). ``embed=True`` asks for the smallest default model whose bin
+    holds it, padded with occupied cells (:class:`~.afterstate.embed.EmbeddedPolicy`): measured
+    no better than max contact, so never the default.
     """
     from .afterstate.embed import DEFAULT_NAME, EmbeddedPolicy
 
@@ -98,8 +98,8 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
                 f"(got {sorted([*kwargs, *(['symmetry'] if symmetry else [])])})"
             )
         return load_generalist(MODELS_DIR / f"{GENERALIST}.json", name=f"agent:{name_or_path}")
-    if host is None:
-        return None
+    if host is None or not (exact or embed):
+        return None  # padding is measured no better than max contact: only when asked
     if symmetry not in (None, "none"):
         raise ValueError(
             f"agent:{name_or_path} plays the {host[0]} model inside its bin: symmetry "
@@ -109,10 +109,48 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
     return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
 
 
+def _gated(policy: Any, path: Path) -> Any:
+    """The model with the stream gate its JSON names (``meta["oversubscribed"]``: ``{"fallback":
+    a heuristic or "agent:NAME" of another shipped model}``) as its
+    :attr:`~.afterstate.policy.AfterstatePolicy.fallback`; unchanged when it names none. The
+    fallback is never a path: a model file cannot make deeppack load another file.
+
+    Raises:
+        ValueError: a malformed ``oversubscribed`` entry, naming the file.
+    """
+    spec = policy.meta.get("oversubscribed")
+    if spec is None:
+        return policy
+    from ..policies import available
+    from ..policies import get as get_policy
+
+    where = f"{path}: meta.oversubscribed"
+    if not isinstance(spec, dict) or set(spec) - {"fallback", "note"}:
+        raise ValueError(f"{where} must be an object with 'fallback' (and a 'note')")
+    fallback = spec.get("fallback")
+    model = fallback[len("agent:") :] if isinstance(fallback, str) else None
+    if not (
+        isinstance(fallback, str)
+        and (
+            fallback in available()
+            or (fallback.startswith("agent:") and model in shipped_models() and model != path.stem)
+        )
+    ):
+        raise ValueError(
+            f"{where}.fallback must be a heuristic or agent:NAME of another shipped model, "
+            f"got {fallback!r:.60}"
+        )
+    other = load(model, gate=False) if fallback.startswith("agent:") else get_policy(fallback)
+    policy.fallback = other
+    return policy
+
+
 def has_default(width: int, height: int) -> bool:
-    """Whether ``load("WxH")`` gives an agent for this bin (its own model, a turned or padded
-    default model, or the generalist)."""
-    return default_host(width, height) is not None or (MODELS_DIR / f"{GENERALIST}.json").is_file()
+    """Whether ``load("WxH")`` gives an agent for this bin: its own model, a default model of
+    the bin turned, or the generalist."""
+    host = default_host(width, height)
+    exact = host is not None and (host[0] == f"{width}x{height}" or host[0] == f"{height}x{width}")
+    return exact or (MODELS_DIR / f"{GENERALIST}.json").is_file()
 
 
 def check_dqn_files(path: str | Path) -> None:
@@ -176,7 +214,9 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         name_or_path: a shipped model's name (``"5x5"``, ``"paper-5x5"``; see
             :func:`shipped_models`), a model file (``.json``, ``.safetensors`` or their stem) or
             a Double-DQN training run directory.
-        kwargs: for a strong model, ``symmetry`` (the frames ``V`` is averaged over, see
+        kwargs: ``gate=False``: a strong model without the stream gate its file names
+            (:func:`_gated`); for a strong model, ``symmetry`` (the frames ``V`` is averaged
+            over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
             ``meta["symmetry"]``, else ``"none"``) and
             :func:`~deeppack.agents.afterstate.io.load_model`'s overrides (``top_k``); for a
@@ -192,6 +232,7 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
         ImportError: a Double-DQN model and no torch (``pip install deeppack[train]``).
     """
+    gate = kwargs.pop("gate", True)
     embedded = _embedded(name_or_path, kwargs)
     if embedded is not None:
         return embedded
@@ -207,7 +248,7 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         policy = load_model(path, name=name, **kwargs)
         # the model's own default (its JSON's meta), unless the caller names one
         policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
-        return policy
+        return _gated(policy, path) if gate else policy
     try:
         from .dqn.policy import load_dqn
     except ImportError as exc:

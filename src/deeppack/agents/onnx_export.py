@@ -201,7 +201,7 @@ def export_onnx(
             "deeppack export --onnx needs onnxruntime: pip install 'deeppack[onnx]'",
             name="onnxruntime",
         ) from None
-    policy = load(model)
+    policy = load(model, gate=False)  # the model's own V (a Python gate is not exported)
     if isinstance(policy, StrongPolicy):
         if symmetry is not None:
             policy.symmetry = symmetry

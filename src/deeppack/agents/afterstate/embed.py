@@ -90,6 +90,15 @@ class EmbeddedPolicy(AfterstatePolicy):
             meta=meta,
         )
 
+    def __copy__(self) -> EmbeddedPolicy:
+        """A copy with its own episode counters and its own (shallow) copy of the model."""
+        import copy
+
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.inner = copy.copy(self.inner)
+        return new
+
     def _frame(self, grid: np.ndarray, fill: int | bool) -> np.ndarray:
         """``grid`` (this bin's ``(H, W)``) drawn at the top-left of the model's frame."""
         g = grid.T if self.turned else grid

@@ -52,6 +52,31 @@ class AfterstatePolicy(Policy):
         self.symmetry = symmetry
         self._t = 0
         self._discarded = 0
+        self._area = 0
+        self.fallback = None
+        """The stream gate's policy (see :attr:`oversubscribed`), ``None`` for no gate."""
+
+    @property
+    def oversubscribed(self) -> bool:
+        """Whether this episode has shown more item area than the bin holds. A stream that has
+        cannot be a cut of the bin (it is not perfectly packable), and a model trained on cuts
+        has never seen one; with a :attr:`fallback` (``meta["oversubscribed"]`` of a shipped
+        model, see :func:`deeppack.agents.load`) that policy then plays the rest of the episode.
+        On a perfectly packable stream the gate never opens."""
+        return self._area > self.config.width * self.config.height
+
+    def __copy__(self) -> AfterstatePolicy:
+        """A copy with its own episode state (the networks shared) and its own copy of the
+        fallback."""
+        import copy
+
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        if self.fallback is not None:
+            fb = self.fallback
+            deep = not type(fb).__module__.startswith("deeppack.agents")
+            new.fallback = copy.deepcopy(fb) if deep else copy.copy(fb)
+        return new
 
     @property
     def symmetry(self) -> str:
@@ -72,6 +97,11 @@ class AfterstatePolicy(Policy):
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode counters."""
+        self._area = 0
+        if self.fallback is not None:
+            from ...policies import reset_policy
+
+            reset_policy(self.fallback, seed)
         self._t = 0
         self._discarded = 0
 
@@ -109,7 +139,10 @@ class AfterstatePolicy(Policy):
             return skip
         free_sum = int(free.sum())
         if free_sum == free.size:  # an empty bin starts a new episode
-            self._t, self._discarded = 0, 0
+            self._t, self._discarded, self._area = 0, 0, 0
+        self._area += item.area
+        if self.fallback is not None and self.oversubscribed:
+            return self._fallback_act(observation, action_mask, item.area)
         if not item.rectangular and not self.masks:
             raise ValueError(
                 f"{type(self).__name__} packs rectangles only; the item is irregular (a mask): "
@@ -141,6 +174,17 @@ class AfterstatePolicy(Policy):
             action = skip
         if action == skip:
             self._discarded += item.area
+        self._t += 1
+        return action
+
+    def _fallback_act(self, observation, action_mask, area: int) -> int:
+        """The fallback's decision; a strong fallback is handed this episode's counters."""
+        fb = self.fallback
+        if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
+            fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
+        action = fb.act(observation, action_mask)
+        if action == self.codec(observation[0], action_mask).skip:
+            self._discarded += area
         self._t += 1
         return action
 

@@ -271,7 +271,7 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close") if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
-    base = load(name, **kwargs)
+    base = load(name, gate=False, **kwargs)
     if not isinstance(base, StrongPolicy):
         raise ValueError(f"{name} is not a strong (afterstate) model: {kind}-agent needs one")
     policy = classes[kind](

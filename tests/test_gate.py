@@ -1,0 +1,85 @@
+"""The stream gate of the shipped models: a stream that has shown more area than the bin is not a
+cut of it, and the model hands the rest of the episode to its fallback. On perfectly packable
+streams it never opens; a model file names its fallback, never a path."""
+
+import copy
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+import deeppack
+from deeppack.benchmarks import BENCHMARKS
+from deeppack.env import DeepPackEnv
+from deeppack.evaluate import run_episode
+
+
+def test_gate__never_opens_on_perfectly_packable_streams():
+    gated, plain = deeppack.load("5x5"), deeppack.load("5x5", gate=False)
+    assert gated.fallback is not None and plain.fallback is None
+    for bench in ("paper-5x5", "paper-squares-5x5", "table1-5x5-r2"):
+        for items in BENCHMARKS[bench].sequences(40):
+            a, env_a = run_episode(DeepPackEnv(5, 5), gated, items)
+            b, env_b = run_episode(DeepPackEnv(5, 5), plain, items)
+            assert not gated.oversubscribed
+            np.testing.assert_array_equal(env_a.state.free, env_b.state.free)
+
+
+def test_gate__past_the_bins_area_the_fallback_decides():
+    """On random items the 5x5 model plays until the area seen exceeds 25 cells; from then on
+    each action is agent:random-5x5's, with the episode's counters handed to it."""
+    gated = deeppack.load("5x5")
+    model = deeppack.load("5x5", gate=False)
+    fallback = deeppack.load("random-5x5", gate=False)
+    env = DeepPackEnv(5, 5, generator="paper-random")
+    opened = 0
+    for seed in range(8):
+        obs, info = env.reset(seed=seed)
+        gated.reset()
+        model.reset()
+        area, done = 0, False
+        while not done:
+            item_area = int((obs[1] == 0).sum())
+            area += item_area
+            mask = info["action_mask"]
+            if area > 25:
+                fallback._t, fallback._discarded = gated._t, gated._discarded
+                want = fallback.act(obs, mask)
+            else:
+                want = model.act(obs, mask)
+            got = gated.act(obs, mask)
+            assert got == want and gated.oversubscribed == (area > 25)
+            if area <= 25:
+                # keep the plain model's counters in step with the gated one's
+                model._t, model._discarded = gated._t, gated._discarded
+            opened += area > 25
+            obs, _, done, _, info = env.step(got)
+    assert opened > 20
+
+
+def test_gate__copies_keep_their_own_fallback():
+    gated = deeppack.load("5x5")
+    twin = copy.copy(gated)
+    assert twin.fallback is not gated.fallback and twin.nets is gated.nets
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"fallback": "/tmp/other.json"}, "must be a heuristic or agent:NAME"),
+        ({"fallback": "agent:5x5"}, "must be a heuristic or agent:NAME"),  # itself
+        ({"fallback": "max-contact", "extra": 1}, "must be an object with 'fallback'"),
+        ("max-contact", "must be an object with 'fallback'"),
+    ],
+)
+def test_gate__a_model_file_names_a_heuristic_or_another_shipped_model(tmp_path, spec, message):
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"5x5{suffix}", tmp_path / f"5x5{suffix}")
+    doc = json.loads((tmp_path / "5x5.json").read_text())
+    doc["meta"]["oversubscribed"] = spec
+    (tmp_path / "5x5.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message):
+        deeppack.load(str(tmp_path / "5x5.json"))
