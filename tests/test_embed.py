@@ -33,8 +33,9 @@ def test_default_host__a_bin_with_its_own_model_keeps_it():
 
 
 def test_load__an_unshipped_bin_is_padded_only_when_asked():
-    with pytest.raises(ValueError, match="no model named '7x7'"):
-        deeppack.load("7x7")
+    from deeppack.agents.generalist import GeneralistPolicy
+
+    assert isinstance(deeppack.load("7x7"), GeneralistPolicy)  # the shipped generalist
     agent = deeppack.load("7x7", embed=True)
     assert isinstance(agent, EmbeddedPolicy)
     assert agent.name == "agent:7x7"
@@ -46,8 +47,6 @@ def test_load__an_unshipped_bin_is_padded_only_when_asked():
 def test_load__embedded_refuses_symmetry_and_too_large_bins_in_one_line():
     with pytest.raises(ValueError, match="symmetry 'transpose' is not offered"):
         deeppack.load("7x7", symmetry="transpose", embed=True)
-    with pytest.raises(ValueError, match="no model named '41x3'"):
-        deeppack.load("41x3")
     with pytest.raises(ValueError, match="no model named"):
         deeppack.load("9" * 30 + "x3")
 

@@ -255,9 +255,11 @@ def test_help__names_the_default_output(verb, default, capsys):
     assert "".join(default.split()) in text and "--force" in text
 
 
-def test_pack__fallback_note_is_whole(capsys):
+def test_pack__fallback_note_is_whole(capsys, tmp_path, monkeypatch):
+    import deeppack.agents as agents
     from deeppack.commands.pack import choose_policy
 
+    monkeypatch.setattr(agents, "MODELS_DIR", tmp_path)  # no models at all: no generalist
     _, name, note = choose_policy(None, (7, 7))
     assert name == "max-contact"
     assert note == "agent:7x7 not available (no trained model for a 7 x 7 grid); using max-contact"
