@@ -239,3 +239,32 @@ def test_pooled_placements__the_local_update_equals_the_full_pass(channels, coor
         local = net.pooled_placements(free, rows, cols, w, h)
         full = net.pooled(afterstates(free, w, h, rows, cols))
         np.testing.assert_allclose(local, full, atol=1e-5)
+
+
+def test_feature_cache__decides_as_the_full_pass_and_finds_the_next_bin():
+    """The policy's cache of feature maps (patched from the placement windows) gives the same
+    decisions as recomputing every bin, and after a placement the next bin is found in it."""
+    net = _random_net(GeneralistConfig(coords=True), seed=9)
+    gen = make_generator("cut")
+    rng = np.random.default_rng(10)
+    for W, H in ((10, 10), (17, 6)):
+        items = gen(rng, W, H).items
+        cached = GeneralistPolicy(net)
+        plain = GeneralistPolicy(net)
+        plain.score = lambda free, entries, p=plain: [  # no cache: the full pass every time
+            score_item(p.net, free, e[0], e[1], e[2], p.stats) for e in entries
+        ]
+        env_a, env_b = DeepPackEnv(W, H), DeepPackEnv(W, H)
+        (obs_a, info_a), (obs_b, info_b) = (
+            env_a.reset(options={"items": items}),
+            env_b.reset(options={"items": items}),
+        )
+        hits, done = 0, False
+        while not done:
+            key = (obs_a[0].shape, obs_a[0].astype(np.uint8).tobytes())
+            hits += key in cached._cache
+            a = cached.act(obs_a, info_a["action_mask"])
+            assert a == plain.act(obs_b, info_b["action_mask"])
+            obs_a, _, done, _, info_a = env_a.step(a)
+            obs_b, *_, info_b = env_b.step(a)
+        assert hits >= len(items) // 2

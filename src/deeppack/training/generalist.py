@@ -117,6 +117,7 @@ def play(
     top placements, leftmost ties) without the net."""
     codec = ActionCodec(width, height)
     state, stats = start or (PackState.empty(width, height), StreamStats())
+    cache: dict = {}  # the bins' feature maps, as the policy keeps them
     for i, item in enumerate(items):
         if state.full or (stop_at is not None and i >= stop_at):
             break
@@ -124,7 +125,7 @@ def play(
         feas = G.feasible_map(state.free, w, h)
         action = codec.skip
         if feas.any():
-            dec = score_item(net, state.free, w, h, feas, stats, prior_only)
+            dec = score_item(net, state.free, w, h, feas, stats, prior_only, cache)
             best = int(np.argmax(dec.scores))
             if rng is not None and eps > 0 and rng.random() < eps:
                 best = int(rng.integers(dec.rows.size))

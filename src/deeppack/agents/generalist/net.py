@@ -253,7 +253,13 @@ class ConvValueNet:
         return self.feature_maps(grids).mean(axis=(1, 2))
 
     def pooled_placements(
-        self, free: np.ndarray, rows: np.ndarray, cols: np.ndarray, w: int, h: int
+        self,
+        free: np.ndarray,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        w: int,
+        h: int,
+        cache: dict | None = None,
     ) -> np.ndarray:
         """:meth:`pooled` of the bin after each placement of a ``w x h`` item at ``(rows[k],
         cols[k])``, then of the bin itself: ``(K+1, C)``, computed locally.
@@ -262,16 +268,24 @@ class ConvValueNet:
         the item, so each afterstate's sum is the bin's, less the old outputs there, plus the
         new ones, computed on a window ``2L`` cells around the item. Outside the bin every
         layer's input is zero, as in :meth:`feature_maps`.
+
+        ``cache`` (a dict the caller keeps across the decisions of an episode) saves the bin's
+        full pass: it maps the bins this call may lead to (each placement's afterstate, and the
+        bin itself for skip) to their feature maps, patched from the windows, so the next
+        decision finds its bin there.
         """
         H, W = free.shape
         L = len(self.convs)
         M = 2 * L
-        base = self.feature_maps(free[None])[0]  # (H, W, C)
-        total = base.sum(axis=(0, 1))
+        key = (free.shape, free.tobytes())
+        based = None if cache is None else cache.get(key)
+        if based is None:
+            base = self.feature_maps(free[None])[0]  # (H, W, C)
+            based = np.pad(base, ((L, L), (L, L), (0, 0)))
+        total = based.sum(axis=(0, 1))
         K = rows.size
         if K == 0:
             return (total / (H * W))[None]
-        based = np.pad(base, ((L, L), (L, L), (0, 0)))
         x_pad = np.zeros((H + 2 * M, W + 2 * M, n_planes(self.config)), np.float32)
         x_pad[M : M + H, M : M + W] = planes(free, self.config.coords)
         inside = x_pad[..., 1:2]
@@ -294,6 +308,15 @@ class ConvValueNet:
             ]
         )
         sums = total[None] - old + x.sum(axis=(1, 2))
+        if cache is not None:
+            cache.clear()
+            cache[key] = based
+            for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
+                patched = based.copy()
+                patched[r : r + h + 2 * L, c : c + w + 2 * L] = x[k]
+                after = free.copy()
+                after[r : r + h, c : c + w] = 0
+                cache[(after.shape, after.tobytes())] = patched
         return np.concatenate([sums, total[None]]) / (H * W)
 
     def head(self, pooled: np.ndarray, g: np.ndarray) -> np.ndarray:

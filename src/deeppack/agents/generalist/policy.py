@@ -39,10 +39,12 @@ def score_item(
     feasible: np.ndarray,
     stats: StreamStats,
     prior_only: bool = False,
+    cache: dict | None = None,
 ) -> Decision:
     """Score the ``top_k`` placements of a ``w x h`` item and skip (the item not yet in
     ``stats``; at least one feasible placement). ``prior_only`` scores with the prior alone
-    (the learned part at zero, as training starts), without computing the net.
+    (the learned part at zero, as training starts), without computing the net. ``cache``: see
+    :meth:`~.net.ConvValueNet.pooled_placements`.
 
     Returns:
         The :class:`~deeppack.agents.afterstate.scoring.Decision` (scores: placements, then
@@ -61,7 +63,7 @@ def score_item(
     if prior_only:
         v = -np.float32(cfg.prior) * per
     else:
-        v = net.head(net.pooled_placements(free, rows, cols, w, h), g)
+        v = net.head(net.pooled_placements(free, rows, cols, w, h, cache), g)
     v[:-1] += w * h / (W * H)
     if cfg.column_bias and rows.size:
         # leftmost-column ties among the placements; skip is judged against the chosen
@@ -97,12 +99,14 @@ class GeneralistPolicy(AfterstatePolicy):
     def __init__(self, net: ConvValueNet, name: str = "generalist", meta: dict | None = None):
         self.net = net
         self.stats = StreamStats()
+        self._cache: dict = {}
         super().__init__(_Bin(0, 0), name=name, meta=meta)
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode's counters and stream statistics."""
         super().reset(seed)
         self.stats = StreamStats()
+        self._cache = {}
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action (skip when skip scores best or nothing fits)."""
@@ -127,4 +131,7 @@ class GeneralistPolicy(AfterstatePolicy):
 
     def score(self, free: np.ndarray, items: list[tuple]) -> list[Decision]:
         """:func:`score_item` for each orientation offered."""
-        return [score_item(self.net, free, e[0], e[1], e[2], self.stats) for e in items]
+        cache = self._cache if len(items) == 1 else None  # one orientation: one set of bins
+        return [
+            score_item(self.net, free, e[0], e[1], e[2], self.stats, cache=cache) for e in items
+        ]
