@@ -145,10 +145,15 @@ def test_json_endpoints__read_the_body_as_json_whatever_its_declared_type(client
     assert r.status_code == 422 and "height" in r.json()["error"]
 
 
-def test_bins__default_policy_without_a_shipped_model_is_max_contact_saying_why(client):
+def test_bins__default_policy_without_a_model_of_its_own_is_the_generalist(client):
     r = client.post("/v1/bins", json={"width": 7, "height": 3})
-    assert r.json()["policy"] == "max-contact"
-    assert "no trained model for a 7 x 3 bin" in r.json()["policy_note"]
+    assert r.status_code == 201 and r.json()["policy"] == "agent:7x3"
+    placed = client.post(f"/v1/bins/{r.json()['id']}/items", json={"width": 2, "height": 3})
+    assert placed.status_code == 200 and not placed.json()["skip"]
+    named = client.post("/v1/bins", json={"width": 9, "height": 4, "policy": "agent:9x4"})
+    assert named.status_code == 201
+    other = client.post("/v1/bins", json={"width": 9, "height": 4, "policy": "agent:9x5"})
+    assert other.status_code == 422 and "unknown policy" in other.json()["error"]
 
 
 def test_docs__openapi_lists_the_v1_paths(server):

@@ -492,7 +492,8 @@ def create_app(db: str | Path, token: str | None) -> Guard:
         """The policies a bin may use, the default rule, and those loaded so far."""
         return {
             "policies": [{"name": k, "description": v} for k, v in known_policies().items()],
-            "default": "agent:WxH when that model is shipped, else max-contact",
+            "default": "agent:WxH (the bin's own model, a shipped model of the bin turned, or "
+            "the generalist), else max-contact",
             "loaded": service.cache.loaded(),
         }
 

@@ -84,16 +84,20 @@ def known_policies() -> dict[str, str]:
 
 
 def default_policy(width: int, height: int, items: str = "rect") -> tuple[str, str]:
-    """``(name, note)``: ``agent:WxH`` when that model is shipped, else max-contact, saying why
-    (the rule of ``deeppack pack``). A polyomino bin gets max-contact, the best policy on every
-    polyomino benchmark of the README (the rectangle agents lose 2-5 pp to it there)."""
+    """``(name, note)``: ``agent:WxH`` when ``deeppack.load("WxH")`` gives an agent for the bin
+    (its own model, a shipped model of the bin turned, or the generalist), else max-contact,
+    saying why (the rule of ``deeppack pack``). A polyomino bin gets max-contact, the best
+    policy on every polyomino benchmark of the README (the rectangle agents lose 2-5 pp to it
+    there)."""
     if items == "polyomino":
         return FALLBACK_POLICY, (
             f"polyomino bin: using {FALLBACK_POLICY}, the best measured policy on polyominoes"
         )
+    from ..agents import has_default
+
     name = f"agent:{width}x{height}"
-    if name in shipped_agents():
-        return name, ""
+    if name in shipped_agents() or has_default(width, height):
+        return name, ""  # the bin's own model, a turned one, or the generalist
     return (
         FALLBACK_POLICY,
         f"no trained model for a {width} x {height} bin; using {FALLBACK_POLICY}",
@@ -105,6 +109,8 @@ def check_policy_name(name: object, width: int, height: int) -> str:
     if not isinstance(name, str):
         raise BinError(f"policy must be a string, got {name!r:.60}")
     known = known_policies()
+    if name == f"agent:{width}x{height}" and default_policy(width, height)[0] == name:
+        return name  # the bin's default agent (a size, never a path)
     if name not in known:
         raise BinError(
             f"unknown policy {name!r:.80}; GET /v1/policies lists them ({', '.join(sorted(known))})"
