@@ -61,7 +61,7 @@ GENERALIST = "generalist"
 """The shipped size-generic model's name (``models/generalist.json``), when one ships."""
 
 
-def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
+def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
     """``load("WxH")`` for a bin with no model of its own (and no such path); ``None`` when the
     name is to be resolved as usual.
 
@@ -97,7 +97,9 @@ def _embedded(name_or_path: str | Path, kwargs: dict) -> Any:
                 f"agent:{name_or_path} is the generalist, which takes no options "
                 f"(got {sorted([*kwargs, *(['symmetry'] if symmetry else [])])})"
             )
-        return load_generalist(MODELS_DIR / f"{GENERALIST}.json", name=f"agent:{name_or_path}")
+        path = MODELS_DIR / f"{GENERALIST}.json"
+        policy = load_generalist(path, name=f"agent:{name_or_path}")
+        return _gated(policy, path) if gate else policy
     if host is None or not (exact or embed):
         return None  # padding is measured no better than max contact: only when asked
     if symmetry not in (None, "none"):
@@ -233,7 +235,7 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         ImportError: a Double-DQN model and no torch (``pip install deeppack[train]``).
     """
     gate = kwargs.pop("gate", True)
-    embedded = _embedded(name_or_path, kwargs)
+    embedded = _embedded(name_or_path, kwargs, gate)
     if embedded is not None:
         return embedded
     path, name = _resolve(name_or_path)
@@ -242,7 +244,8 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     if is_generalist(path):
         if kwargs:
             raise ValueError(f"a generalist model takes no options, got {sorted(kwargs)}")
-        return load_generalist(path, name=name)
+        policy = load_generalist(path, name=name)
+        return _gated(policy, path) if gate else policy
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)
         policy = load_model(path, name=name, **kwargs)
