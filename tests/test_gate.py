@@ -83,3 +83,29 @@ def test_gate__a_model_file_names_a_heuristic_or_another_shipped_model(tmp_path,
     (tmp_path / "5x5.json").write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=message):
         deeppack.load(str(tmp_path / "5x5.json"))
+
+
+def test_generalist_gate__max_contact_once_the_items_outweigh_the_bin():
+    """The shipped generalist names max contact as its fallback: on cuts it decides as without
+    the gate; on random items, past the bin's area, each action is max contact's."""
+    from deeppack import policies
+
+    gated, plain = deeppack.load("7x7"), deeppack.load("7x7", gate=False)
+    assert gated.fallback.name == "max-contact" and plain.fallback is None
+    for items in BENCHMARKS["cut-7x7"].sequences(10):
+        a, env_a = run_episode(DeepPackEnv(7, 7), gated, items)
+        b, env_b = run_episode(DeepPackEnv(7, 7), plain, items)
+        np.testing.assert_array_equal(env_a.state.free, env_b.state.free)
+    mc = policies.get("max-contact")
+    env = DeepPackEnv(7, 7, generator="paper-random")
+    obs, info = env.reset(seed=3)
+    gated.reset()
+    area, done, checked = 0, False, 0
+    while not done:
+        area += int((obs[1] == 0).sum())
+        got = gated.act(obs, info["action_mask"])
+        if area > 49:
+            assert got == mc.act(obs, info["action_mask"])
+            checked += 1
+        obs, _, done, _, info = env.step(got)
+    assert checked > 10
