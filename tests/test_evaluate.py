@@ -176,12 +176,20 @@ def test_cli_reproduce__episodes_20_writes_every_table(tmp_path, capsys):
     assert md == capsys.readouterr().out.rstrip("\n") + "\n"
     for heading in ("Table I:", "Table II:", "Table II(c)", "Fig. 6", "Distance to the limit"):
         assert heading in md
-    names = [n for n in policies.available() if n != "random"]
+    # the nine rectangle heuristics: not random, the stream options' or the polyomino baseline
+    stream = ("lookahead-", "buffer-", "bins-")
+    names = [
+        n
+        for n in policies.available()
+        if n not in ("random", "bottom-left-fill") and not n.startswith(stream)
+    ]
+    assert len(names) == 9
     data = json.loads((out / "reproduce.json").read_text())
     assert data["policies"] == [n for n in data["policies"] if n in names]
     assert sorted(data["policies"]) == sorted(names)
     for name in names:
         assert f"`{name}`" in md
+    assert "`buffer-bssf`" not in md and "`bottom-left-fill`" not in md
     for bench in data["benchmarks"].values():
         assert bench["episodes"] <= 20
         assert set(names) <= set(bench["summaries"])

@@ -103,11 +103,25 @@ class Report:
     files: list[Path] = field(default_factory=list)
 
 
+NOT_IN_TABLES = ("bottom-left-fill",)
+"""Registered heuristics the paper's tables leave out: the polyomino baseline (its own tables
+are in the README's polyomino section). The stream options' heuristics (``lookahead-``,
+``buffer-``, ``bins-``, :mod:`deeppack.policies.stream`) are left out too: without their
+option they are not what their names say."""
+
+
 def heuristics(include_random: bool = False) -> list[str]:
-    """Registered policy names in table order (the paper's three baselines first)."""
+    """The rectangle heuristics of the tables, in table order (the paper's three baselines
+    first): every registered policy but ``random`` (unless asked), the stream options' and
+    :data:`NOT_IN_TABLES`."""
     from . import policies
 
-    names = [n for n in policies.available() if include_random or n != "random"]
+    stream = ("lookahead-", "buffer-", "bins-")
+    names = [
+        n
+        for n in policies.available()
+        if (include_random or n != "random") and not n.startswith(stream) and n not in NOT_IN_TABLES
+    ]
     return [n for n in _FIRST if n in names] + sorted(n for n in names if n not in _FIRST)
 
 
