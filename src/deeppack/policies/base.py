@@ -35,6 +35,18 @@ class PolicyProtocol(Protocol):
     def reset(self, seed: int | None = None) -> None: ...
 
 
+def episode_copy(policy: Any) -> Any:
+    """A copy of ``policy`` that keeps its own episode state. A learned agent
+    (``deeppack.agents``) is copied shallowly: its networks are shared, and its per-episode
+    counters are plain attributes that ``reset`` rebinds. Anything else (a heuristic's free
+    lists, a random policy's generator) is copied whole."""
+    import copy
+
+    if type(policy).__module__.startswith("deeppack.agents"):
+        return copy.copy(policy)
+    return copy.deepcopy(policy)
+
+
 def reset_policy(policy: Any, seed: int | None) -> None:
     """Call ``policy.reset(seed)``, or ``policy.reset()`` when its ``reset`` takes no argument,
     or nothing when it has no ``reset``: the evaluator's one way to start a policy's episode."""

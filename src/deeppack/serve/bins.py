@@ -14,7 +14,6 @@ No web framework here: :mod:`deeppack.serve.app` wraps these in HTTP.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import threading
@@ -169,16 +168,11 @@ class PolicyCache:
 
 
 def fork(prototype: Any, seed: int) -> Any:
-    """A bin's own copy of a loaded policy, reset for a new episode with ``seed``.
+    """A bin's own copy of a loaded policy (:func:`deeppack.policies.base.episode_copy`: an
+    agent's networks shared, its counters its own), reset for a new episode with ``seed``."""
+    from ..policies.base import episode_copy, reset_policy
 
-    A learned agent (``deeppack.agents``) is copied shallowly: its networks are shared, and the
-    per-episode counters it keeps (the strong agent's items seen and area discarded) are plain
-    attributes that ``reset`` rebinds. Anything else (a heuristic's free lists, a random
-    policy's generator) is copied whole."""
-    from ..policies import reset_policy
-
-    module = type(prototype).__module__
-    p = copy.copy(prototype) if module.startswith("deeppack.agents") else copy.deepcopy(prototype)
+    p = episode_copy(prototype)
     reset_policy(p, seed)
     return p
 

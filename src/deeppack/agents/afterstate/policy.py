@@ -68,14 +68,12 @@ class AfterstatePolicy(Policy):
     def __copy__(self) -> AfterstatePolicy:
         """A copy with its own episode state (the networks shared) and its own copy of the
         fallback."""
-        import copy
+        from ...policies.base import episode_copy
 
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         if self.fallback is not None:
-            fb = self.fallback
-            deep = not type(fb).__module__.startswith("deeppack.agents")
-            new.fallback = copy.deepcopy(fb) if deep else copy.copy(fb)
+            new.fallback = episode_copy(self.fallback)
         return new
 
     @property
@@ -142,7 +140,7 @@ class AfterstatePolicy(Policy):
             self._t, self._discarded, self._area = 0, 0, 0
         self._area += item.area
         if self.fallback is not None and self.oversubscribed:
-            return self._fallback_act(observation, action_mask, item.area)
+            return self._fallback_act(observation, action_mask, item.area, skip)
         if not item.rectangular and not self.masks:
             raise ValueError(
                 f"{type(self).__name__} packs rectangles only; the item is irregular (a mask): "
@@ -177,13 +175,13 @@ class AfterstatePolicy(Policy):
         self._t += 1
         return action
 
-    def _fallback_act(self, observation, action_mask, area: int) -> int:
+    def _fallback_act(self, observation, action_mask, area: int, skip: int) -> int:
         """The fallback's decision; a strong fallback is handed this episode's counters."""
         fb = self.fallback
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
         action = fb.act(observation, action_mask)
-        if action == self.codec(observation[0], action_mask).skip:
+        if action == skip:
             self._discarded += area
         self._t += 1
         return action
