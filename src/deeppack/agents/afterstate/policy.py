@@ -135,17 +135,16 @@ class AfterstatePolicy(Policy):
         skip = codec.skip
         if w == 0:
             return skip
-        free_sum = int(free.sum())
-        if free_sum == free.size:  # an empty bin starts a new episode
-            self._t, self._discarded, self._area = 0, 0, 0
-        self._area += item.area
-        if self.fallback is not None and self.oversubscribed:
-            return self._fallback_act(observation, action_mask, item.area, skip)
         if not item.rectangular and not self.masks:
             raise ValueError(
                 f"{type(self).__name__} packs rectangles only; the item is irregular (a mask): "
                 "use the numpy strong agent (deeppack.load) or max-contact"
             )
+        if int(free.sum()) == free.size:  # an empty bin starts a new episode
+            self._new_episode()
+        self._area += item.area
+        if self.fallback is not None and self.oversubscribed:
+            return self._fallback_act(observation, action_mask, item, skip)
         mask = self.mask_for_item(free, item, action_mask)
         turns = []
         seen: list = []
@@ -170,20 +169,26 @@ class AfterstatePolicy(Policy):
                 best, action = float(dec.scores[k]), codec.encode(dec.rows[k], dec.cols[k], o)
         if skip_score > best:  # skip only when it scores best (ties go to the placement)
             action = skip
-        if action == skip:
-            self._discarded += item.area
-        self._t += 1
+        self._count(item, action == skip)
         return action
 
-    def _fallback_act(self, observation, action_mask, area: int, skip: int) -> int:
+    def _new_episode(self) -> None:
+        """Clear the episode's counters (an empty bin starts a new episode)."""
+        self._t, self._discarded, self._area = 0, 0, 0
+
+    def _count(self, item, skipped: bool) -> None:
+        """Count a decided item: one more seen, its area discarded when ``skipped``."""
+        if skipped:
+            self._discarded += item.area
+        self._t += 1
+
+    def _fallback_act(self, observation, action_mask, item, skip: int) -> int:
         """The fallback's decision; a strong fallback is handed this episode's counters."""
         fb = self.fallback
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
         action = fb.act(observation, action_mask)
-        if action == skip:
-            self._discarded += area
-        self._t += 1
+        self._count(item, action == skip)
         return action
 
 

@@ -109,25 +109,24 @@ class GeneralistPolicy(AfterstatePolicy):
         self._cache = {}
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
-        """The best-scoring feasible action (skip when skip scores best or nothing fits)."""
-        free, item = self.decode_item(observation)
-        H, W = free.shape
+        """The best-scoring feasible action (skip when skip scores best or nothing fits), in the
+        bin the observation shows."""
+        H, W = np.asarray(observation).shape[-2:]
         self.config = _Bin(W, H)
-        if item is None:
-            return super().act(observation, action_mask)
-        if not item.rectangular:
-            raise ValueError(
-                "the generalist packs rectangles only; the item is irregular (a mask): use the "
-                "numpy strong agent (deeppack.load('poly-cut-6x6')) or max-contact"
-            )
-        if free.all():  # an empty bin starts a new episode (as the counters do)
-            self.stats = StreamStats()
-        action = super().act(observation, action_mask)
+        return super().act(observation, action_mask)
+
+    def _new_episode(self) -> None:
+        """Clear the counters and the stream statistics."""
+        super()._new_episode()
+        self.stats = StreamStats()
+
+    def _count(self, item, skipped: bool) -> None:
+        """The counters, and the stream statistics with the item (discarded when skipped)."""
+        super()._count(item, skipped)
         w, h = item.width, item.height
-        self.stats = self.stats.see(w, h, w * h, W, H)
-        if action == self.codec(free, action_mask).skip:
+        self.stats = self.stats.see(w, h, w * h, self.config.width, self.config.height)
+        if skipped:
             self.stats = self.stats.discard(w * h)
-        return action
 
     def score(self, free: np.ndarray, items: list[tuple]) -> list[Decision]:
         """:func:`score_item` for each orientation offered."""
