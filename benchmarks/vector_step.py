@@ -8,6 +8,10 @@ reward and a random feasible action per bin (the same action sampler for both), 
 ``"sync"`` steps N separate envs. Prints total env steps per second (the median of three
 interleaved runs of each, after 5 untimed warm-up steps) and the ratio, in one run.
 Goal: the batched env at least 20x the sync env at N = 256 on 5x5 and 10x10.
+
+Both modes draw every episode's items with the same Python generator, once per episode; the last
+column is that cost alone per env step (drawing 2000 sequences), and ``1 / (that x sync steps/s)``
+bounds the ratio any batched env could reach with these generators.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 import deeppack
+import deeppack.generators
 
 
 def random_feasible(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
@@ -50,6 +55,16 @@ def steps_per_second(mode: str, n: int, side: int, generator: str, steps: int) -
     return n * steps / seconds
 
 
+def generator_seconds_per_step(side: int, generator: str, episodes: int = 2000) -> float:
+    """Seconds the generator alone spends per item (= per env step of a full episode)."""
+    gen = deeppack.generators.make_generator(generator)
+    rng = np.random.default_rng(0)
+    t0, items = time.perf_counter(), 0
+    for _ in range(episodes):
+        items += len(gen.item_array(rng, side, side))
+    return (time.perf_counter() - t0) / items
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=256)
@@ -59,8 +74,8 @@ def main() -> None:
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}, numpy {np.__version__}, one process, N = {args.envs}"
     )
-    print("| bin | generator | sync steps/s | batched steps/s | ratio |")
-    print("| --- | --- | ---: | ---: | ---: |")
+    print("| bin | generator | sync steps/s | batched steps/s | ratio | generator µs/step, bound |")
+    print("| --- | --- | ---: | ---: | ---: | ---: |")
     for side, generator in ((5, "paper-random"), (5, "cut"), (10, "paper-random"), (10, "strip")):
         # the median of three runs of each, interleaved, so a burst of load hits both alike
         sync_runs, fast_runs = [], []
@@ -72,7 +87,11 @@ def main() -> None:
                 steps_per_second("vector_entry_point", args.envs, side, generator, args.steps)
             )
         sync, fast = float(np.median(sync_runs)), float(np.median(fast_runs))
-        print(f"| {side}x{side} | {generator} | {sync:,.0f} | {fast:,.0f} | {fast / sync:.1f}x |")
+        g = generator_seconds_per_step(side, generator)
+        print(
+            f"| {side}x{side} | {generator} | {sync:,.0f} | {fast:,.0f} | {fast / sync:.1f}x "
+            f"| {g * 1e6:.2f} ({1 / (g * sync):.0f}x) |"
+        )
 
 
 if __name__ == "__main__":

@@ -128,3 +128,23 @@ def test_vector_masks__bit_rows_equal_the_summed_area_tables(W, H):
         w = rng.integers(0, W + 1, 64)
         h = np.where(w == 0, 0, rng.integers(1, H + 1, 64))
         np.testing.assert_array_equal(env._masks_bits(w, h), env._masks_table(w, h))
+
+
+@pytest.mark.parametrize("W, H", [(1, 1), (1, 7), (5, 5), (8, 8), (10, 10), (13, 6), (12, 13)])
+def test_vector_masks__footprint_words_equal_the_summed_area_tables(W, H):
+    """The footprint-table fast path (bins up to 160 cells, the grid in a few uint64 words) gives
+    the summed-area tables' masks, including an 8x8 bin whose grid fills a word exactly, and
+    its cover table marks exactly the cells the rule covers."""
+    rng = np.random.default_rng(W * 100 + H)
+    env = DeepPackVectorEnv(64, W, H)
+    assert env._footprints is not None
+    for _ in range(5):
+        env._free[:] = rng.random((64, H, W)) < rng.uniform(0.0, 1.0)
+        env._free[0] = 1  # an empty bin: only the bin's edge can refuse a placement
+        w = rng.integers(0, W + 1, 64)
+        h = np.where(w == 0, 0, rng.integers(1, H + 1, 64))
+        np.testing.assert_array_equal(env._masks_footprints(w, h), env._masks_table(w, h))
+    rr, cc = np.mgrid[0:H, 0:W]
+    for w, h, r, c in [(1, 1, 0, 0), (W, H, 0, 0), (1, H, 0, W - 1), (max(1, W // 2), 1, H - 1, 0)]:
+        want = (rr >= r) & (rr < r + h) & (cc >= c) & (cc < c + w)
+        np.testing.assert_array_equal(env._cover[w, h, r * W + c].reshape(H, W), want)

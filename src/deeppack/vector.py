@@ -119,12 +119,17 @@ class DeepPackVectorEnv(VectorEnv):
         self._free = np.ones((N, H, W), np.uint8)
         self._nfree = np.full(N, H * W, np.int64)  # free cells per bin
         self._mask_now = np.ones((N, W * H + 1), np.int8)  # the masks last handed out
-        self._ids = np.zeros((N, H, W), np.int32)
         self._t = np.zeros(N, np.int64)
         self._counts = np.zeros((N, 3), np.int64)  # placed, skipped, invalid
         self._done = np.ones(N, bool)
         self._autoreset = np.zeros(N, bool)
         self._rr = np.arange(H)[None, :, None]  # (1, H, 1)
+        self._footprints = self._cover = None
+        if W * H <= _FOOTPRINT_CELLS:
+            self._footprints = _footprint_table(W, H)
+            # (W+1, H+1, cells, cells) bool: the cells a w x h item covers from each top-left
+            bits = np.ascontiguousarray(self._footprints.transpose(0, 1, 3, 2)).view(np.uint8)
+            self._cover = np.unpackbits(bits, axis=3, count=W * H, bitorder="little").astype(bool)
         self._cc = np.arange(W)[None, None, :]  # (1, 1, W)
 
     # ------------------------------------------------------------------ gymnasium API
@@ -226,7 +231,6 @@ class DeepPackVectorEnv(VectorEnv):
         self._n[idx] = lens
         self._free[idx] = 1
         self._nfree[idx] = self.width * self.height
-        self._ids[idx] = 0
         self._t[idx] = 0
         self._counts[idx] = 0
         self._done[idx] = lens == 0
@@ -262,14 +266,16 @@ class DeepPackVectorEnv(VectorEnv):
         bad = ~skip & ~put
         k = idx[put]
         rp, cp, wp, hp = r[put], c[put], w[put], h[put]
-        cov = (
-            (self._rr >= rp[:, None, None])
-            & (self._rr < (rp + hp)[:, None, None])
-            & (self._cc >= cp[:, None, None])
-            & (self._cc < (cp + wp)[:, None, None])
-        )  # (K placing, H, W)
-        self._free[k] = np.where(cov, 0, self._free[k])
-        self._ids[k] = np.where(cov, (self._counts[k, 0] + 1)[:, None, None], self._ids[k])
+        if self._cover is not None:  # (K placing, H, W): the placed items' cells
+            cov = self._cover[wp, hp, rp * W + cp].reshape(-1, H, W)
+        else:
+            cov = (
+                (self._rr >= rp[:, None, None])
+                & (self._rr < (rp + hp)[:, None, None])
+                & (self._cc >= cp[:, None, None])
+                & (self._cc < (cp + wp)[:, None, None])
+            )
+        self._free[k] &= ~cov
         self._nfree[k] -= wp * hp
         self._counts[idx, 0] += put
         self._counts[idx, 1] += skip
@@ -296,7 +302,29 @@ class DeepPackVectorEnv(VectorEnv):
 
     def _masks(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
         """``(N, W*H + 1)`` int8 action masks for items ``(w, h)`` (skip always 1)."""
+        if self._footprints is not None:
+            return self._masks_footprints(w, h)
         return self._masks_bits(w, h) if self.width <= 64 else self._masks_table(w, h)
+
+    def _masks_footprints(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """:meth:`_masks` for bins of at most :data:`_FOOTPRINT_CELLS` cells: the whole grid is
+        a few ``uint64`` words (bit ``r*W + c`` is cell ``(r, c)`` free), and a placement is
+        feasible when its footprint's bits (a table built once per bin size) are all free."""
+        N, cells = self.num_envs, self.width * self.height
+        nbytes = self._footprints.shape[2] * 8
+        packed = np.zeros((N, nbytes), np.uint8)
+        packed[:, : (cells + 7) // 8] = np.packbits(
+            self._free.reshape(N, cells), axis=1, bitorder="little"
+        )
+        occupied = ~packed.view(np.uint64)  # (N, words); bits past the grid count as occupied
+        foot = self._footprints[w, h]  # (N, words, cells); all ones where it leaves the bin
+        clash = foot[:, 0] & occupied[:, :1]
+        for k in range(1, foot.shape[1]):
+            clash |= foot[:, k] & occupied[:, k : k + 1]
+        ok = clash == 0
+        mask = np.ones((N, self.codec.n), np.int8)
+        mask[:, :-1] = ok
+        return mask
 
     def _masks_table(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:
         """:meth:`_masks` for any width, from each bin's summed-area table."""
@@ -389,6 +417,39 @@ class DeepPackVectorEnv(VectorEnv):
     def action_masks(self) -> np.ndarray:
         """The current ``(N, W*H + 1)`` action masks (for maskable algorithms)."""
         return self._masks(*self._current())
+
+
+# Up to here the footprint tables beat the bit rows (benchmarks/vector_step.py); both tables
+# together are under 6 MB at 160 cells.
+_FOOTPRINT_CELLS = 160
+
+
+def _footprint_table(width: int, height: int) -> np.ndarray:
+    """``(W+1, H+1, words, W*H)`` uint64: the bits of a ``w x h`` item's cells with its top-left
+    at cell ``r*W + c`` (bit ``r'*W + c'`` is cell ``(r', c')``); all ones for an item that
+    leaves the bin there and for ``w == 0`` or ``h == 0`` (no item), which no bin can take."""
+    W, H, cells = width, height, width * height
+    words = cells // 64 + 1  # at least one bit past the grid, which is never free
+    table = np.zeros((W + 1, H + 1, cells, words * 64), bool)
+    r = np.arange(H)[:, None]
+    c = np.arange(W)[None, :]
+    for w in range(W + 1):
+        for h in range(H + 1):
+            # cells[k] of the footprint at top-left (R, C): R <= r < R+h and C <= c < C+w
+            rows = (r[None, None] >= np.arange(H)[:, None, None, None]) & (
+                r[None, None] < np.arange(H)[:, None, None, None] + h
+            )  # (H_top, 1, H, 1)
+            cols = (c[None, None] >= np.arange(W)[None, :, None, None]) & (
+                c[None, None] < np.arange(W)[None, :, None, None] + w
+            )  # (1, W_left, 1, W)
+            foot = (rows & cols).reshape(cells, cells)
+            inside = (np.arange(H)[:, None] + h <= H) & (np.arange(W)[None, :] + w <= W)
+            foot[~inside.ravel() | (w == 0) | (h == 0)] = True
+            table[w, h, :, :cells] = foot
+            table[w, h, ~inside.ravel() | (w == 0) | (h == 0), cells:] = True
+    packed = np.packbits(table, axis=3, bitorder="little")  # (W+1, H+1, cells, words*8)
+    words_last = np.ascontiguousarray(packed).view(np.uint64)  # (W+1, H+1, cells, words)
+    return np.ascontiguousarray(words_last.transpose(0, 1, 3, 2))  # one word's bits together
 
 
 def _clusters(occupied: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
