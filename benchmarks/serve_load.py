@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import os
 import platform
@@ -141,7 +142,7 @@ class Client:
         self.srv = srv
         self.shared = shared
         self.rng = np.random.default_rng(1000 + k)
-        self.log: dict[str, list[dict]] = {}  # bin id -> answers received, in order
+        self.log: dict[str, list[bytes]] = {}  # bin id -> answers received (JSON), in order
         self.latencies: list[float] = []
         self.errors: list[str] = []
         self.retries = 0
@@ -209,7 +210,7 @@ class Client:
                 continue
             first_frame = False
             ans = json.loads(data)
-            self.log[bin_id].append(ans)
+            self.log[bin_id].append(data)  # bytes until the check: no load on the collector
             timed = t0 >= self.shared["timed_from"]  # not in the warm-up
             if timed and kills == self.shared["kills"] and not self.shared["killing"]:
                 self.latencies.append(dt)  # a request that waited out a restart is not timed
@@ -262,7 +263,8 @@ def check(clients: list[Client], srv: ServerProcess, db: Path, size: tuple[int, 
         stored.setdefault(bin_id, []).append(json.loads(answer))
     conn.close()
     for c in clients:
-        for bin_id, answers in c.log.items():
+        for bin_id, raw in c.log.items():
+            answers = [json.loads(a) for a in raw]
             hist, rows = histories.get(bin_id, []), stored.get(bin_id, [])
             lost_api += sum(1 for a in answers if a["step"] > len(hist) or hist[a["step"] - 1] != a)
             lost_db += sum(1 for a in answers if a["step"] > len(rows) or rows[a["step"] - 1] != a)
@@ -294,6 +296,8 @@ async def main_async(args: argparse.Namespace) -> int:
     srv = ServerProcess(db, token=uuid.uuid4().hex).start()
     print(f"server: {srv.url} (db {db})")
     clients = [Client(k, args, srv, shared) for k in range(args.clients)]
+    gc.collect()
+    gc.freeze()  # the client's own start-up is out of its collector's way (not the server's)
     shared["deadline"] = time.monotonic() + args.seconds
     shared["timed_from"] = time.perf_counter() + args.warmup
     shared["hard_deadline"] = shared["deadline"] + 60

@@ -547,11 +547,11 @@ def test_replayed_policy__matches_an_uninterrupted_one():
         full = _reference_answers("abcd", policy, items)
         b = Bin("abcd", 10, 10, policy)
         for ans in full[:6]:
-            b.replay(ans)
+            b.replay(json.dumps(ans))
         cache = PolicyCache()
         for ans, it in zip(full[6:], items[6:], strict=True):
             got, nxt = b.decide(cache, check_item(*it, 10, 10))
-            b.commit(got, nxt, None, None)
+            b.commit(json.dumps(got), nxt, None, None)
             assert got == ans, policy
         assert b.mismatches == 0
         assert np.array_equal(np.array(b.state.free), np.array(full[-1]["grid"]))

@@ -95,6 +95,6 @@ def test_service__a_cancelled_request_still_applies_its_commit(tmp_path):
         return b, json.loads(text)
 
     b, second = asyncio.run(main())
-    assert [a["step"] for a in b.history] == [1, 2] and second["step"] == 2
+    assert [json.loads(a)["step"] for a in b.history] == [1, 2] and second["step"] == 2
     rows = sqlite3.connect(db).execute("SELECT step, answer FROM steps ORDER BY step").fetchall()
-    assert [json.loads(a) for _, a in rows] == b.history
+    assert [a for _, a in rows] == b.history

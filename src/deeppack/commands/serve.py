@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import ipaddress
 import os
 import socket
@@ -103,6 +104,11 @@ def run(args: argparse.Namespace) -> int:
 
     app = create_app(args.db, token)
     n = len(app.service.bins)
+    # Everything loaded so far (torch, the models, the bins replayed from the database) lives as
+    # long as the server: out of the cycle collector's sight, a full collection no longer walks
+    # it mid-request (one took 50-190 ms in the load test before).
+    gc.collect()
+    gc.freeze()
     try:  # refuse a taken port in one line, before uvicorn logs a traceback
         fam = socket.AF_INET6 if ":" in args.host else socket.AF_INET
         with socket.socket(fam, socket.SOCK_STREAM) as s:

@@ -294,8 +294,8 @@ class Service:
                     "fields": json.loads(row["calibration"]),
                     "reference": row["reference"],
                 }
-            for ans, key, digest in steps:
-                b.replay(ans)
+            for text, key, digest in steps:
+                b.replay(text)
                 if key is not None:
                     b.keys[key] = (digest or "", len(b.history) - 1)
             b.lock = asyncio.Lock()
@@ -381,7 +381,7 @@ class Service:
             b.check_room()
             await self.write(
                 [self.step_row(b, ans, text, key, digest)],
-                lambda: b.commit(ans, nxt, key, digest),
+                lambda: b.commit(text, nxt, key, digest),
             )
         return text, False
 
@@ -407,7 +407,7 @@ def _first_answer(b: Bin, key: str, digest: str) -> str:
     first, index = b.keys[key]
     if first != digest:
         raise BinError(f"Idempotency-Key {key!r:.60} was used for a different request", 409)
-    return json.dumps(b.history[index])
+    return b.history[index]
 
 
 REPLAYED = {"Idempotent-Replayed": "true"}
@@ -703,7 +703,7 @@ def create_app(db: str | Path, token: str | None) -> Guard:
             view["meta"]["step"] = ans["step"]
 
             def then() -> None:
-                b.commit(ans, nxt, key, digest)
+                b.commit(text, nxt, key, digest)
                 b.calibration = cal
                 if doc is not None:
                     b.calibration_doc = doc

@@ -263,7 +263,11 @@ class Bin:
     items: str = "rect"
     """``"rect"`` or ``"polyomino"`` (:data:`ITEM_KINDS`): whether masks may be posted."""
     state: PackState = None  # type: ignore[assignment]
-    history: list[dict] = field(default_factory=list)
+    history: list[str] = field(default_factory=list)
+    """Every answer so far, in order, as the JSON text its client got (:meth:`answer` parses
+    one). Text, not dicts: Python's cycle collector does not trace strings, so a service holding
+    millions of answers pauses no longer for it (the dicts' grids made full collections take
+    100-190 ms mid-request at 40,000 answers)."""
     keys: dict[str, tuple[str, int]] = field(default_factory=dict)
     """Idempotency-Key -> (request hash, index into ``history``)."""
     policy: Any = None
@@ -325,7 +329,7 @@ class Bin:
             "pe": self.state.pe,
             "steps": len(self.history),
             "since": since,
-            "history": self.history[since:],
+            "history": [json.loads(t) for t in self.history[since:]],
             "frame": None if self.frame is None else self.frame["meta"],
         }
 
@@ -344,7 +348,8 @@ class Bin:
         policy = fork(cache.get(self.policy_name), self.seed)
         codec = self.codec
         state = PackState.empty(self.width, self.height)
-        for ans in self.history:
+        for text in self.history:
+            ans = json.loads(text)
             state = self._before(state, ans)
             item = answer_item(ans)
             obs, mask = observe(state, item, codec)
@@ -390,18 +395,24 @@ class Bin:
                 ans["mask"] = item.mask.tolist()
         return ans, nxt
 
-    def commit(self, ans: dict, nxt: PackState, key: str | None, digest: str | None) -> None:
+    def answer(self, index: int) -> dict:
+        """Answer ``index`` of :attr:`history` (0-based), parsed."""
+        return json.loads(self.history[index])
+
+    def commit(self, text: str, nxt: PackState, key: str | None, digest: str | None) -> None:
+        """Record an answer (its JSON ``text``) and move to its state ``nxt``."""
         self.state = nxt
-        self.history.append(ans)
+        self.history.append(text)
         if key is not None:
             self.keys[key] = (digest or "", len(self.history) - 1)
 
-    def replay(self, ans: dict) -> None:
-        """Apply a stored answer (loading the database): the state moves by the recorded action;
-        a grid that differs from the stored one is an error."""
+    def replay(self, text: str) -> None:
+        """Apply a stored answer (its JSON text, loading the database): the state moves by the
+        recorded action; a grid that differs from the stored one is an error."""
+        ans = json.loads(text)
         state = self._before(self.state, ans)
         nxt, _, _ = transition.step(state, answer_item(ans), ans["action"], self.codec)
         if nxt.free.tolist() != ans["grid"]:
             raise ValueError(f"bin {self.id} step {ans['step']}: the stored grid does not replay")
         self.state = nxt
-        self.history.append(ans)
+        self.history.append(text)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures as cf
 import contextlib
-import json
 import queue
 import sqlite3
 import threading
@@ -120,8 +119,8 @@ class Store:
             raise
 
     # -------------------------------------------------------------- reading (at start-up)
-    def load(self) -> list[tuple[dict, list[tuple[dict, str | None, str | None]]]]:
-        """Every bin as ``(row, [(answer, key, hash), ...])`` in creation and step order."""
+    def load(self) -> list[tuple[dict, list[tuple[str, str | None, str | None]]]]:
+        """Every bin as ``(row, [(answer JSON, key, hash), ...])`` in creation and step order."""
         bins = []
         cur = self.conn.execute(
             "SELECT id, width, height, policy, rotation, created, calibration, reference, items "
@@ -134,7 +133,7 @@ class Store:
             "SELECT bin_id, answer, idem_key, req_hash FROM steps ORDER BY bin_id, step"
         ):
             if bin_id in steps:
-                steps[bin_id].append((json.loads(answer), key, digest))
+                steps[bin_id].append((answer, key, digest))
         for r in rows:
             bins.append((r, steps[r["id"]]))
         return bins
