@@ -303,12 +303,14 @@ async def main_async(args: argparse.Namespace) -> int:
     shared["hard_deadline"] = shared["deadline"] + 60
     load0 = os.getloadavg()
     pid0, cpu0 = srv.proc.pid, cpu_seconds(srv.proc.pid)
+    own0 = time.process_time()
     t0 = time.perf_counter()
     tasks = [asyncio.create_task(c.run()) for c in clients]
     if args.kill:
         tasks.append(asyncio.create_task(killer(srv, shared, args.seconds / 2)))
     await asyncio.gather(*tasks)
     wall = time.perf_counter() - t0
+    own = time.process_time() - own0
     load1 = os.getloadavg()
     cpu = cpu_seconds(srv.proc.pid) - (cpu0 if srv.proc.pid == pid0 else 0.0)
     lat = np.array([x for c in clients for x in c.latencies]) * 1e3
@@ -339,6 +341,10 @@ async def main_async(args: argparse.Namespace) -> int:
         print(
             f"server CPU: {cpu:.1f} s = {per:.2f} ms per placement (all its threads), so "
             f"one core of this machine could answer at most {1e3 / per:.0f} /s"
+        )
+        print(
+            f"client CPU (this process, all clients): {own:.1f} s = "
+            f"{1e3 * own / max(answered, 1):.2f} ms per placement"
         )
     print(f"errors: {len(errors)}" + (f" (first: {errors[0]})" if errors else ""))
     if args.kill:

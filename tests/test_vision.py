@@ -562,3 +562,50 @@ def test_grid_panel__outlines_an_irregular_items_cells_not_its_bounding_box():
     x_in, x_out = 1 * cell + m + cell // 2, 2 * cell + m + cell // 2  # mid cells (1,1) and (1,2)
     assert tuple(out[y, x_in]) == BLUE and tuple(rect[y, x_in]) == BLUE
     assert tuple(rect[y, x_out]) == BLUE and tuple(out[y, x_out]) != BLUE
+
+
+# ---------------------------------------------------------------------- frames held in memory
+def test_read_depth_bytes__equals_read_depth_of_the_same_file(tmp_path):
+    """An upload read in memory is the file read from disk, for a 16-bit PNG (0 = missing),
+    a millimetre .npy and a metre .npy; a bad upload's error names it, not a temp path."""
+    from deeppack.vision.io import read_depth, read_depth_bytes, write_depth_png
+
+    rng = np.random.default_rng(3)
+    mm = rng.uniform(300, 900, (40, 60)).astype(np.float32)
+    mm[5, 7] = np.nan
+    png = write_depth_png(tmp_path / "d.png", mm)
+    np.save(tmp_path / "mm.npy", mm)
+    np.save(tmp_path / "m.npy", mm / 1000.0)
+    for name in ("d.png", "mm.npy", "m.npy"):
+        p = tmp_path / name
+        want = read_depth(p)
+        got = read_depth_bytes(p.read_bytes(), "upload")
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_array_equal(got[~np.isnan(got)], want[~np.isnan(want)])
+    assert np.isnan(read_depth_bytes(png.read_bytes())[5, 7])
+    with pytest.raises(VisionError, match="cannot read depth.png"):
+        read_depth_bytes(png.read_bytes()[:60], "depth.png")
+    with pytest.raises(VisionError, match="neither a PNG nor a .npy"):
+        read_depth_bytes(b"hello", "depth.png")
+
+
+def test_as_depth_mm__unsigned_fast_path_equals_the_general_rule():
+    """A uint16 frame (a PNG's) converts as the general rule converts its float copy."""
+    from deeppack.vision.depth import as_depth_mm
+
+    raw = np.random.default_rng(4).integers(0, 2000, (30, 40)).astype(np.uint16)
+    raw[0, :5] = 0
+    for units in ("mm", "m"):
+        a, b = as_depth_mm(raw, units=units), as_depth_mm(raw.astype(np.float64), units=units)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+        np.testing.assert_allclose(a[~np.isnan(a)], b[~np.isnan(b)], rtol=1e-6)
+
+
+def test_cell_corners__are_cell_to_pixel_of_every_corner():
+    cal = Calibration(flat_frame(), grid=(6, 4), region=RECT)
+    corners = cal.cell_corners()
+    assert len(corners) == 5 and all(len(r) == 7 for r in corners)
+    for r in range(5):
+        for c in range(7):
+            x, y = cal.cell_to_pixel(r, c)
+            assert corners[r][c] == [round(x, 1), round(y, 1)]

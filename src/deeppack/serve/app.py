@@ -670,18 +670,18 @@ def create_app(db: str | Path, token: str | None) -> Guard:
                 it, src = F.item_cells(cal, fields, arrays.get("item"), b.polyomino)
                 if getattr(it, "rectangular", True):  # a mask was checked against the bin
                     it = check_item(*it, b.width, b.height)
-                return arrays, cal, reading, it, src
+                return F.view_depth(arrays["depth"]), cal, reading, it, src
 
             b.check_room()
             try:
-                arrays, cal, reading, it, src = await run_in_threadpool(perceive)
+                shown, cal, reading, it, src = await run_in_threadpool(perceive)
             except ModuleNotFoundError as exc:
                 raise BinError(
                     f"frames need {exc.name!r}: pip install 'deeppack[serve]'", 501
                 ) from None
             ans, nxt = b.decide(service.cache, it, reading.free)
             cell = None if ans["row"] is None else (ans["row"], ans["col"])
-            view = await run_in_threadpool(F.frame_view, cal, arrays["depth"], reading, cell)
+            view = F.frame_view(cal, shown, reading.unknown)
             ans["frame"] = {
                 "grid": reading.free.tolist(),
                 "unknown_cells": view["meta"]["unknown_cells"],

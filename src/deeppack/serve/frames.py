@@ -1,15 +1,13 @@
 """Frame-fed bins: uploaded depth frames read exactly as ``deeppack pack`` reads its files.
 
-The uploads are written to a private temporary file and read with
-:func:`deeppack.vision.io.read_depth`, so the formats, units and limits are those of the CLI;
+The uploads are read in memory by :func:`deeppack.vision.io.read_depth_bytes`, the reader of
+``deeppack pack``'s files, so the formats, units and limits are those of the CLI;
 calibration is :class:`deeppack.vision.Calibration` with the CLI's flags as form fields.
 """
 
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from typing import Any
 
 import numpy as np
@@ -26,25 +24,19 @@ READ_FIELDS = ("threshold_mm", "occupied_fraction", "min_valid", "flying_mm")
 
 
 def read_upload(data: bytes, name: str, units: str = "auto") -> np.ndarray:
-    """An uploaded depth frame (16-bit PNG in mm, or ``.npy``) as float32 mm."""
+    """An uploaded depth frame (16-bit PNG in mm, or ``.npy``) as float32 mm, read in memory
+    by :func:`deeppack.vision.io.read_depth_bytes` (the CLI's formats, units and limits)."""
     from ..vision import VisionError
-    from ..vision.io import read_depth
+    from ..vision.io import read_depth_bytes
 
     if not data:
         raise BinError(f"{name}: empty upload")
-    suffix = ".png" if data[:8] == _PNG else ".npy" if data[:6] == _NPY else ""
-    if not suffix:
+    if data[:8] != _PNG and data[:6] != _NPY:
         raise BinError(f"{name}: neither a PNG nor a .npy depth image")
-    tmpdir = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-    fd, path = tempfile.mkstemp(suffix=suffix, prefix="deeppack-", dir=tmpdir)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        return read_depth(path, units=units)
+        return read_depth_bytes(data, "the upload", units=units)
     except VisionError as exc:
-        raise BinError(f"{name}: {str(exc).replace(path, 'the upload')}") from None
-    finally:
-        os.unlink(path)
+        raise BinError(f"{name}: {exc}") from None
 
 
 def parse_numbers(text: str, name: str, counts: tuple[int, ...]) -> list[float]:
@@ -140,22 +132,24 @@ VIEW_SIDE = 320
 """The web view's picture of a frame is at most this many pixels a side."""
 
 
-def frame_view(cal: Any, depth: np.ndarray, reading: Any, cell: tuple | None) -> dict:
-    """What the web view needs of a frame: the depth, subsampled to at most
-    :data:`VIEW_SIDE` pixels a side (drawn by :func:`frame_png` when asked for), where the
-    grid's cell corners fall in the full frame, and the cells read as unknown."""
-    d = np.asarray(depth, np.float32)
+def view_depth(depth: np.ndarray) -> np.ndarray:
+    """The frame subsampled to at most :data:`VIEW_SIDE` pixels a side, float32 mm: what the web
+    view draws (by :func:`frame_png`, when asked for)."""
+    d = np.asarray(depth)
     step = max(1, -(-max(d.shape) // VIEW_SIDE))
-    W, H = cal.width, cal.height
-    corners = [
-        [[round(v, 1) for v in cal.cell_to_pixel(r, c)] for c in range(W + 1)] for r in range(H + 1)
-    ]
+    return d[::step, ::step].astype(np.float32)
+
+
+def frame_view(cal: Any, depth: np.ndarray, unknown: np.ndarray) -> dict:
+    """What the web view needs of a frame: its :func:`view_depth` ``depth``, where the grid's
+    cell corners fall in the full frame, and the cells read as unknown."""
+    rows, cols = cal.image_shape
     meta = {
-        "image": [int(d.shape[1]), int(d.shape[0])],
-        "corners": corners,
-        "unknown_cells": np.argwhere(reading.unknown).tolist(),
+        "image": [int(cols), int(rows)],
+        "corners": cal.cell_corners(),
+        "unknown_cells": np.argwhere(unknown).tolist(),
     }
-    return {"depth": d[::step, ::step].copy(), "png": None, "meta": meta}
+    return {"depth": depth, "png": None, "meta": meta}
 
 
 def frame_png(view: dict) -> bytes:

@@ -112,6 +112,12 @@ def as_depth_mm(depth: object, units: str = "mm", name: str = "depth") -> np.nda
         raise VisionError(f"{name} must be a 2-D (rows, cols) image, got shape {arr.shape}{hint}")
     if arr.shape[0] < 2 or arr.shape[1] < 2:
         raise VisionError(f"{name} must be at least 2 x 2 pixels, got shape {arr.shape}")
+    if np.issubdtype(arr.dtype, np.unsignedinteger):  # a PNG's: never negative, always finite
+        out = arr.astype(np.float32)
+        if units == "m":
+            out *= 1000.0
+        out[arr == 0] = np.nan
+        return out
     with np.errstate(invalid="ignore", over="ignore"):
         out = arr.astype(np.float32)
         if units == "m":
@@ -363,6 +369,7 @@ class Calibration:
         cells = np.array([[0, 0], [W, 0], [W, H], [0, H]], dtype=np.float64)
         self._to_cells = _homography(self.corners, cells)  # image (x, y) -> bin (u, v)
         self._to_image = _homography(cells, self.corners)
+        self._corners_px: list | None = None  # cell_corners(), once asked for
         rows, cols = self.image_shape
         x0, y0 = np.floor(self.corners.min(axis=0)).astype(int)
         x1, y1 = np.ceil(self.corners.max(axis=0)).astype(int)
@@ -630,6 +637,18 @@ class Calibration:
         px_w = (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3])) / 2
         px_h = (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])) / 2
         return float(px_w) / self.width, float(px_h) / self.height
+
+    def cell_corners(self) -> list[list[list[float]]]:
+        """Image ``[x, y]`` of every cell corner, ``(H+1) x (W+1)``, rounded to 0.1 px (computed
+        once per calibration)."""
+        if self._corners_px is None:
+            cols, rows = np.meshgrid(np.arange(self.width + 1.0), np.arange(self.height + 1.0))
+            x, y = _apply(self._to_image, cols, rows)
+            self._corners_px = [
+                [[round(float(a), 1), round(float(b), 1)] for a, b in zip(xr, yr, strict=True)]
+                for xr, yr in zip(x, y, strict=True)
+            ]
+        return self._corners_px
 
     def cell_to_pixel(self, row: float, col: float) -> tuple[float, float]:
         """Image ``(x, y)`` of the floor point at bin coordinates ``(u=col, v=row)``."""
