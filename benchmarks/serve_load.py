@@ -15,11 +15,13 @@ placed twice; the same checks then show that nothing answered was lost.
 
 The clients speak HTTP/1.1 on raw asyncio streams (keep-alive, one connection each) to leave the
 shared CPU to the server. ``--mode frames`` posts 640 x 480 depth frames of random scenes (the
-synthetic camera, one calibration per bin, the item in cells).
+synthetic camera, one calibration per bin, the item in cells), as 16-bit PNGs or, with
+``--frame-format npy``, as ``.npy`` arrays of uint16 millimetres (no decoding to speak of).
 
     .venv/bin/python benchmarks/serve_load.py --clients 64 --seconds 20
     .venv/bin/python benchmarks/serve_load.py --clients 64 --seconds 20 --kill
     .venv/bin/python benchmarks/serve_load.py --mode frames --clients 8 --seconds 20
+    .venv/bin/python benchmarks/serve_load.py --mode frames --frame-format npy --clients 8
 """
 
 from __future__ import annotations
@@ -113,8 +115,11 @@ def multipart(fields: dict[str, str], files: dict[str, bytes]) -> tuple[bytes, s
     return b"".join(parts), f"multipart/form-data; boundary={boundary}"
 
 
-def scene_frames(n: int, grid: tuple[int, int], seed: int) -> tuple[bytes, list[bytes]]:
-    """A 640 x 480 empty-bin frame and ``n`` frames of random scenes, as 16-bit PNG bytes."""
+def scene_frames(
+    n: int, grid: tuple[int, int], seed: int, fmt: str = "png"
+) -> tuple[bytes, list[bytes]]:
+    """A 640 x 480 empty-bin frame and ``n`` frames of random scenes, as 16-bit PNG bytes or
+    (``fmt="npy"``) ``.npy`` bytes of the same uint16 millimetres."""
     import io
 
     from deeppack.vision.camera import DepthCamera, Scene
@@ -127,11 +132,18 @@ def scene_frames(n: int, grid: tuple[int, int], seed: int) -> tuple[bytes, list[
     def png(depth: np.ndarray) -> bytes:
         with tempfile.NamedTemporaryFile(suffix=".png") as fh:
             write_depth_png(fh.name, depth)
-            return Path(fh.name).read_bytes()
+            data = Path(fh.name).read_bytes()
+        if fmt == "png":
+            return data
+        from deeppack.vision.io import read_depth_bytes
+
+        mm = np.nan_to_num(read_depth_bytes(data), nan=0.0).astype(np.uint16)  # the PNG's pixels
+        buf = io.BytesIO()
+        np.save(buf, mm, allow_pickle=False)
+        return buf.getvalue()
 
     ref = png(cam.render(Scene((600.0, 600.0), []), rng=0))
     frames = [png(cam.render(random_scene(rng, grid=grid, keep=0.4), rng=i + 1)) for i in range(n)]
-    del io
     return ref, frames
 
 
@@ -291,7 +303,9 @@ async def main_async(args: argparse.Namespace) -> int:
     shared: dict = {"answered": 0, "kills": 0, "killing": False}
     if args.mode == "frames":
         t0 = time.perf_counter()
-        shared["reference"], shared["frames"] = scene_frames(4, args.size, seed=7)
+        shared["reference"], shared["frames"] = scene_frames(
+            4, args.size, seed=7, fmt=args.frame_format
+        )
         print(f"frames: 4 random 640x480 scenes rendered in {time.perf_counter() - t0:.1f} s")
     srv = ServerProcess(db, token=uuid.uuid4().hex).start()
     print(f"server: {srv.url} (db {db})")
@@ -327,7 +341,8 @@ async def main_async(args: argparse.Namespace) -> int:
     )
     pace = f"{args.rate:g} items/s each" if args.rate else "back to back"
     print(
-        f"mode {args.mode}, bin {args.size[0]}x{args.size[1]}, default agent, "
+        f"mode {args.mode}{f' ({args.frame_format})' if args.mode == 'frames' else ''}, "
+        f"bin {args.size[0]}x{args.size[1]}, default agent, "
         f"{args.clients} clients ({pace}), {wall:.1f} s"
     )
     print(f"placements answered: {answered} ({answered / wall:.0f} /s)")
@@ -369,6 +384,12 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=64)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--mode", choices=("items", "frames"), default="items")
+    ap.add_argument(
+        "--frame-format",
+        choices=("png", "npy"),
+        default="png",
+        help="how --mode frames sends its frames (default 16-bit PNG)",
+    )
     ap.add_argument("--size", type=lambda s: parse_size(s, "--size"), default=(10, 10))
     ap.add_argument(
         "--warmup", type=float, default=2.0, help="seconds at the start not timed (default 2)"
