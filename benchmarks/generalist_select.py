@@ -2,13 +2,15 @@
 
 Usage: python benchmarks/generalist_select.py MODEL.json [MODEL.json ...] [--kappa 0,0.5,1]
        [--per-cell 20] [--seed 77000]
+       python benchmarks/generalist_select.py --symmetry none,transpose [--per-cell 20]
 
 The selection set is the trainer's validation layout (every training family on each of
 ``deeppack.training.generalist.VAL_BINS``) drawn from ``--seed``, disjoint from the trainer's
 validation seed, its training seeds and every named benchmark's. Each candidate is played on the
 same sequences; ``kappa`` scales the learned part of ``V`` (0 = the max-contact prior alone).
 Printed: mean PE per family and overall, and the paired difference to the prior with its 95 %
-CI.
+CI. ``--symmetry`` instead plays the shipped policy (``deeppack.load("generalist",
+symmetry=S)``, stream gate included) for each ``S`` listed, paired against the first.
 """
 
 from __future__ import annotations
@@ -31,9 +33,23 @@ def pes(net: ConvValueNet, seqs: list) -> np.ndarray:
     return np.array([G.packing_efficiency(play(net, it, W, H)[0].free) for W, H, _, it in seqs])
 
 
+def policy_pes(policy, seqs: list) -> np.ndarray:
+    """PE of ``policy`` on each ``(W, H, family, items)`` through the env and the evaluator."""
+    from deeppack.env import DeepPackEnv
+    from deeppack.evaluate import run_episode
+
+    envs: dict = {}
+    out = []
+    for W, H, _, items in seqs:
+        env = envs.setdefault((W, H), DeepPackEnv(width=W, height=H))
+        out.append(run_episode(env, policy, items, seed=0)[0].pe)
+    return np.array(out)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("models", nargs="+")
+    p.add_argument("models", nargs="*")
+    p.add_argument("--symmetry", default=None, help="compare these symmetries of the shipped one")
     p.add_argument("--kappa", default="0,0.5,1")
     p.add_argument("--per-cell", type=int, default=20)
     p.add_argument("--seed", type=int, default=77_000)
@@ -47,6 +63,14 @@ def main() -> None:
     fam_of = np.array([f for _, _, f, _ in seqs])
     rows = []
     base = None
+    if a.symmetry:
+        import deeppack
+
+        for sym in a.symmetry.split(","):
+            t0 = time.perf_counter()
+            v = policy_pes(deeppack.load("generalist", symmetry=sym), seqs)
+            base = v if base is None else base
+            rows.append((f"agent:generalist symmetry={sym}", v, time.perf_counter() - t0))
     for path in a.models:
         net = load_generalist(path).net
         for kappa in (float(k) for k in a.kappa.split(",")):
@@ -57,7 +81,8 @@ def main() -> None:
                 base = v
             rows.append((f"{path} kappa={kappa:g}", v, time.perf_counter() - t0))
     assert base is not None, "include kappa 0 (the prior) as the paired baseline"
-    print("| candidate | " + " | ".join(fams) + " | mean | vs prior (pp) | s |")
+    first = "the first" if a.symmetry else "prior"
+    print("| candidate | " + " | ".join(fams) + f" | mean | vs {first} (pp) | s |")
     print("| --- |" + " ---: |" * (len(fams) + 3))
     for name, v, sec in rows:
         d = v - base

@@ -268,3 +268,44 @@ def test_feature_cache__decides_as_the_full_pass_and_finds_the_next_bin():
             obs_a, _, done, _, info_a = env_a.step(a)
             obs_b, *_, info_b = env_b.step(a)
         assert hits >= len(items) // 2
+
+
+def test_transpose__scores_a_bin_as_its_transposed_bin_is_scored():
+    """With symmetry="transpose" a placement on a bin scores what the transposed placement
+    scores on the transposed bin (the item and the stream turned with it): the averaged value
+    is symmetric, on a rectangular bin too (its transposed frame is H x W)."""
+    from deeppack.agents.generalist.net import StreamStats
+    from deeppack.agents.generalist.policy import score_item
+
+    cfg = dataclasses.replace(DEFAULT, column_bias=0.0, top_k=64)
+    net = _random_net(cfg, seed=3)
+    rng = np.random.default_rng(5)
+    for W, H in ((6, 6), (7, 5)):
+        free = (rng.random((H, W)) < 0.7).astype(np.uint8)
+        w, h = 2, 1
+        stats = StreamStats().see(3, 1, 3, W, H).see(1, 2, 2, W, H)
+        a = score_item(net, free, w, h, G.feasible_map(free, w, h), stats, symmetry="transpose")
+        ft = np.ascontiguousarray(free.T)
+        b = score_item(
+            net, ft, h, w, G.feasible_map(ft, h, w), stats.transposed(), symmetry="transpose"
+        )
+        there = {(int(r), int(c)): s for r, c, s in zip(b.rows, b.cols, b.scores[:-1], strict=True)}
+        mine = zip(a.rows, a.cols, a.scores[:-1], strict=True)
+        common = np.array([(s, there[(int(c), int(r))]) for r, c, s in mine])
+        assert len(common) == a.rows.size > 3
+        np.testing.assert_allclose(common[:, 0], common[:, 1], rtol=1e-5, atol=1e-6)
+        assert abs(a.scores[-1] - b.scores[-1]) < 1e-5  # skip too
+        plain = score_item(net, free, w, h, G.feasible_map(free, w, h), stats)
+        assert not np.allclose(plain.scores, a.scores)  # the average is not the plain value
+
+
+def test_transpose__loads_by_name_and_refuses_other_frames():
+    import deeppack
+
+    p = deeppack.load("generalist", symmetry="transpose")
+    assert p.symmetry == "transpose" and deeppack.load("7x5", symmetry="transpose").symmetry == (
+        "transpose"
+    )
+    assert deeppack.load("generalist").symmetry == "none"
+    with pytest.raises(ValueError, match="symmetry"):
+        deeppack.load("generalist", symmetry="d4")

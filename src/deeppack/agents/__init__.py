@@ -92,13 +92,15 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
     if not exact and not embed and (MODELS_DIR / f"{GENERALIST}.json").is_file():
         from .generalist import load_generalist
 
-        if kwargs or symmetry not in (None, "none"):
+        if kwargs:
             raise ValueError(
-                f"agent:{name_or_path} is the generalist, which takes no options "
-                f"(got {sorted([*kwargs, *(['symmetry'] if symmetry else [])])})"
+                f"agent:{name_or_path} is the generalist, which takes only symmetry "
+                f"(got {sorted(kwargs)})"
             )
         path = MODELS_DIR / f"{GENERALIST}.json"
-        policy = load_generalist(path, name=f"agent:{name_or_path}")
+        policy = load_generalist(
+            path, name=f"agent:{name_or_path}", symmetry=_generalist_symmetry(symmetry, path)
+        )
         return _gated(policy, path) if gate else policy
     if host is None or not (exact or embed):
         return None  # padding is measured no better than max contact: only when asked
@@ -109,6 +111,15 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
         )
     inner = load_model(MODELS_DIR / f"{host[0]}.json", name=f"agent:{host[0]}", **kwargs)
     return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
+
+
+def _generalist_symmetry(symmetry: str | None, path: Path) -> str:
+    """The caller's symmetry for a generalist, else its model file's ``meta["symmetry"]``."""
+    if symmetry is not None:
+        return symmetry
+    from .generalist.io import read_meta
+
+    return read_meta(path).get("symmetry", "none")
 
 
 def _gated(policy: Any, path: Path) -> Any:
@@ -242,9 +253,10 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     from .generalist import is_generalist, load_generalist
 
     if is_generalist(path):
+        symmetry = kwargs.pop("symmetry", None)
         if kwargs:
-            raise ValueError(f"a generalist model takes no options, got {sorted(kwargs)}")
-        policy = load_generalist(path, name=name)
+            raise ValueError(f"a generalist model takes only symmetry, got {sorted(kwargs)}")
+        policy = load_generalist(path, name=name, symmetry=_generalist_symmetry(symmetry, path))
         return _gated(policy, path) if gate else policy
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)

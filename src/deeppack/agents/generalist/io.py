@@ -95,8 +95,19 @@ def check_config(d: object, where: str) -> GeneralistConfig:
     return GeneralistConfig(**out)
 
 
-def load_generalist(path: str | Path, name: str | None = None) -> GeneralistPolicy:
-    """Load a generalist model as a :class:`GeneralistPolicy` (any bin).
+def read_meta(path: str | Path) -> dict:
+    """A generalist model file's ``meta`` object (``{}`` when it has none)."""
+    js, _ = model_files(path, "generalist")
+    meta = read_model_json(js).get("meta", {})
+    return meta if isinstance(meta, dict) else {}
+
+
+def load_generalist(
+    path: str | Path, name: str | None = None, symmetry: str | None = None
+) -> GeneralistPolicy:
+    """Load a generalist model as a :class:`GeneralistPolicy` (any bin), averaging over the
+    frames ``symmetry`` names (``"none"`` or ``"transpose"``; default: the file's
+    ``meta["symmetry"]``, else ``"none"``).
 
     Raises:
         FileNotFoundError: a file of the pair is missing.
@@ -118,4 +129,8 @@ def load_generalist(path: str | Path, name: str | None = None) -> GeneralistPoli
     if n_params > MAX_PARAMETERS:
         raise ValueError(f"{js}: the config claims {n_params} parameters, over {MAX_PARAMETERS}")
     tensors = read_tensors(st, js, expected)
-    return GeneralistPolicy(ConvValueNet(cfg, tensors), name=name or js.stem, meta=meta)
+    if symmetry is None:
+        symmetry = meta.get("symmetry", "none")
+    return GeneralistPolicy(
+        ConvValueNet(cfg, tensors), name=name or js.stem, meta=meta, symmetry=symmetry
+    )

@@ -126,6 +126,21 @@ class StreamStats:
         out.discarded += area
         return out
 
+    def transposed(self) -> StreamStats:
+        """The same stream seen in the transposed bin (every item turned with it): widths and
+        heights trade places."""
+        return StreamStats(
+            self.n,
+            self.sum_h,
+            self.sum_w,
+            self.sum_area,
+            self.full_h,
+            self.full_w,
+            self.seen_area,
+            self.discarded,
+            (self.sides[1], self.sides[0]),
+        )
+
 
 def global_features(
     free_share: np.ndarray, perimeter: np.ndarray, width: int, height: int, stats: StreamStats

@@ -40,11 +40,15 @@ def score_item(
     stats: StreamStats,
     prior_only: bool = False,
     cache: dict | None = None,
+    symmetry: str = "none",
+    cache_t: dict | None = None,
 ) -> Decision:
     """Score the ``top_k`` placements of a ``w x h`` item and skip (the item not yet in
     ``stats``; at least one feasible placement). ``prior_only`` scores with the prior alone
     (the learned part at zero, as training starts), without computing the net. ``cache``: see
-    :meth:`~.net.ConvValueNet.pooled_placements`.
+    :meth:`~.net.ConvValueNet.pooled_placements`. ``symmetry="transpose"`` averages ``V`` with
+    its value on the transposed bin (an ``H x W`` bin, the item and the stream turned with it;
+    ``cache_t`` is that frame's cache): the candidates are chosen once.
 
     Returns:
         The :class:`~deeppack.agents.afterstate.scoring.Decision` (scores: placements, then
@@ -64,6 +68,15 @@ def score_item(
         v = -np.float32(cfg.prior) * per
     else:
         v = net.head(net.pooled_placements(free, rows, cols, w, h, cache), g)
+        if symmetry == "transpose":
+            seen_t = seen.transposed()
+            g_t = global_features(share, per, H, W, seen_t)
+            g_t[-1] = global_features(share[-1:], per[-1:], H, W, seen_t.discard(w * h))[0]
+            free_t = np.ascontiguousarray(free.T)
+            v_t = net.head(net.pooled_placements(free_t, cols, rows, h, w, cache_t), g_t)
+            v = (v + v_t) / 2
+        elif symmetry != "none":
+            raise ValueError(f"the generalist averages over 'none' or 'transpose', not {symmetry}")
     v[:-1] += w * h / (W * H)
     if cfg.column_bias and rows.size:
         # leftmost-column ties among the placements; skip is judged against the chosen
@@ -74,6 +87,11 @@ def score_item(
         v[-1] -= bias[int(np.argmax(v[:-1]))]
     v[-1] -= cfg.skip_margin
     return Decision(rows, cols, v)
+
+
+GENERALIST_SYMMETRIES = ("none", "transpose")
+"""The frames the generalist can average ``V`` over (it plays any bin, so ``"transpose"``
+works on rectangular bins too: the transposed frame is an ``H x W`` bin)."""
 
 
 @dataclass
@@ -96,17 +114,29 @@ class GeneralistPolicy(AfterstatePolicy):
 
     description = "size-generic convolutional afterstate value + lookahead over top placements"
 
-    def __init__(self, net: ConvValueNet, name: str = "generalist", meta: dict | None = None):
+    def __init__(
+        self,
+        net: ConvValueNet,
+        name: str = "generalist",
+        meta: dict | None = None,
+        symmetry: str = "none",
+    ):
+        if symmetry not in GENERALIST_SYMMETRIES:
+            raise ValueError(
+                f"the generalist's symmetry is one of {GENERALIST_SYMMETRIES}, got {symmetry!r}"
+            )
         self.net = net
         self.stats = StreamStats()
         self._cache: dict = {}
+        self._cache_t: dict = {}
         super().__init__(_Bin(0, 0), name=name, meta=meta)
+        self.symmetry = symmetry
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode's counters and stream statistics."""
         super().reset(seed)
         self.stats = StreamStats()
-        self._cache = {}
+        self._cache, self._cache_t = {}, {}
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action (skip when skip scores best or nothing fits), in the
@@ -130,7 +160,19 @@ class GeneralistPolicy(AfterstatePolicy):
 
     def score(self, free: np.ndarray, items: list[tuple]) -> list[Decision]:
         """:func:`score_item` for each orientation offered."""
-        cache = self._cache if len(items) == 1 else None  # one orientation: one set of bins
+        one = len(items) == 1  # one orientation: one set of bins to cache
+        cache, cache_t = (self._cache, self._cache_t) if one else (None, None)
         return [
-            score_item(self.net, free, e[0], e[1], e[2], self.stats, cache=cache) for e in items
+            score_item(
+                self.net,
+                free,
+                e[0],
+                e[1],
+                e[2],
+                self.stats,
+                cache=cache,
+                symmetry=self.symmetry,
+                cache_t=cache_t,
+            )
+            for e in items
         ]
