@@ -69,7 +69,9 @@ def main() -> None:
         action="append",
         default=None,
         help="an agent's policy name (repeatable); {bin} becomes WxH (default agent:{bin}, the "
-        "bin's default model); e.g. agent:generalist or agent:PATH",
+        "bin's default model); e.g. agent:generalist or agent:PATH; NAME@SYMMETRY loads it "
+        "with that symmetry (in this process). With two or more, the last table pairs each "
+        "agent against the first on the same sequences",
     )
     parser.add_argument("--json", default=None, help="also write every figure to this file")
     args = parser.parse_args()
@@ -90,16 +92,18 @@ def main() -> None:
             jobs.append(Job((name, p), p, b.width, b.height, seqs, dedupe=True))
         for template in specs:
             spec = template.replace("{bin}", f"{b.width}x{b.height}")
+            base, _, sym = spec.partition("@")
+            own = {"symmetry": sym} if sym else kwargs
             try:
-                agent = policies.get(spec, **kwargs)
+                agent = policies.get(base, **own)
             except Exception as exc:  # no model for this bin: the row says so
                 agents[(name, template)] = f"none ({type(exc).__name__})"
                 continue
             agents[(name, template)] = spec
-            policy = agent if kwargs else spec
+            policy = agent if own else spec
             jobs.append(Job((name, spec), policy, b.width, b.height, seqs, dedupe=True, name=spec))
     t0 = time.perf_counter()
-    workers = 1 if args.symmetry is not None else args.workers
+    workers = args.workers if all(isinstance(j.policy, str) for j in jobs) else 1
     results = evaluate_many(jobs, workers=workers)
     seconds = time.perf_counter() - t0
     print()
@@ -134,6 +138,22 @@ def main() -> None:
                 f"{best} | {100 * pe[best].mean():.2f} | {100 * d:+.2f} | "
                 f"{'—' if math.isnan(half) else f'± {100 * half:.2f}'} | {win} |"
             )
+    if len(specs) > 1:
+        print(f"\nEach agent against {specs[0]} on the same sequences (pp, 95 % CI):\n")
+        print("| benchmark | " + " | ".join(specs[1:]) + " |")
+        print("| --- |" + " ---: |" * (len(specs) - 1))
+        for name in names:
+            first = agents[(name, specs[0])]
+            cells = []
+            for template in specs[1:]:
+                spec = agents[(name, template)]
+                if (name, spec) not in results or (name, first) not in results:
+                    cells.append("—")
+                    continue
+                a = np.array([r.pe for r in results[(name, spec)]])
+                d, half = paired(a, np.array([r.pe for r in results[(name, first)]]))
+                cells.append(f"{100 * d:+.2f} ± {100 * half:.2f}")
+            print(f"| {name} | " + " | ".join(cells) + " |")
     print(f"\n{len(jobs)} policy x benchmark runs in {seconds:.0f} s")
     if args.json:
         import json

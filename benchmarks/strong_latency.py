@@ -2,7 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N] [--policy NAME@BENCHMARK ...]``
 (with ``--policy``, those policies on those benchmarks instead of the shipped models, e.g.
-``--policy agent:generalist@strip-40x40``). Timed is
+``--policy agent:generalist@strip-40x40``; ``NAME#SYMMETRY@BENCHMARK`` loads it with that
+symmetry, e.g. ``agent:generalist#transpose@strip-10x10``). Timed is
 ``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
 benchmark episodes (so the bins are as full as they are in use), one thread.
 """
@@ -72,8 +73,10 @@ def main() -> None:
     runs = []
     for spec in a.policy:
         name, _, bench = spec.rpartition("@")
+        base, _, sym = name.partition("#")
         b = B.get(bench)
-        runs.append((f"{name} ({b.width}x{b.height})", policies.get(name), bench))
+        policy = policies.get(base, **({"symmetry": sym} if sym else {}))
+        runs.append((f"{name} ({b.width}x{b.height})", policy, bench))
     for name, bench in () if a.policy else MODELS.items():
         path = shipped(name)
         if path is None or bench is None:
