@@ -36,6 +36,9 @@ MAX_MEMBERS = 1024
 """Most members of an ensemble model."""
 MAX_PARAMETERS = 200_000_000
 """Most parameters a model file may claim (about 800 MB of float32)."""
+MAX_DECISION_BYTES = 1024 * 1024 * 1024
+"""Most working memory one decision of the generalist may take (its convolutions over the bin
+and around each scored placement), checked before any of it is allocated."""
 MAX_ONNX_BYTES = 1024 * 1024 * 1024
 """Largest exported ONNX model file (``onnx:PATH``), in bytes: read whole before it is parsed."""
 

@@ -60,13 +60,24 @@ def default_host(width: int, height: int) -> tuple[str, bool] | None:
 GENERALIST = "generalist"
 """The shipped size-generic model's name (``models/generalist.json``), when one ships."""
 
+DEFAULT_MAX_SIDE = 40
+"""``load("WxH")`` plays the generalist on bins with sides up to this (README, "Bins with no
+model of their own"): it was trained on sides 3..40, and on larger bins it skips items an empty
+bin holds (on 64 x 64, 100 x 100 and 100 x 3 it packs none of 8 streams of small items, max
+contact all of them). ``agent:generalist`` still plays any bin when asked by name."""
+
+
+def _generalist_default(width: int, height: int) -> bool:
+    """Whether ``load("WxH")`` may play the shipped generalist on this bin."""
+    return max(width, height) <= DEFAULT_MAX_SIDE and (MODELS_DIR / f"{GENERALIST}.json").is_file()
+
 
 def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
     """``load("WxH")`` for a bin with no model of its own (and no such path); ``None`` when the
     name is to be resolved as usual.
 
     In order: a default model whose bin is this one turned (an exact fit, played turned); the
-    shipped generalist (any bin). ``embed=True`` asks for the smallest default model whose bin
+    shipped generalist (sides up to :data:`DEFAULT_MAX_SIDE`). ``embed=True`` asks for the smallest default model whose bin
     holds it, padded with occupied cells (:class:`~.afterstate.embed.EmbeddedPolicy`): measured
     no better than max contact, so never the default.
     """
@@ -87,9 +98,18 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
     if host is None and not (MODELS_DIR / f"{GENERALIST}.json").is_file():
         return None  # nothing holds the bin: _resolve says which models ship
     embed = kwargs.pop("embed", False)
+    if not isinstance(embed, bool):
+        raise ValueError(f"embed must be True or False, got {embed!r:.30}")
     symmetry = kwargs.pop("symmetry", None)
     exact = host is not None and host[1] and host[0] == f"{H}x{W}"
-    if not exact and not embed and (MODELS_DIR / f"{GENERALIST}.json").is_file():
+    generalist = (MODELS_DIR / f"{GENERALIST}.json").is_file()
+    if not exact and not embed and generalist and max(W, H) > DEFAULT_MAX_SIDE:
+        raise ValueError(
+            f"no model named {name_or_path!r}: no shipped model is for a {W} x {H} bin, and the "
+            f"generalist plays load('WxH') for sides up to {DEFAULT_MAX_SIDE} only (it was "
+            "trained on those; agent:generalist plays any bin when asked by name)"
+        )
+    if not exact and not embed and generalist:
         from .generalist import load_generalist
 
         if kwargs:
@@ -101,7 +121,13 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
         policy = load_generalist(
             path, name=f"agent:{name_or_path}", symmetry=_generalist_symmetry(symmetry, path)
         )
+        policy.bin_size = (W, H)  # named for this bin: another one is refused, as a model's
         return _gated(policy, path) if gate else policy
+    if embed and host is None:
+        raise ValueError(
+            f"agent:{name_or_path} with embed=True: no shipped default model's bin holds "
+            f"{W} x {H}, as it stands or turned"
+        )
     if host is None or not (exact or embed):
         return None  # padding is measured no better than max contact: only when asked
     if symmetry not in (None, "none"):
@@ -154,8 +180,29 @@ def _gated(policy: Any, path: Path) -> Any:
             f"got {fallback!r:.60}"
         )
     other = load(model, gate=False) if fallback.startswith("agent:") else get_policy(fallback)
+    if _bin_of(other) not in (None, _bin_of(policy)):
+        mine = _bin_of(policy)
+        raise ValueError(
+            f"{where}.fallback {fallback} plays a {' x '.join(map(str, _bin_of(other)))} bin, "
+            f"the model {'any bin' if mine is None else ' x '.join(map(str, mine))}"
+        )
     policy.fallback = other
     return policy
+
+
+def _bin_of(policy: Any) -> tuple[int, int] | None:
+    """The one ``(width, height)`` a policy plays, ``None`` for any bin (a heuristic, the
+    generalist)."""
+    from .generalist import GeneralistPolicy
+
+    if isinstance(policy, GeneralistPolicy):
+        return policy.bin_size
+    cfg = getattr(policy, "config", None)
+    if cfg is not None and hasattr(cfg, "width"):
+        return (cfg.width, cfg.height)
+    if hasattr(policy, "width") and hasattr(policy, "height"):
+        return (policy.width, policy.height)
+    return None
 
 
 def has_default(width: int, height: int) -> bool:
@@ -163,7 +210,7 @@ def has_default(width: int, height: int) -> bool:
     the bin turned, or the generalist."""
     host = default_host(width, height)
     exact = host is not None and (host[0] == f"{width}x{height}" or host[0] == f"{height}x{width}")
-    return exact or (MODELS_DIR / f"{GENERALIST}.json").is_file()
+    return exact or _generalist_default(width, height)
 
 
 def check_dqn_files(path: str | Path) -> None:
@@ -245,7 +292,11 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         ValueError: unknown name, corrupt files, or weights that do not fit the saved config.
         ImportError: a Double-DQN model and no torch (``pip install deeppack[train]``).
     """
+    if not isinstance(name_or_path, (str, Path)) or str(name_or_path) in ("", "."):
+        raise ValueError(f"a model's name or path is a non-empty string, got {name_or_path!r:.60}")
     gate = kwargs.pop("gate", True)
+    if not isinstance(gate, bool):
+        raise ValueError(f"gate must be True or False, got {gate!r:.30}")
     embedded = _embedded(name_or_path, kwargs, gate)
     if embedded is not None:
         return embedded

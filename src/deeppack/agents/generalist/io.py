@@ -22,6 +22,14 @@ FORMAT = "deeppack-generalist-v1"
 MAX_CHANNELS = 1024
 """The widest convolution a model file may ask for."""
 
+MAX_SCALE = 1e6
+"""The largest magnitude of a model file's ``prior``, ``residual_scale``, ``column_bias`` and
+``skip_margin``: the lookahead computes in float32, where larger ones overflow."""
+
+FIELDS = ("format", "net", "meta")
+"""The top-level fields of a generalist model's JSON file (no other is read, so none other is
+accepted: a ``weights`` path, for one, would be ignored silently)."""
+
 
 def _stem(path: str | Path) -> Path:
     path = Path(path)
@@ -85,11 +93,13 @@ def check_config(d: object, where: str) -> GeneralistConfig:
         raise ValueError(f"{where}: net top_k must be an integer in 0 .. 4096, got {top_k!r}")
     out["top_k"] = top_k
     try:
-        out["prior"] = check_finite("net prior", d.get("prior", base.prior), lo=0.0)
-        out["residual_scale"] = check_finite(
-            "net residual_scale", d.get("residual_scale", base.residual_scale), lo=0.0
-        )
-        out["column_bias"] = check_finite("net column_bias", d.get("column_bias", base.column_bias))
+        for name, lo in (
+            ("prior", 0.0),
+            ("residual_scale", 0.0),
+            ("column_bias", -MAX_SCALE),
+            ("skip_margin", 0.0),
+        ):
+            out[name] = check_finite(f"net {name}", d.get(name, getattr(base, name)), lo, MAX_SCALE)
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
     return GeneralistConfig(**out)
@@ -120,6 +130,9 @@ def load_generalist(
     doc = read_model_json(js)
     if doc.get("format") != FORMAT:
         raise ValueError(f"{js} is not a generalist model (format {doc.get('format')!r})")
+    unknown = sorted(set(doc) - set(FIELDS))
+    if unknown:
+        raise ValueError(f"{js}: unknown fields {unknown[:3]}; a generalist model has {', '.join(FIELDS)}")
     cfg = check_config(doc.get("net"), str(js))
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):

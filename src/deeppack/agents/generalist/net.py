@@ -256,6 +256,19 @@ class ConvValueNet:
         np.maximum(y, 0, out=y)
         return y.reshape(B, h, wd, -1)
 
+    def decision_bytes(self, H: int, W: int, K: int, w: int, h: int) -> int:
+        """Bytes of the largest arrays :meth:`pooled_placements` builds for ``K`` placements of a
+        ``w x h`` item on an ``H x W`` bin: each convolution's input windows and output, over the
+        whole bin and over the ``K`` windows around the item."""
+        M = 2 * len(self.convs)
+        cin, hh, ww = n_planes(self.config), h + 2 * M, w + 2 * M
+        most = K * hh * ww * cin  # the stacked windows
+        for c in self.config.channels:
+            hh, ww = hh - 2, ww - 2
+            most = max(most, H * W * (cin * 9 + c), K * hh * ww * (cin * 9 + c))
+            cin = c
+        return 4 * most
+
     def feature_maps(self, grids: np.ndarray) -> np.ndarray:
         """The last convolution's output: ``(B, H, W, C)`` for ``(B, H, W)`` 0/1 free maps."""
         x = planes(grids, self.config.coords)
@@ -289,9 +302,19 @@ class ConvValueNet:
         bin itself for skip) to their feature maps, patched from the windows, so the next
         decision finds its bin there.
         """
+        from ...limits import MAX_DECISION_BYTES
+
         H, W = free.shape
         L = len(self.convs)
         M = 2 * L
+        need = self.decision_bytes(H, W, rows.size, w, h)
+        if need > MAX_DECISION_BYTES:
+            raise ValueError(
+                f"this generalist (channels {list(self.config.channels)}, top_k "
+                f"{self.config.top_k}) needs {need / 2**30:.1f} GiB to score {rows.size} "
+                f"placements of a {w} x {h} item on a {W} x {H} bin; at most "
+                f"{MAX_DECISION_BYTES / 2**30:.0f} GiB (deeppack.limits.MAX_DECISION_BYTES)"
+            )
         key = (free.shape, free.tobytes())
         based = None if cache is None else cache.get(key)
         if based is None:
@@ -326,7 +349,10 @@ class ConvValueNet:
         if cache is not None:
             cache.clear()
             cache[key] = based
+            # one patched map per placement; beyond the budget the next decision recomputes
             for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
+                if (k + 2) * based.nbytes > MAX_DECISION_BYTES:
+                    break
                 patched = based.copy()
                 patched[r : r + h + 2 * L, c : c + w + 2 * L] = x[k]
                 after = free.copy()

@@ -86,6 +86,13 @@ def score_item(
         v[:-1] -= bias
         v[-1] -= bias[int(np.argmax(v[:-1]))]
     v[-1] -= cfg.skip_margin
+    if not np.isfinite(v).all():
+        raise ValueError(
+            f"the generalist's scores on a {W} x {H} bin are not finite (its weights or scales "
+            "overflow float32)"
+        )
+    if n_free == w * h:  # the item fills the bin: PE 1, the best any play can reach
+        v[-1] = -np.inf
     return Decision(rows, cols, v)
 
 
@@ -110,6 +117,8 @@ class GeneralistPolicy(AfterstatePolicy):
         net: the value.
         name: the policy's name in tables.
         meta: the model file's metadata.
+        bin_size: the one ``(width, height)`` it plays (``deeppack.load("WxH")``, named for a
+            bin); ``None``: any bin.
     """
 
     description = "size-generic convolutional afterstate value + lookahead over top placements"
@@ -120,6 +129,7 @@ class GeneralistPolicy(AfterstatePolicy):
         name: str = "generalist",
         meta: dict | None = None,
         symmetry: str = "none",
+        bin_size: tuple[int, int] | None = None,
     ):
         if symmetry not in GENERALIST_SYMMETRIES:
             raise ValueError(
@@ -129,6 +139,7 @@ class GeneralistPolicy(AfterstatePolicy):
         self.stats = StreamStats()
         self._cache: dict = {}
         self._cache_t: dict = {}
+        self.bin_size = bin_size
         super().__init__(_Bin(0, 0), name=name, meta=meta)
         self.symmetry = symmetry
 
@@ -141,9 +152,17 @@ class GeneralistPolicy(AfterstatePolicy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action (skip when skip scores best or nothing fits), in the
         bin the observation shows."""
-        H, W = np.asarray(observation).shape[-2:]
-        self.config = _Bin(W, H)
-        return super().act(observation, action_mask)
+        obs = np.asarray(observation)
+        if obs.ndim == 3:  # else decoding says what is wrong with it
+            H, W = obs.shape[-2:]
+            if self.bin_size is not None and self.bin_size != (W, H):
+                bw, bh = self.bin_size
+                raise ValueError(
+                    f"{self.name} is for a {bw} x {bh} bin, the observation is "
+                    f"{W} x {H} (agent:generalist plays any bin)"
+                )
+            self.config = _Bin(W, H)
+        return super().act(obs, action_mask)
 
     def _new_episode(self) -> None:
         """Clear the counters and the stream statistics."""
