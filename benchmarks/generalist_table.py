@@ -22,9 +22,14 @@ import time
 
 import numpy as np
 
+from pathlib import Path
+
 from deeppack import policies
 from deeppack.benchmarks import BENCHMARKS
 from deeppack.evaluate import Job, evaluate_many
+from deeppack.fileio import check_out_file
+from deeppack.limits import check_workers
+from deeppack.policies import reset_policy
 
 DEFAULT = (
     "paper-5x5",
@@ -74,8 +79,25 @@ def main() -> None:
         "agent against the first on the same sequences",
     )
     parser.add_argument("--json", default=None, help="also write every figure to this file")
+    parser.add_argument(
+        "--force", action="store_true", help="replace an existing --json file; --workers > cores"
+    )
     args = parser.parse_args()
     names = args.benchmark or list(DEFAULT)
+    # every option checked before any work, so a refusal loses nothing
+    unknown = [n for n in names if n not in BENCHMARKS]
+    if unknown:
+        parser.error(f"unknown benchmark {unknown[0]!r} (named benchmarks only: deeppack benchmarks)")
+    if args.episodes < 1:
+        parser.error(f"--episodes must be at least 1, got {args.episodes}")
+    try:
+        check_workers(args.workers, args.force)
+        if args.json:
+            check_out_file(args.json, args.force, "--json")
+            if not Path(args.json).resolve().parent.is_dir():
+                raise ValueError(f"--json {args.json}: no such folder")
+    except ValueError as exc:
+        parser.error(str(exc))
     specs = args.agent or ["agent:{bin}"]
     heuristics = [n for n in policies.available() if n != "random"]
     print(
@@ -96,6 +118,8 @@ def main() -> None:
             own = {"symmetry": sym} if sym else kwargs
             try:
                 agent = policies.get(base, **own)
+                agent.act(np.ones((2, b.height, b.width), np.uint8))  # a model of another bin
+                reset_policy(agent, 0)  # refuses here (no item: nothing decided)
             except Exception as exc:  # no model for this bin: the row says so
                 agents[(name, template)] = f"none ({type(exc).__name__})"
                 continue

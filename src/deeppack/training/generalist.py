@@ -362,16 +362,100 @@ def train(cfg: GeneralistTrainConfig, out: str | Path, log: str | Path | None = 
     return best
 
 
+ARG_RANGES = {
+    "rounds": (0, 100_000),
+    "episodes_per_round": (1, 100_000),
+    "updates_per_round": (0, 1_000_000),
+    "batch_size": (1, 4096),
+    "val_every": (1, 100_000),
+    "branch_points": (1, 1000),
+    "replay_per_size": (1, 100_000),
+    "val_per_cell": (1, 1000),
+    "seed": (0, 2**63 - 1),
+    "val_seed": (0, 2**63 - 1),
+    "abs_weight": (0.0, 1e6),
+    "eps_start": (0.0, 1.0),
+    "eps_end": (0.0, 1.0),
+    "lr": (0.0, 10.0),
+    "time_budget_s": (0.0, 1e9),
+    "big_share": (0.0, 1.0),
+}
+"""The command line's numeric options and their ranges, checked before anything is built."""
+
+
+def check_args(a) -> GeneralistTrainConfig:
+    """The run's config from parsed command-line options, every value checked before any work
+    (the net's fields as a model file's, :func:`~deeppack.agents.generalist.io.check_config`).
+    ``--out`` (both files of the pair) and ``--log`` never replace a file without ``--force``.
+
+    Raises:
+        ValueError: naming the option.
+    """
+    from ..agents.generalist.io import _stem, check_config
+    from ..fileio import check_out_file
+    from ..limits import MAX_PARAMETERS, check_finite
+
+    def ints(flag: str, text: str) -> list:
+        try:
+            return [int(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"{flag} must be integers separated by commas, got {text!r}") from None
+
+    net_d = {
+        "channels": ints("--channels", a.channels),
+        "hidden": ints("--hidden", a.hidden),
+        "coords": a.coords,
+        "skip_margin": a.skip_margin,
+    }
+    net = check_config(net_d, "--channels / --hidden / --skip-margin")
+    n_params = sum(math.prod(s) for s in net.shapes().values())
+    if n_params > MAX_PARAMETERS:
+        raise ValueError(f"--channels / --hidden: {n_params} parameters, over {MAX_PARAMETERS}")
+    families = tuple(a.families.split(","))
+    for fam in families:
+        make_generator(fam)  # a one-line error naming an unknown family
+    for k, (lo, hi) in ARG_RANGES.items():
+        v = getattr(a, k)
+        if v is None:
+            continue
+        flag = "--" + k.replace("_", "-")
+        if isinstance(lo, int) and not lo <= v <= hi:
+            raise ValueError(f"{flag} must be an integer in {lo} .. {hi}, got {v}")
+        check_finite(flag, v, lo, hi)
+    if Path(a.out).is_dir():
+        raise ValueError(f"--out {a.out} is a folder; give the model's path (PATH.json)")
+    stem = _stem(a.out)
+    for path in (stem.with_suffix(".json"), stem.with_suffix(".safetensors")):
+        check_out_file(path, a.force)
+    if a.log:
+        check_out_file(a.log, a.force, "--log")
+    if a.init:
+        init = load_generalist(a.init).net.config
+        if init.shapes() != net.shapes():
+            raise ValueError(
+                f"--init {a.init} has channels {list(init.channels)}, hidden "
+                f"{list(init.hidden)}, coords {init.coords}; this run asks for channels "
+                f"{list(net.channels)}, hidden {list(net.hidden)}, coords {net.coords}"
+            )
+    cfg = GeneralistTrainConfig(
+        net=net, families=families, init=a.init, prior_rollouts=a.prior_rollouts
+    )
+    for k in ARG_RANGES:
+        if getattr(a, k) is not None:
+            setattr(cfg, k, getattr(a, k))
+    return cfg
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m deeppack.training.generalist --out PATH [--rounds N] [...]``."""
+    """``python -m deeppack.training.generalist --out PATH [--rounds N] [...]``; a bad option
+    is one line and exit status 2."""
     import argparse
+    import sys
 
-    import torch
-
-    torch.set_num_threads(1)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", required=True)
-    p.add_argument("--log", default=None)
+    p.add_argument("--out", required=True, help="the model (PATH.json + PATH.safetensors)")
+    p.add_argument("--log", default=None, help="JSON Lines of the validation rounds")
+    p.add_argument("--force", action="store_true", help="replace an existing --out / --log")
     p.add_argument("--families", default=",".join(FAMILIES))
     p.add_argument("--channels", default="8,16")
     p.add_argument("--hidden", default="64")
@@ -386,21 +470,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--prior-rollouts", action="store_true", help="play branches out with the prior")
     p.add_argument("--skip-margin", type=float, default=GeneralistConfig.skip_margin)
     a = p.parse_args(argv)
-    net = GeneralistConfig(
-        skip_margin=a.skip_margin,
-        coords=a.coords,
-        channels=tuple(int(v) for v in a.channels.split(",")),
-        hidden=tuple(int(v) for v in a.hidden.split(",")),
-    )
-    cfg = GeneralistTrainConfig(
-        net=net,
-        families=tuple(a.families.split(",")),
-        init=a.init,
-        prior_rollouts=a.prior_rollouts,
-    )
-    for k, v in vars(a).items():
-        if v is not None and k not in ("net", "families", "init") and hasattr(cfg, k):
-            setattr(cfg, k, v)
+    try:
+        cfg = check_args(a)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    import torch
+
+    torch.set_num_threads(1)
     best = train(cfg, a.out, a.log)
     print(json.dumps({"best": best}))
     return 0
