@@ -19,10 +19,9 @@ import math
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
-
-from pathlib import Path
 
 from deeppack import policies
 from deeppack.benchmarks import BENCHMARKS
@@ -87,7 +86,9 @@ def main() -> None:
     # every option checked before any work, so a refusal loses nothing
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
-        parser.error(f"unknown benchmark {unknown[0]!r} (named benchmarks only: deeppack benchmarks)")
+        parser.error(
+            f"unknown benchmark {unknown[0]!r} (named benchmarks only: deeppack benchmarks)"
+        )
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
     try:

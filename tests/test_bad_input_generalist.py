@@ -133,8 +133,7 @@ def test_act__scores_overflowing_float32_are_one_line_error(tmp_path):
 
 @pytest.mark.parametrize("name, side", [("7x7", 7), ("20x20", 20), ("generalist", 20)])
 def test_act__an_item_that_fills_the_bin_is_placed_not_skipped(name, side):
-    """It was skipped on 7x7 and 20x20: PE 0 instead of 1 (and in 2 of 200 random-7x7
-    episodes, once a bin-filling item came)."""
+    """It was skipped on 7x7 and 20x20: PE 0 where placing it gives 1."""
     assert load(name).act(_obs(side, side, (side, side))) == 0
 
 
@@ -402,7 +401,9 @@ def _table(argv: list[str], monkeypatch, capsys) -> str:
         (["--json", "/no/such/folder/x.json"], "no such folder"),
     ],
 )
-def test_generalist_table__bad_options_are_refused_before_any_work(monkeypatch, capsys, argv, match):
+def test_generalist_table__bad_options_are_refused_before_any_work(
+    monkeypatch, capsys, argv, match
+):
     assert match in _table(argv, monkeypatch, capsys)
 
 
@@ -424,5 +425,3 @@ def test_generalist_table__an_agent_of_another_bin_is_a_row_saying_none(monkeypa
     monkeypatch.setattr(mod.policies, "available", lambda: ["max-contact"])
     mod.main()
     assert "| paper-unit-3x3 | 3x3 | none (ValueError) |" in capsys.readouterr().out
-
-

@@ -63,8 +63,8 @@ GENERALIST = "generalist"
 DEFAULT_MAX_SIDE = 40
 """``load("WxH")`` plays the generalist on bins with sides up to this (README, "Bins with no
 model of their own"): it was trained on sides 3..40, and on larger bins it skips items an empty
-bin holds (on 64 x 64, 100 x 100 and 100 x 3 it packs none of 8 streams of small items, max
-contact all of them). ``agent:generalist`` still plays any bin when asked by name."""
+bin holds (a 1 x 1 item on an empty 64 x 64, 100 x 100 or 100 x 3 bin). ``agent:generalist``
+still plays any bin when asked by name."""
 
 
 def _generalist_default(width: int, height: int) -> bool:
@@ -77,9 +77,10 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
     name is to be resolved as usual.
 
     In order: a default model whose bin is this one turned (an exact fit, played turned); the
-    shipped generalist (sides up to :data:`DEFAULT_MAX_SIDE`). ``embed=True`` asks for the smallest default model whose bin
-    holds it, padded with occupied cells (:class:`~.afterstate.embed.EmbeddedPolicy`): measured
-    no better than max contact, so never the default.
+    shipped generalist (sides up to :data:`DEFAULT_MAX_SIDE`). ``embed=True`` asks for the
+    smallest default model whose bin holds it, padded with occupied cells
+    (:class:`~.afterstate.embed.EmbeddedPolicy`): measured no better than max contact, so never
+    the default.
     """
     from .afterstate.embed import DEFAULT_NAME, EmbeddedPolicy
 

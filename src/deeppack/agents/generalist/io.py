@@ -132,7 +132,9 @@ def load_generalist(
         raise ValueError(f"{js} is not a generalist model (format {doc.get('format')!r})")
     unknown = sorted(set(doc) - set(FIELDS))
     if unknown:
-        raise ValueError(f"{js}: unknown fields {unknown[:3]}; a generalist model has {', '.join(FIELDS)}")
+        raise ValueError(
+            f"{js}: unknown fields {unknown[:3]}; a generalist model has {', '.join(FIELDS)}"
+        )
     cfg = check_config(doc.get("net"), str(js))
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
