@@ -213,7 +213,7 @@ def test_load__bins_up_to_40_get_the_generalist(name, kind):
 
 def test_load__a_turned_default_model_is_played_turned_and_rejects_options():
     assert load("5x8").turned
-    with pytest.raises(ValueError, match="takes no options"):
+    with pytest.raises(ValueError, match="is the generalist, which takes"):
         load("7x7", top_k=3)
 
 
