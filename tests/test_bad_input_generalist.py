@@ -376,6 +376,15 @@ def test_train_cli__skip_margin_survives_the_model_file(tmp_path, capsys):
     assert load_generalist(tmp_path / "m.json").net.config.skip_margin == 0.05
 
 
+def test_train_cli__out_and_log_in_missing_folders_are_made(tmp_path, capsys):
+    """--out and --log in folders that do not exist yet: made, as the CLI's --out folders are
+    (the log used to be a FileNotFoundError traceback after the run had started)."""
+    out, log = tmp_path / "a" / "b" / "m.json", tmp_path / "c" / "log.csv"
+    argv = ["--out", str(out), "--log", str(log), "--rounds", "0", "--val-per-cell", "1"]
+    rc, _ = _train(argv + ["--channels", "4", "--hidden", "8"], capsys)
+    assert rc == 0 and out.is_file() and log.is_file()
+
+
 # --------------------------------------------------------------- benchmarks/generalist_table.py
 def _table(argv: list[str], monkeypatch, capsys) -> str:
     spec = importlib.util.spec_from_file_location(

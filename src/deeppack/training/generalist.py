@@ -313,6 +313,9 @@ def train(cfg: GeneralistTrainConfig, out: str | Path, log: str | Path | None = 
     t0 = time.time()
     best: dict = {"val_pe": -1.0}
     rows: list[dict] = []
+    Path(out).parent.mkdir(parents=True, exist_ok=True)  # folders as the CLI's --out makes them
+    if log:
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
     log_fh = open(log, "w") if log else None  # noqa: SIM115 (closed below)
 
     def checkpoint(rnd: int, loss: float) -> None:
