@@ -222,6 +222,8 @@ STRONG_CASES = {
     "hidden-not-list": (_set("net.hidden", 64), "hidden"),
     "hidden-huge": (_set("net.hidden", [10**9, 64]), "hidden"),
     "residual-nan": (_set("net.residual_scale", float("nan")), "residual_scale"),
+    "prior-overflows-float32": (_set("net.prior", 1e308), "prior"),
+    "column-bias-overflows-float32": (_set("net.column_bias", -1e308), "column_bias"),
     "residual-string": (_set("net.residual_scale", "1"), "residual_scale"),
     "top-k-negative": (_set("net.top_k", -3), "top_k"),
     "top-k-float": (_set("net.top_k", 2.5), "top_k"),

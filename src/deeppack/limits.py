@@ -36,6 +36,10 @@ MAX_MEMBERS = 1024
 """Most members of an ensemble model."""
 MAX_PARAMETERS = 200_000_000
 """Most parameters a model file may claim (about 800 MB of float32)."""
+MAX_MODEL_SCALE = 1e6
+"""The largest magnitude of a value model's scalar fields (``prior``, ``residual_scale``,
+``column_bias``, ``skip_margin``): the lookahead computes in float32, where larger ones overflow
+to infinity and every score ties."""
 MAX_DECISION_BYTES = 1024 * 1024 * 1024
 """Most working memory one decision of the generalist may take (its convolutions over the bin
 and around each scored placement), checked before any of it is allocated."""

@@ -116,7 +116,7 @@ def check_net_config(d: object, where: str) -> StrongNetConfig:
     Raises:
         ValueError: naming ``where`` and the field.
     """
-    from ...limits import MAX_HIDDEN, MAX_LAYERS, check_bin, check_finite
+    from ...limits import MAX_HIDDEN, MAX_LAYERS, MAX_MODEL_SCALE, check_bin, check_finite
 
     if not isinstance(d, dict):
         raise ValueError(f"{where}: 'net' must be an object, got {d!r:.60}")
@@ -147,11 +147,14 @@ def check_net_config(d: object, where: str) -> StrongNetConfig:
         if isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 0:
             raise ValueError(f"net top_k must be an integer >= 0 (0 = all), got {top_k!r}")
         out["top_k"] = top_k
-        out["prior"] = check_finite("net prior", d.get("prior", cfg.prior), lo=0.0)
+        top = MAX_MODEL_SCALE  # larger ones overflow the float32 lookahead
+        out["prior"] = check_finite("net prior", d.get("prior", cfg.prior), 0.0, top)
         out["residual_scale"] = check_finite(
-            "net residual_scale", d.get("residual_scale", cfg.residual_scale), lo=0.0
+            "net residual_scale", d.get("residual_scale", cfg.residual_scale), 0.0, top
         )
-        out["column_bias"] = check_finite("net column_bias", d.get("column_bias", cfg.column_bias))
+        out["column_bias"] = check_finite(
+            "net column_bias", d.get("column_bias", cfg.column_bias), -top, top
+        )
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
     if out["prior"] and not out["perimeter"]:

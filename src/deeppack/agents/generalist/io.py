@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ...fileio import atomic_write_bytes
+from ...limits import MAX_MODEL_SCALE
 from ..afterstate.io import model_files, read_model_json, read_tensors
 from .net import ConvValueNet, GeneralistConfig
 from .policy import GeneralistPolicy
@@ -21,10 +22,6 @@ FORMAT = "deeppack-generalist-v1"
 
 MAX_CHANNELS = 1024
 """The widest convolution a model file may ask for."""
-
-MAX_SCALE = 1e6
-"""The largest magnitude of a model file's ``prior``, ``residual_scale``, ``column_bias`` and
-``skip_margin``: the lookahead computes in float32, where larger ones overflow."""
 
 FIELDS = ("format", "net", "meta")
 """The top-level fields of a generalist model's JSON file (no other is read, so none other is
@@ -96,10 +93,11 @@ def check_config(d: object, where: str) -> GeneralistConfig:
         for name, lo in (
             ("prior", 0.0),
             ("residual_scale", 0.0),
-            ("column_bias", -MAX_SCALE),
+            ("column_bias", -MAX_MODEL_SCALE),
             ("skip_margin", 0.0),
         ):
-            out[name] = check_finite(f"net {name}", d.get(name, getattr(base, name)), lo, MAX_SCALE)
+            value = d.get(name, getattr(base, name))
+            out[name] = check_finite(f"net {name}", value, lo, MAX_MODEL_SCALE)
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
     return GeneralistConfig(**out)
