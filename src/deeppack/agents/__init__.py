@@ -312,9 +312,14 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         return _gated(policy, path) if gate else policy
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)
+        margin = kwargs.pop("skip_margin", None)
         policy = load_model(path, name=name, **kwargs)
         # the model's own default (its JSON's meta), unless the caller names one
         policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
+        if margin is not None:
+            from ..limits import check_finite
+
+            policy.skip_margin = check_finite("skip_margin", margin, 0.0, 1.0)
         return _gated(policy, path) if gate else policy
     try:
         from .dqn.policy import load_dqn

@@ -120,6 +120,11 @@ class AfterstatePolicy(Policy):
     masks = False
     """Whether :meth:`score` takes irregular items (a fourth entry, the mask, in ``items``)."""
 
+    skip_margin = 0.0
+    """How much (a share of the bin) skip must score above the best placement to be chosen;
+    ``deeppack.load(NAME, skip_margin=m)``. 0 (the shipped default) skips whenever skip scores
+    best."""
+
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
         free, item = self.decode_item(observation)
@@ -167,7 +172,7 @@ class AfterstatePolicy(Policy):
             skip_score = float(dec.scores[-1])  # the same afterstate whichever way it is turned
             if dec.scores[k] > best:
                 best, action = float(dec.scores[k]), codec.encode(dec.rows[k], dec.cols[k], o)
-        if skip_score > best:  # skip only when it scores best (ties go to the placement)
+        if skip_score - self.skip_margin > best:  # skip only when it scores best (ties: place)
             action = skip
         self._count(item, action == skip)
         return action
