@@ -96,14 +96,14 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
 
     W, H = check_bin(*(int(v) for v in name_or_path.split("x")), what=f"model {name_or_path!r}")
     host = default_host(W, H)
-    if host is None and not (MODELS_DIR / f"{GENERALIST}.json").is_file():
+    generalist = (MODELS_DIR / f"{GENERALIST}.json").is_file()
+    if host is None and not generalist:
         return None  # nothing holds the bin: _resolve says which models ship
     embed = kwargs.pop("embed", False)
     if not isinstance(embed, bool):
         raise ValueError(f"embed must be True or False, got {embed!r:.30}")
     symmetry = kwargs.pop("symmetry", None)
     exact = host is not None and host[1] and host[0] == f"{H}x{W}"
-    generalist = (MODELS_DIR / f"{GENERALIST}.json").is_file()
     if not exact and not embed and generalist and max(W, H) > DEFAULT_MAX_SIDE:
         raise ValueError(
             f"no model named {name_or_path!r}: no shipped model is for a {W} x {H} bin, and the "
@@ -119,9 +119,7 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
                 f"(got {sorted(kwargs)})"
             )
         path = MODELS_DIR / f"{GENERALIST}.json"
-        policy = load_generalist(
-            path, name=f"agent:{name_or_path}", symmetry=_generalist_symmetry(symmetry, path)
-        )
+        policy = load_generalist(path, name=f"agent:{name_or_path}", symmetry=symmetry)
         policy.bin_size = (W, H)  # named for this bin: another one is refused, as a model's
         return _gated(policy, path) if gate else policy
     if embed and host is None:
@@ -138,15 +136,6 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
         )
     inner = load_model(MODELS_DIR / f"{host[0]}.json", name=f"agent:{host[0]}", **kwargs)
     return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
-
-
-def _generalist_symmetry(symmetry: str | None, path: Path) -> str:
-    """The caller's symmetry for a generalist, else its model file's ``meta["symmetry"]``."""
-    if symmetry is not None:
-        return symmetry
-    from .generalist.io import read_meta
-
-    return read_meta(path).get("symmetry", "none")
 
 
 def _gated(policy: Any, path: Path) -> Any:
@@ -308,7 +297,7 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         symmetry = kwargs.pop("symmetry", None)
         if kwargs:
             raise ValueError(f"a generalist model takes only symmetry, got {sorted(kwargs)}")
-        policy = load_generalist(path, name=name, symmetry=_generalist_symmetry(symmetry, path))
+        policy = load_generalist(path, name=name, symmetry=symmetry)
         return _gated(policy, path) if gate else policy
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)

@@ -103,13 +103,6 @@ def check_config(d: object, where: str) -> GeneralistConfig:
     return GeneralistConfig(**out)
 
 
-def read_meta(path: str | Path) -> dict:
-    """A generalist model file's ``meta`` object (``{}`` when it has none)."""
-    js, _ = model_files(path, "generalist")
-    meta = read_model_json(js).get("meta", {})
-    return meta if isinstance(meta, dict) else {}
-
-
 def load_generalist(
     path: str | Path, name: str | None = None, symmetry: str | None = None
 ) -> GeneralistPolicy:

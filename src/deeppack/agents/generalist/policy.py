@@ -131,17 +131,25 @@ class GeneralistPolicy(AfterstatePolicy):
         symmetry: str = "none",
         bin_size: tuple[int, int] | None = None,
     ):
-        if symmetry not in GENERALIST_SYMMETRIES:
-            raise ValueError(
-                f"the generalist's symmetry is one of {GENERALIST_SYMMETRIES}, got {symmetry!r}"
-            )
         self.net = net
         self.stats = StreamStats()
         self._cache: dict = {}
         self._cache_t: dict = {}
         self.bin_size = bin_size
-        super().__init__(_Bin(0, 0), name=name, meta=meta)
-        self.symmetry = symmetry
+        super().__init__(_Bin(0, 0), name=name, meta=meta, symmetry=symmetry)
+
+    @property
+    def symmetry(self) -> str:
+        """Frames ``V`` is averaged over: :data:`GENERALIST_SYMMETRIES`."""
+        return self._symmetry
+
+    @symmetry.setter
+    def symmetry(self, value: str) -> None:
+        if value not in GENERALIST_SYMMETRIES:
+            raise ValueError(
+                f"the generalist's symmetry is one of {GENERALIST_SYMMETRIES}, got {value!r}"
+            )
+        self._symmetry = value
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode's counters and stream statistics."""
