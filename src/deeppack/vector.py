@@ -126,10 +126,7 @@ class DeepPackVectorEnv(VectorEnv):
         self._rr = np.arange(H)[None, :, None]  # (1, H, 1)
         self._footprints = self._cover = None
         if W * H <= _FOOTPRINT_CELLS:
-            self._footprints = _footprint_table(W, H)
-            # (W+1, H+1, cells, cells) bool: the cells a w x h item covers from each top-left
-            bits = np.ascontiguousarray(self._footprints.transpose(0, 1, 3, 2)).view(np.uint8)
-            self._cover = np.unpackbits(bits, axis=3, count=W * H, bitorder="little").astype(bool)
+            self._footprints, self._cover = _footprint_tables(W, H)
         self._cc = np.arange(W)[None, None, :]  # (1, 1, W)
 
     # ------------------------------------------------------------------ gymnasium API
@@ -424,10 +421,14 @@ class DeepPackVectorEnv(VectorEnv):
 _FOOTPRINT_CELLS = 160
 
 
-def _footprint_table(width: int, height: int) -> np.ndarray:
-    """``(W+1, H+1, words, W*H)`` uint64: the bits of a ``w x h`` item's cells with its top-left
-    at cell ``r*W + c`` (bit ``r'*W + c'`` is cell ``(r', c')``); all ones for an item that
-    leaves the bin there and for ``w == 0`` or ``h == 0`` (no item), which no bin can take."""
+def _footprint_tables(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(footprints, cover)`` of every ``w x h`` item at every top-left cell ``r*W + c``.
+
+    ``cover``, ``(W+1, H+1, W*H, W*H)`` bool: the cells the item covers there (bit
+    ``r'*W + c'`` is cell ``(r', c')``). ``footprints``, ``(W+1, H+1, words, W*H)`` uint64:
+    the same cells as bits, all ones (the bits past the grid too, which are never free) for an
+    item that leaves the bin there and for ``w == 0`` or ``h == 0`` (no item), which no bin can
+    take."""
     W, H, cells = width, height, width * height
     words = cells // 64 + 1  # at least one bit past the grid, which is never free
     table = np.zeros((W + 1, H + 1, cells, words * 64), bool)
@@ -442,14 +443,13 @@ def _footprint_table(width: int, height: int) -> np.ndarray:
             cols = (c[None, None] >= np.arange(W)[None, :, None, None]) & (
                 c[None, None] < np.arange(W)[None, :, None, None] + w
             )  # (1, W_left, 1, W)
-            foot = (rows & cols).reshape(cells, cells)
+            table[w, h, :, :cells] = (rows & cols).reshape(cells, cells)
             inside = (np.arange(H)[:, None] + h <= H) & (np.arange(W)[None, :] + w <= W)
-            foot[~inside.ravel() | (w == 0) | (h == 0)] = True
-            table[w, h, :, :cells] = foot
-            table[w, h, ~inside.ravel() | (w == 0) | (h == 0), cells:] = True
+            table[w, h, ~inside.ravel() | (w == 0) | (h == 0)] = True  # nothing takes these
     packed = np.packbits(table, axis=3, bitorder="little")  # (W+1, H+1, cells, words*8)
     words_last = np.ascontiguousarray(packed).view(np.uint64)  # (W+1, H+1, cells, words)
-    return np.ascontiguousarray(words_last.transpose(0, 1, 3, 2))  # one word's bits together
+    footprints = np.ascontiguousarray(words_last.transpose(0, 1, 3, 2))  # one word's bits together
+    return footprints, np.ascontiguousarray(table[..., :cells])
 
 
 def _clusters(occupied: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

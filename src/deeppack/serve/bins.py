@@ -264,10 +264,10 @@ class Bin:
     """``"rect"`` or ``"polyomino"`` (:data:`ITEM_KINDS`): whether masks may be posted."""
     state: PackState = None  # type: ignore[assignment]
     history: list[str] = field(default_factory=list)
-    """Every answer so far, in order, as the JSON text its client got (:meth:`answer` parses
-    one). Text, not dicts: Python's cycle collector does not trace strings, so a service holding
-    millions of answers pauses no longer for it (the dicts' grids made full collections take
-    100-190 ms mid-request at 40,000 answers)."""
+    """Every answer so far, in order, as the JSON text its client got. Text, not dicts:
+    Python's cycle collector does not trace strings, so a service holding millions of answers
+    pauses no longer for it (the dicts' grids made full collections take 100-190 ms mid-request
+    at 40,000 answers)."""
     keys: dict[str, tuple[str, int]] = field(default_factory=dict)
     """Idempotency-Key -> (request hash, index into ``history``)."""
     policy: Any = None
@@ -394,10 +394,6 @@ class Bin:
             if not item.rectangular:
                 ans["mask"] = item.mask.tolist()
         return ans, nxt
-
-    def answer(self, index: int) -> dict:
-        """Answer ``index`` of :attr:`history` (0-based), parsed."""
-        return json.loads(self.history[index])
 
     def commit(self, text: str, nxt: PackState, key: str | None, digest: str | None) -> None:
         """Record an answer (its JSON ``text``) and move to its state ``nxt``."""

@@ -394,9 +394,9 @@ def check_args(a) -> GeneralistTrainConfig:
     Raises:
         ValueError: naming the option.
     """
-    from ..agents.generalist.io import _stem, check_config
+    from ..agents.generalist.io import _stem, check_config, check_parameters
     from ..fileio import check_out_file
-    from ..limits import MAX_PARAMETERS, check_finite
+    from ..limits import check_finite
 
     def ints(flag: str, text: str) -> list:
         try:
@@ -411,9 +411,7 @@ def check_args(a) -> GeneralistTrainConfig:
         "skip_margin": a.skip_margin,
     }
     net = check_config(net_d, "--channels / --hidden / --skip-margin")
-    n_params = sum(math.prod(s) for s in net.shapes().values())
-    if n_params > MAX_PARAMETERS:
-        raise ValueError(f"--channels / --hidden: {n_params} parameters, over {MAX_PARAMETERS}")
+    check_parameters(net, "--channels / --hidden")
     families = tuple(a.families.split(","))
     for fam in families:
         make_generator(fam)  # a one-line error naming an unknown family

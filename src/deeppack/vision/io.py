@@ -39,8 +39,7 @@ def read_depth(path: str | Path, units: str = "auto") -> np.ndarray:
         raise FileNotFoundError(f"depth file not found: {p}")
     if p.is_dir():
         raise VisionError(f"{p} is a directory, not a depth image")
-    if units not in ("auto", "mm", "m"):
-        raise VisionError(f"units must be 'auto', 'mm' or 'm', got {units!r}")
+    _check_units(units)
     with open(p, "rb") as fh:
         head = fh.read(8)
     return _decode(p, str(p), head, units, png=p.suffix.lower() == ".png")
@@ -51,9 +50,13 @@ def read_depth_bytes(data: bytes, name: str = "upload", units: str = "auto") -> 
     errors, which name it ``name``; nothing is written to disk."""
     import io
 
+    _check_units(units)
+    return _decode(io.BytesIO(data), name, bytes(data[:8]), units, png=False)
+
+
+def _check_units(units: str) -> None:
     if units not in ("auto", "mm", "m"):
         raise VisionError(f"units must be 'auto', 'mm' or 'm', got {units!r}")
-    return _decode(io.BytesIO(data), name, bytes(data[:8]), units, png=False)
 
 
 def _decode(src: Any, name: str, head: bytes, units: str, png: bool) -> np.ndarray:

@@ -103,6 +103,16 @@ def check_config(d: object, where: str) -> GeneralistConfig:
     return GeneralistConfig(**out)
 
 
+def check_parameters(cfg: GeneralistConfig, where: str) -> None:
+    """Refuse a config whose tensors would hold more than ``MAX_PARAMETERS`` numbers, before
+    any of them is read or built."""
+    from ...limits import MAX_PARAMETERS
+
+    n_params = sum(int(np.prod(s)) for s in cfg.shapes().values())
+    if n_params > MAX_PARAMETERS:
+        raise ValueError(f"{where}: the config claims {n_params} parameters, over {MAX_PARAMETERS}")
+
+
 def load_generalist(
     path: str | Path, name: str | None = None, symmetry: str | None = None
 ) -> GeneralistPolicy:
@@ -115,8 +125,6 @@ def load_generalist(
         ValueError: not a generalist model, a bad config field, missing, extra, misshapen or
             non-finite tensors.
     """
-    from ...limits import MAX_PARAMETERS
-
     js, st = model_files(path, "generalist")
     doc = read_model_json(js)
     if doc.get("format") != FORMAT:
@@ -130,11 +138,8 @@ def load_generalist(
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError(f"{js}: 'meta' must be an object")
-    expected = cfg.shapes()
-    n_params = sum(int(np.prod(s)) for s in expected.values())
-    if n_params > MAX_PARAMETERS:
-        raise ValueError(f"{js}: the config claims {n_params} parameters, over {MAX_PARAMETERS}")
-    tensors = read_tensors(st, js, expected)
+    check_parameters(cfg, str(js))
+    tensors = read_tensors(st, js, cfg.shapes())
     if symmetry is None:
         symmetry = meta.get("symmetry", "none")
     return GeneralistPolicy(
