@@ -41,7 +41,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     meta = json.loads((args.run / "model.json").read_text())
-    vectorised = not (args.run / "checkpoint.json").is_file()  # dqn_vec: figures in model.json
+    # dqn_vec (--preset deeppack) keeps its training figures in model.json, the per-env trainer
+    # (--preset paper) in checkpoint.json; both write a checkpoint.json
+    vectorised = meta.get("training", {}).get("trainer") == "deeppack.training.dqn_vec"
     run_meta = meta if vectorised else json.loads((args.run / "checkpoint.json").read_text())
     W, H = meta["bin"]
     policy = load(args.run / "model.json")

@@ -305,23 +305,34 @@ def paper(width: int, height: int) -> TrainConfig:
     )
 
 
+DEEPPACK_STREAM = "mix:cut=3,squares=1"
+"""``--preset deeppack``'s training and validation items: guillotine cuts in 3 episodes of 4,
+square tilings in the fourth (:class:`deeppack.generators.Mixture`), every sequence perfectly
+packable."""
+
+
 def deeppack(width: int, height: int) -> TrainConfig:
     """Deep-Pack that works: the paper's agent with the deviations the evidence forces, for the
     vectorised trainer (:mod:`deeppack.training.dqn_vec`).
 
     Kept from the paper: the ``(2, H, W)`` state (bin, item) drawn side by side as in Fig. 1, the
-    Fig. 4 network (5 conv + 3 pool + 2 FC, fc1 64), the reward (cluster size x compactness as
-    :class:`~deeppack.rewards.DeepPackReward` scores it, -5 for an infeasible move, K x PE with
-    K = 2), Double DQN with a target network and a 20000-transition replay, gamma 0.95, Adam
-    with a learning rate decaying linearly from 1e-3 to 1e-4, epsilon linear from 1 to 0.
+    Fig. 4 network (5 conv + 3 pool + 2 FC, fc1 64), Double DQN with a target network and a
+    20000-transition replay, gamma 0.95, Adam with a learning rate decaying linearly from 1e-3 to
+    1e-4, epsilon linear from 1 to 0.
 
     Deviations (each one an ablation row in the README):
 
+    - the reward: each placement is worth its area over the bin's (``env.reward="area"``, so an
+      episode's rewards sum to its PE), not cluster size x compactness plus K x PE. The paper's
+      shaping rewards keeping the occupied cells compact now over keeping room for the items to
+      come: trained on it, the same learner levels off at 85-87 % on 5 x 5 cuts (gamma 0.95 or
+      1), on this reward it passes max contact;
     - masked acting and a masked Double-DQN target argmax (``mask_actions``, ``mask_target``);
     - skip only when nothing fits (``skip_only_when_stuck``), in acting, target and policy;
-    - training on perfectly packable guillotine cuts (``generator="cut"``), not W^2 uniform items;
-    - the best network on a held-out validation set (1000 cut sequences drawn with seed
-      ``10**6 + seed``, disjoint from every named benchmark) is the one kept;
+    - training on perfectly packable sequences, not W^2 uniform items: a mixture of guillotine
+      cuts (3 in 4 episodes) and square tilings (1 in 4), :data:`DEEPPACK_STREAM`;
+    - the best network on a held-out validation set (1000 sequences of the same mixture drawn
+      with seed ``10**6 + seed``, disjoint from every named benchmark) is the one kept;
     - conv5 widened from 1 to 16 filters, the one layer where the paper's leaves fc1 one number
       (3 x 3, 4 x 4) or two (5 x 5); no resizing of the input (``upscale=1``).
 
@@ -329,10 +340,12 @@ def deeppack(width: int, height: int) -> TrainConfig:
     (4 replayed samples per transition), the target copied every 1000 env steps, epsilon reaching
     0 at half the budget.
     """
-    steps = {3: 40_000, 4: 300_000, 5: 200_000}.get(max(width, height), 200_000)
+    steps = {3: 150_000, 4: 300_000, 5: 400_000}.get(max(width, height), 400_000)
     return TrainConfig(
         preset="deeppack",
-        env=EnvConfig(width=width, height=height, generator="cut", num_envs=64),
+        env=EnvConfig(
+            width=width, height=height, generator=DEEPPACK_STREAM, reward="area", num_envs=64
+        ),
         network=NetworkConfig(upscale=1, conv5_channels=16),
         dqn=DQNConfig(
             mask_target=True,
@@ -346,7 +359,7 @@ def deeppack(width: int, height: int) -> TrainConfig:
         schedule=ScheduleConfig(
             total_steps=steps,
             eval_interval=5000,
-            eval_generator="cut",
+            eval_generator=DEEPPACK_STREAM,
             eval_episodes=1000,
             checkpoint_interval=20000,
         ),
