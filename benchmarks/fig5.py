@@ -8,9 +8,9 @@ being 20000 iterations; its text calls one iteration the packing of one item seq
 episode: "an iteration will stop when each item in the sequence is considered"), so x here is
 training episodes / 20000. Unit-item panels: fresh runs of ``deeppack train --preset deeppack
 --generator unit`` (``--steps`` decisions each, seed 1). Rectangular panels: the logs of the
-shipped ``agent:paper-WxH`` runs in ``docs/training/deeppack-WxH`` (trained on guillotine cuts,
-one of the preset's deviations; the paper trains on random items). Training PE is the mean of
-the last 100 training episodes, with exploration on.
+shipped ``agent:paper-WxH`` runs in ``docs/training/deeppack-WxH`` (trained on cuts and square
+tilings, one of the preset's deviations; the paper trains on random items). Training PE is the
+mean of the last 100 training episodes, with exploration on.
 """
 
 from __future__ import annotations
