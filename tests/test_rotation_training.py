@@ -56,7 +56,7 @@ def test_vecenv_rotation__same_observations_masks_and_rewards_as_the_env():
 def test_cli_train__deeppack_preset_with_rotation_trains_and_acts_validly(tmp_path, capsys):
     out = tmp_path / "run"
     rc = cli.main(
-        ["train", "--preset", "deeppack", "--bin", "3x3", "--rotation", "--steps", "6000",
+        ["train", "--preset", "deeppack", "--bin", "3x3", "--rotation", "--steps", "12000",
          "--seed", "3", "--out", str(out), "--no-progress",
          "--set", "schedule.eval_interval=2000", "--set", "schedule.eval_episodes=200"]
     )  # fmt: skip
