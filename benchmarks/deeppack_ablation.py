@@ -43,7 +43,7 @@ VARIANTS: dict[str, tuple[str, list[str]]] = {
     "unmasked-target": ("unmasked Double-DQN target", ["--set", "dqn.mask_target=false"]),
     "paper-random": (
         "paper-random training items (validation on the preset's mixture)",
-        ["--generator", "paper-random"],
+        ["--generator", "paper-random", "--set", "schedule.eval_generator=mix:cut=3,squares=1"],
     ),
     "skip-allowed": ("skip always allowed", ["--set", "exploration.skip_only_when_stuck=false"]),
     "no-mask": (

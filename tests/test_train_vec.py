@@ -217,3 +217,26 @@ def test_load__a_deeppack_run_directory_gives_its_best_validated_model(tmp_path)
     from_dir = load(tmp_path / "r").net.state_dict()
     for k, v in res.policy.net.state_dict().items():
         assert torch.equal(v, from_dir[k]), k
+
+
+@pytest.mark.parametrize(
+    ("extra", "validated_on"),
+    [
+        ([], "strip"),
+        (["--set", "schedule.eval_generator=cut"], "cut"),
+    ],
+    ids=["follows-the-generator", "set-wins"],
+)
+def test_cli_train__deeppack_generator_flag_moves_validation_to_that_stream(
+    tmp_path, capsys, extra, validated_on
+):
+    out = tmp_path / "run"
+    rc = cli.main(
+        ["train", "--preset", "deeppack", "--bin", "3x3", "--generator", "strip", "--steps", "64",
+         "--out", str(out), "--no-progress", "--set", "schedule.eval_episodes=8", *extra]
+    )  # fmt: skip
+    assert rc == 0
+    assert f"held-out {validated_on} sequences" in capsys.readouterr().out
+    cfg = json.loads((out / "model.json").read_text())["config"]
+    assert cfg["env"]["generator"] == "strip"
+    assert cfg["schedule"]["eval_generator"] == validated_on

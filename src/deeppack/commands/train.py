@@ -339,6 +339,9 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
         )
         if value is not None
     }
+    if args.generator and not args.resume and cfg.schedule.eval_generator == cfg.env.generator:
+        sched["eval_generator"] = args.generator  # a preset validating on its own training stream
+        # validates on the one given (--set schedule.eval_generator=... still decides)
     if sched:
         sections["schedule"] = sched
     cfg = apply_overrides(cfg.replace(**sections), args.set)
