@@ -396,3 +396,30 @@ def test_stream_agents__without_the_option_are_the_strong_agent(name, options):
     seqs = bench("paper-5x5").sequences(15)
     plain = [r.pe for r in evaluate("agent:5x5", 5, 5, seqs)]
     assert [r.pe for r in evaluate(name, 5, 5, seqs, options=options)] == plain
+
+
+def _buffer_actions(policy, k: int, n: int = 6) -> list[int]:
+    env = DeepPackEnv(5, 5, buffer=k)
+    actions = []
+    for seed in range(n):
+        obs, info = env.reset(seed=seed)
+        policy.reset()
+        done = False
+        while not done:
+            a = policy.act(obs, info["action_mask"])
+            actions.append(a)
+            obs, _, done, _, info = env.step(a)
+    return actions
+
+
+def test_buffer_agent__searches_two_moves_from_a_buffer_of_three_and_one_below():
+    from deeppack.agents.afterstate.stream import stream_agent
+
+    default = stream_agent("buffer", "5x5")
+    assert default.depth is None
+    assert _buffer_actions(default, 2) == _buffer_actions(stream_agent("buffer", "5x5", depth=1), 2)
+    two = _buffer_actions(stream_agent("buffer", "5x5", depth=2), 3)
+    assert _buffer_actions(default, 3) == two
+    assert two != _buffer_actions(stream_agent("buffer", "5x5", depth=1), 3)
+    with pytest.raises(ValueError, match="depth must be 1, 2 or None"):
+        stream_agent("buffer", "5x5", depth=3)

@@ -8,9 +8,12 @@
   and ``V`` scores only the leaves.
 - :class:`StrongBuffer` (``buffer-agent:NAME``): scores every buffer item's afterstates (and
   every discard) and takes the best; an item that fits nowhere is discarded first (the bin only
-  fills, so it never will fit). ``depth=2`` also searches the best second move among the other
-  buffer items for the ``beam`` best first moves (not the default: on held-out strip seeds it
-  helped at k = 5 and hurt at k = 2, 3, four times slower).
+  fills, so it never will fit). With ``depth=2`` every option is valued over two moves: each of
+  the ``beam`` best placements and each discard is followed by the best placement or discard of
+  another buffer item. The default, ``depth=None``, searches two moves with a buffer of 3 or
+  more and one with a buffer of 2 (on 500 held-out strip-10x10 sequences, seed 12345, two moves
+  against one: -0.75 ± 0.62 pp at k = 2, +0.60 ± 0.58 at 3, +0.85 ± 0.54 at 4, +1.18 ± 0.50 at
+  5; about four times slower).
 - :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
   it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
   expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
@@ -134,15 +137,19 @@ class StrongLookahead(_StreamStrong):
 
 
 class StrongBuffer(_StreamStrong):
-    """The strong agent with a buffer: every buffer item's afterstates and discards scored."""
+    """The strong agent with a buffer: every buffer item's afterstates and discards scored.
+
+    Args (besides :class:`StrongPolicy`'s): ``depth``, moves searched (1, 2, or ``None``: 2 with
+    a buffer of 3 or more, else 1); ``beam``, the first placements searched a second move deep.
+    """
 
     description = "strong agent scoring every buffer item's afterstates"
 
-    def __init__(self, *args, depth: int = 1, beam: int = 6, **kwargs) -> None:
+    def __init__(self, *args, depth: int | None = None, beam: int = 6, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        if depth not in (1, 2) or beam < 1:
-            raise ValueError(f"depth must be 1 or 2 and beam >= 1, got {depth}, {beam}")
-        self.depth, self.beam = int(depth), int(beam)
+        if depth not in (None, 1, 2) or beam < 1:
+            raise ValueError(f"depth must be 1, 2 or None and beam >= 1, got {depth}, {beam}")
+        self.depth, self.beam = depth, int(beam)
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         view = read_view(observation, action_mask, "buffer")
@@ -155,7 +162,8 @@ class StrongBuffer(_StreamStrong):
         held = [i for i, it in enumerate(view.items) if it is not None]
         if not held:
             return codec.discard(0)
-        best, action, area = -np.inf, None, 0
+        depth = self.depth or (2 if len(view.items) >= 3 else 1)
+        discards = []  # (value, slot, area)
         moves = []  # (one-step score, slot, row, col, orientation)
         for i in held:
             block = view.mask[i * codec.block : (i + 1) * codec.block]
@@ -167,12 +175,19 @@ class StrongBuffer(_StreamStrong):
                 return codec.discard(i)
             placements, skip = self._scores(free, it, self._t, self._discarded, view.cell, block)
             moves += [(s, i, r, c, o) for s, r, c, o in placements]
-            if skip > best:
-                best, action, area = skip, codec.discard(i), it[0] * it[1]
-        if self.depth == 2 and len(held) > 1:  # the other buffer items are seen: search them
-            moves = [
-                (self._second(free, m, view), *m[1:]) for m in sorted(moves)[::-1][: self.beam]
+            discards.append((skip, i, it[0] * it[1]))
+        if depth == 2 and len(held) > 1:  # the other buffer items are seen: search them too
+            discards = [
+                (self._then(free, 0.0, view, held, i, area, v), i, area) for v, i, area in discards
             ]
+            moves = [
+                (self._then(*self._placed(free, view, m), view, held, m[1], 0, m[0]), *m[1:])
+                for m in sorted(moves)[::-1][: self.beam]
+            ]
+        best, action, area = -np.inf, None, 0
+        for value, i, discarded in discards:
+            if value > best:
+                best, action, area = value, codec.discard(i), discarded
         for s, i, r, c, o in moves:
             if s >= best:
                 best, action, area = s, codec.encode(i, r, c, o), 0
@@ -181,22 +196,28 @@ class StrongBuffer(_StreamStrong):
         self._t += 1
         return action
 
-    def _second(self, free: np.ndarray, move: tuple, view) -> float:
-        """A first move's value with the best second move among the other buffer items (its
-        one-step score when none of them fits after it)."""
-        s, i, r, c, o = move
+    @staticmethod
+    def _placed(free: np.ndarray, view, move: tuple) -> tuple[np.ndarray, float]:
+        """``move``'s bin and the share of the bin it fills."""
+        _, i, r, c, o = move
         it = view.items[i]
         w, h = (it[1], it[0]) if o else it
-        after = G.place(free, w, h, r, c)
+        return G.place(free, w, h, r, c), w * h / free.size
+
+    def _then(self, free, gained, view, held, i, discarded, one_step) -> float:
+        """An option's value over two moves: ``gained`` of the bin filled now (buffer item ``i``
+        placed, or discarded with ``discarded`` cells), then the best placement or discard of
+        another buffer item on the bin ``free`` it leaves; ``one_step`` when that bin is full."""
+        if not free.any():
+            return one_step
         best = -np.inf
-        if after.any():
-            for j, other in enumerate(view.items):
-                if j == i or other is None:
-                    continue
-                placements, _ = self._scores(after, other, self._t + 1, self._discarded, view.cell)
-                if placements:
-                    best = max(best, max(p[0] for p in placements))
-        return w * h / free.size + best if best > -np.inf else s
+        for j in held:
+            if j != i:
+                placements, skip = self._scores(
+                    free, view.items[j], self._t + 1, self._discarded + discarded, view.cell
+                )
+                best = max(best, skip, *(p[0] for p in placements))
+        return gained + best
 
 
 class StrongBins(_StreamStrong):
