@@ -339,9 +339,10 @@ def _run_dqn(args: argparse.Namespace, bin_given: bool) -> int:
         )
         if value is not None
     }
+    # a preset that validates on its own training stream validates on the one given instead
+    # (--set schedule.eval_generator=... still decides)
     if args.generator and not args.resume and cfg.schedule.eval_generator == cfg.env.generator:
-        sched["eval_generator"] = args.generator  # a preset validating on its own training stream
-        # validates on the one given (--set schedule.eval_generator=... still decides)
+        sched["eval_generator"] = args.generator
     if sched:
         sections["schedule"] = sched
     cfg = apply_overrides(cfg.replace(**sections), args.set)

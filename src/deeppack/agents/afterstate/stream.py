@@ -204,7 +204,16 @@ class StrongBuffer(_StreamStrong):
         w, h = (it[1], it[0]) if o else it
         return G.place(free, w, h, r, c), w * h / free.size
 
-    def _then(self, free, gained, view, held, i, discarded, one_step) -> float:
+    def _then(
+        self,
+        free: np.ndarray,
+        gained: float,
+        view,
+        held: list[int],
+        i: int,
+        discarded: int,
+        one_step: float,
+    ) -> float:
         """An option's value over two moves: ``gained`` of the bin filled now (buffer item ``i``
         placed, or discarded with ``discarded`` cells), then the best placement or discard of
         another buffer item on the bin ``free`` it leaves; ``one_step`` when that bin is full."""
