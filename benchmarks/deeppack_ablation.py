@@ -68,19 +68,20 @@ def _command(name: str, args: argparse.Namespace) -> list[str]:
 def _train(names: list[str], args: argparse.Namespace) -> None:
     """Train every variant not yet finished in ``args.out``, ``args.jobs`` at a time."""
     todo = [n for n in names if not (args.out / n / "model.json").is_file()]
-    running: list[tuple[str, subprocess.Popen, float]] = []
+    running: list[tuple[str, subprocess.Popen, float, object]] = []
     while todo or running:
         while todo and len(running) < args.jobs:
             name = todo.pop(0)
             (args.out / name).parent.mkdir(parents=True, exist_ok=True)
-            log = open(args.out / f"{name}.log", "w")  # noqa: SIM115 (closed with the process)
+            log = open(args.out / f"{name}.log", "w")  # noqa: SIM115 (closed when it exits)
             proc = subprocess.Popen(_command(name, args), stdout=log, stderr=subprocess.STDOUT)
-            running.append((name, proc, time.perf_counter()))
+            running.append((name, proc, time.perf_counter(), log))
         time.sleep(2)
         for item in list(running):
-            name, proc, t0 = item
+            name, proc, t0, log = item
             if proc.poll() is not None:
                 running.remove(item)
+                log.close()
                 status = "done" if proc.returncode == 0 else f"failed (rc {proc.returncode})"
                 print(f"{name}: {status} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
                 if proc.returncode != 0:

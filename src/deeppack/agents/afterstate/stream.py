@@ -11,9 +11,10 @@
   fills, so it never will fit). With ``depth=2`` every option is valued over two moves: each of
   the ``beam`` best placements and each discard is followed by the best placement or discard of
   another buffer item. The default, ``depth=None``, searches two moves with a buffer of 3 or
-  more and one with a buffer of 2 (on 500 held-out strip-10x10 sequences, seed 12345, two moves
-  against one: -0.75 ± 0.62 pp at k = 2, +0.60 ± 0.58 at 3, +0.85 ± 0.54 at 4, +1.18 ± 0.50 at
-  5; about four times slower).
+  more and one with a buffer of 2, with ``beam=3`` (on 500 held-out strip-10x10 sequences, seed
+  12345, two moves with a beam of 3 against one move: -0.53 ± 0.56 pp at k = 2, +1.03 ± 0.55 at
+  3, +1.21 ± 0.50 at 4, +1.32 ± 0.48 at 5; a beam of 6 against 3 at k = 3: -0.43 ± 0.38, of 12
+  lower still: the more first moves the max ranges over, the more it picks V's errors).
 - :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
   it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
   expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
@@ -145,7 +146,7 @@ class StrongBuffer(_StreamStrong):
 
     description = "strong agent scoring every buffer item's afterstates"
 
-    def __init__(self, *args, depth: int | None = None, beam: int = 6, **kwargs) -> None:
+    def __init__(self, *args, depth: int | None = None, beam: int = 3, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if depth not in (None, 1, 2) or beam < 1:
             raise ValueError(f"depth must be 1, 2 or None and beam >= 1, got {depth}, {beam}")
