@@ -96,10 +96,12 @@ def _validation(run: Path) -> tuple[float, int, float]:
     return float(best["pe"]), int(best["step"]), float(rows[-1]["pe"])
 
 
-def _paired(diff: np.ndarray) -> str:
-    """A paired difference in points: mean ± its 95 % CI."""
-    ci = 1.96 * diff.std(ddof=1) / np.sqrt(len(diff)) if len(diff) > 1 else 0.0
-    return f"{100 * diff.mean():+.2f} ± {100 * ci:.2f}"
+def _paired(records, base: np.ndarray) -> str:
+    """The paired difference ``records - base`` in points: mean ± its 95 % CI."""
+    from deeppack.evaluate import paired
+
+    mean, ci = paired([r.pe for r in records], base)
+    return f"{100 * mean:+.2f} ± {100 * ci:.2f}"
 
 
 def main() -> None:
@@ -154,16 +156,14 @@ def main() -> None:
         policy = load(run / "model.json")
         recs = evaluate(policy, W, H, seqs)
         s = summarize(recs)
-        diff = np.array([r.pe for r in recs]) - base_pe
         sq_recs = evaluate(policy, W, H, squares)
         sq = summarize(sq_recs)
-        sq_diff = np.array([r.pe for r in sq_recs]) - base_sq
         skips = np.mean([r.skipped for r in recs])
         print(
             f"| {name} | {VARIANTS[name][0]} | {100 * best:.2f} % (step {best_step // 1000}k) | "
             f"{100 * last:.2f} % | {100 * s.mean_pe:.2f} % ± {100 * s.ci95:.2f} | "
-            f"{_paired(diff)} | {skips:.2f} / {s.mean_invalid:.2f} | "
-            f"{100 * sq.mean_pe:.2f} % ± {100 * sq.ci95:.2f} | {_paired(sq_diff)} |"
+            f"{_paired(recs, base_pe)} | {skips:.2f} / {s.mean_invalid:.2f} | "
+            f"{100 * sq.mean_pe:.2f} % ± {100 * sq.ci95:.2f} | {_paired(sq_recs, base_sq)} |"
         )
     load_avg = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     print(
