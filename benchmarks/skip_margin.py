@@ -2,17 +2,25 @@
 margin 0 and against max contact.
 
 Usage: python benchmarks/skip_margin.py [--episodes 200] [--margins 0,0.005,0.01,0.02]
-       [--benchmark NAME ...]
+       [--benchmark NAME ...] [--held-out SEED]
 
 A margin ``m`` makes the agent skip only when skip scores more than ``m`` (a share of the bin)
 above its best placement (``deeppack.load("WxH", skip_margin=m)``). The default benchmarks are
 the ones where the large bins' models skip items they could place (unit items, square tilings)
 and their own strip families. Each agent is the bin's default model (``agent:WxH``).
+
+``--held-out SEED`` selects a margin instead of measuring one: each benchmark's generator is
+drawn with seed ``SEED + i`` (the i-th benchmark named) instead of its own, so the sequences are
+disjoint from the named benchmarks (a one-sequence benchmark such as ``unit-WxH`` has no other
+sequences and is played as it is), and each model's margin with the highest mean PE over its
+benchmarks is printed. Without ``--benchmark`` it plays every strip, turned strip, cut, unit,
+square-tiling, random and small-item benchmark of 10x10, 20x20 and 40x40.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import time
@@ -35,6 +43,12 @@ DEFAULT = (
     "strip-40x40",
     "hstrip-40x40",
 )
+SELECT = (
+    *(f"{f}-10x10" for f in ("strip", "hstrip", "cut", "unit", "squares", "random", "small")),
+    *(f"{f}-20x20" for f in ("strip", "hstrip", "cut", "unit", "squares")),
+    *(f"{f}-40x40" for f in ("strip", "hstrip", "unit", "squares")),
+)
+"""The benchmarks ``--held-out`` draws fresh sequences of, by default."""
 
 
 def pes(policy, bench: B.Benchmark, episodes: int) -> np.ndarray:
@@ -52,8 +66,12 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--margins", default="0,0.005,0.01,0.02")
     p.add_argument("--benchmark", action="append", default=None)
+    p.add_argument("--held-out", type=int, default=None, metavar="SEED")
     a = p.parse_args()
     margins = [float(m) for m in a.margins.split(",")]
+    names = a.benchmark or (SELECT if a.held_out is not None else DEFAULT)
+    if a.episodes < 1 or not margins or any(not 0 <= m <= 1 for m in margins):
+        p.error("--episodes must be >= 1 and each margin in 0 .. 1")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}; up to {a.episodes} episodes per benchmark"
@@ -62,22 +80,36 @@ def main() -> None:
     print(f"\n| benchmark | max-contact | {head} |")
     print("| --- | ---: |" + " ---: |" * len(margins))
     t0 = time.perf_counter()
-    for name in a.benchmark or DEFAULT:
+    means: dict[str, list[np.ndarray]] = {}
+    for i, name in enumerate(names):
         bench = B.get(name)
+        if a.held_out is not None and bench.make_generator is not None and bench.episodes > 1:
+            bench = dataclasses.replace(bench, seed=a.held_out + i)
         mc = pes(get("max-contact"), bench, a.episodes)
-        cells, base = [], None
+        cells, base, row = [], None, []
         for m in margins:
             v = pes(
                 deeppack.load(f"{bench.width}x{bench.height}", skip_margin=m), bench, a.episodes
             )
             base = v if base is None else base
+            row.append(v.mean())
             d0, h0 = paired(v, base)
             dm, hm = paired(v, mc)
             cells.append(
                 f"{100 * v.mean():.2f} (vs m=0 {100 * d0:+.2f} ± {100 * h0:.2f}; "
                 f"vs mc {100 * dm:+.2f} ± {100 * hm:.2f})"
             )
-        print(f"| {name} | {100 * mc.mean():.2f} | " + " | ".join(cells) + " |")
+        print(f"| {name} | {100 * mc.mean():.2f} | " + " | ".join(cells) + " |", flush=True)
+        means.setdefault(f"{bench.width}x{bench.height}", []).append(np.array(row))
+    if a.held_out is not None:
+        print(f"\nheld-out seeds {a.held_out}.., mean PE over each model's benchmarks:\n")
+        print(f"| model | benchmarks | {head} | selected |")
+        print("| --- | ---: |" + " ---: |" * len(margins) + " ---: |")
+        for model, rows in means.items():
+            mean = np.mean(rows, axis=0)
+            cols = " | ".join(f"{100 * x:.2f}" for x in mean)
+            best = margins[int(np.argmax(mean))]
+            print(f"| agent:{model} | {len(rows)} | {cols} | {best:g} |")
     print(f"\n{time.perf_counter() - t0:.0f} s")
 
 

@@ -236,6 +236,9 @@ STRONG_CASES = {
     "no-net": (_drop("net"), "no 'net'"),
     "net-not-object": (_set("net", [3, 3]), "'net' must be an object"),
     "meta-not-object": (_set("meta", 5), "'meta'"),
+    "skip-margin-string": (_set("meta.skip_margin", "0.01"), "meta.skip_margin must be a number"),
+    "skip-margin-negative": (_set("meta.skip_margin", -0.5), "meta.skip_margin must be"),
+    "skip-margin-nan": (_set("meta.skip_margin", float("nan")), "meta.skip_margin must be"),
     "wrong-bin-for-weights": (_set("net.width", 4), "shape"),
 }
 

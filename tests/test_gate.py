@@ -113,12 +113,15 @@ def test_generalist_gate__max_contact_once_the_items_outweigh_the_bin():
 
 def test_skip_margin__the_20x20_model_places_unit_items_it_would_skip():
     """Without a margin the 20x20 strip model skips most unit items on an empty-ish bin (its
-    value's error outweighs a 1/400 reward); skip_margin=0.02 makes it place every one, and the
-    option is a one-line error when it is not a number in [0, 1]."""
+    value's error outweighs a 1/400 reward); the shipped default, the model file's margin of
+    0.01, makes it place every one, as does the option skip_margin=0.02; the option is a
+    one-line error when it is not a number in [0, 1]."""
     (items,) = BENCHMARKS["unit-20x20"].sequences(1)
-    plain = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20"), items)[0]
+    assert deeppack.load("20x20").skip_margin == 0.01
+    plain = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20", skip_margin=0), items)[0]
+    shipped = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20"), items)[0]
     placed = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20", skip_margin=0.02), items)[0]
-    assert plain.pe < 0.5 and placed.pe == 1.0
+    assert plain.pe < 0.5 and shipped.pe == 1.0 and placed.pe == 1.0
     for bad in ("x", -0.1, 2.0, float("nan"), True):
         with pytest.raises(ValueError, match="skip_margin"):
             deeppack.load("20x20", skip_margin=bad)

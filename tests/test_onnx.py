@@ -136,8 +136,12 @@ def test_onnx_strong__symmetry_frames_differ_only_between_tied_placements(export
         decs = native.score(free, turns)
         for a, b in zip(decs, onnx_policy.score(free, turns), strict=True):
             worst = max(worst, float(np.abs(a.scores - b.scores).max()))
-        best = max(float(d.scores.max()) for d in decs)
-        ties[-1] = [float(v) for d in decs for v in d.scores if best - v <= 1e-5]
+        # the acting rule: the best placement, unless skip beats it by the skip margin
+        place = max(float(d.scores[:-1].max()) for d in decs)
+        if float(decs[0].scores[-1]) - native.skip_margin > place:
+            ties[-1] = [float(decs[0].scores[-1])]
+        else:
+            ties[-1] = [float(v) for d in decs for v in d.scores[:-1] if place - v <= 1e-5]
 
     actions = _play("strip-10x10", native, onnx_policy, check, n=300)
     assert worst <= 1e-5
@@ -300,3 +304,17 @@ def test_export__bad_model_is_a_one_line_error_exit_2(tmp_path, capsys, argv, me
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
     assert not out.exists()
+
+
+def test_onnx_strong__the_model_files_skip_margin_travels_in_the_metadata(exported, tmp_path):
+    import onnx
+
+    assert load("10x10").skip_margin == 0.01 and load_onnx(exported["10x10"]).skip_margin == 0.01
+    assert load_onnx(exported["5x5"]).skip_margin == 0.0
+    # an export written before the field existed has no skip_margin: it plays with none
+    model = onnx.load(exported["10x10"])
+    kept = [p for p in model.metadata_props if not p.key.endswith("skip_margin")]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    onnx.save(model, tmp_path / "old.onnx")
+    assert load_onnx(tmp_path / "old.onnx").skip_margin == 0.0

@@ -421,5 +421,14 @@ def test_buffer_agent__searches_two_moves_from_a_buffer_of_three_and_one_below()
     two = _buffer_actions(stream_agent("buffer", "5x5", depth=2), 3)
     assert _buffer_actions(default, 3) == two
     assert two != _buffer_actions(stream_agent("buffer", "5x5", depth=1), 3)
-    with pytest.raises(ValueError, match="depth must be 1, 2 or None"):
-        stream_agent("buffer", "5x5", depth=3)
+    with pytest.raises(ValueError, match=r"depth must be 1\.\.4 or None"):
+        stream_agent("buffer", "5x5", depth=5)
+
+
+def test_buffer_agent__a_third_move_searched_only_where_three_items_are_held():
+    from deeppack.agents.afterstate.stream import stream_agent
+
+    # with a buffer of 2 a third move has no item left to search: depth 3 plays as depth 2
+    two, three = (stream_agent("buffer", "5x5", depth=d) for d in (2, 3))
+    assert _buffer_actions(three, 2, n=3) == _buffer_actions(two, 2, n=3)
+    assert _buffer_actions(three, 3, n=4) != _buffer_actions(two, 3, n=4)

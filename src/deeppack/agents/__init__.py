@@ -268,7 +268,9 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
             (:func:`_gated`); for a strong model, ``symmetry`` (the frames ``V`` is averaged
             over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
-            ``meta["symmetry"]``, else ``"none"``) and
+            ``meta["symmetry"]``, else ``"none"``), ``skip_margin`` (a share of the bin by which
+            skip must beat the best placement; default: the model's ``meta["skip_margin"]``,
+            else 0) and
             :func:`~deeppack.agents.afterstate.io.load_model`'s overrides (``top_k``); for a
             Double-DQN model,
             :func:`~deeppack.agents.dqn.policy.load_dqn`'s options (``masked``, ``device``,
@@ -305,10 +307,14 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         policy = load_model(path, name=name, **kwargs)
         # the model's own default (its JSON's meta), unless the caller names one
         policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
-        if margin is not None:
-            from ..limits import check_finite
+        from ..limits import check_finite
 
+        if margin is not None:
             policy.skip_margin = check_finite("skip_margin", margin, 0.0, 1.0)
+        elif "skip_margin" in policy.meta:  # the model's own default
+            policy.skip_margin = check_finite(
+                f"{path}: meta.skip_margin", policy.meta["skip_margin"], 0.0, 1.0
+            )
         return _gated(policy, path) if gate else policy
     try:
         from .dqn.policy import load_dqn

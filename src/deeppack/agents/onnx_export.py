@@ -124,6 +124,7 @@ def strong_graph(policy: Any) -> bytes:
         net=cfg,
         symmetry=policy.symmetry,
         members=M,
+        skip_margin=policy.skip_margin,
     )
     helper.set_model_props(model, spec.to_props())
     onnx.checker.check_model(model)

@@ -84,7 +84,10 @@ FIELDS: dict[str, tuple[str, ...]] = {
         "output",
     ),
 }
-"""The metadata keys (after :data:`PREFIX`) of each kind, all required:
+OPTIONAL: dict[str, tuple[str, ...]] = {"strong": ("skip_margin",), "dqn": ()}
+"""Metadata keys a model may carry and older exports lack: a strong model's ``skip_margin`` (its
+acting rule: skip must beat the best placement by this share of the bin; 0 when absent)."""
+"""The metadata keys (after :data:`PREFIX`) of each kind, all required (and :data:`OPTIONAL`'s):
 
 - ``format``: :data:`FORMAT`; ``kind``: ``"strong"`` or ``"dqn"``; ``name``: the source model;
 - ``width``, ``height``: the bin in cells;
@@ -135,6 +138,8 @@ class OnnxSpec:
     """A DQN's action count ``A`` (0 for a strong model)."""
     masked: bool = False
     skip_only_when_stuck: bool = False
+    skip_margin: float = 0.0
+    """A strong model's skip margin (``AfterstatePolicy.skip_margin``; 0 when absent)."""
 
     def to_props(self) -> dict[str, str]:
         """The ``metadata_props`` that :func:`check_metadata` reads back as this spec."""
@@ -157,6 +162,7 @@ class OnnxSpec:
                 members=self.members,
                 net=net,
                 features=feature_layout(self.net),
+                skip_margin=self.skip_margin,
             )
         else:
             vals.update(
@@ -165,7 +171,8 @@ class OnnxSpec:
                 skip_only_when_stuck=self.skip_only_when_stuck,
                 observation=OBSERVATION,
             )
-        return {PREFIX + k: json.dumps(vals[k]) for k in FIELDS[self.kind]}
+        keys = FIELDS[self.kind] + OPTIONAL[self.kind]
+        return {PREFIX + k: json.dumps(vals[k]) for k in keys if k in vals}
 
 
 def _typed(where: str, key: str, value: Any, kind: type) -> Any:
@@ -185,7 +192,7 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
     Raises:
         ValueError: one line naming ``where`` and the field.
     """
-    from ..limits import MAX_MEMBERS, check_bin
+    from ..limits import MAX_MEMBERS, check_bin, check_finite
     from .afterstate.io import check_net_config
 
     if len(props) > MAX_PROPS:
@@ -211,7 +218,7 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
     missing = [k for k in FIELDS[kind] if k not in vals]
     if missing:
         raise ValueError(f"{where}: metadata lacks {', '.join(PREFIX + k for k in missing)}")
-    unknown = sorted(set(vals) - set(FIELDS[kind]))
+    unknown = sorted(set(vals) - set(FIELDS[kind]) - set(OPTIONAL[kind]))
     if unknown:
         raise ValueError(f"{where}: unknown metadata {', '.join(PREFIX + k for k in unknown)}")
     name = _typed(where, "name", vals["name"], str)
@@ -253,9 +260,13 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
                 f"{where}: metadata {PREFIX}features {vals['features']!r:.80} is not the layout "
                 f"of its net ({feature_layout(net)})"
             )
+        try:
+            margin = check_finite("skip_margin", vals.get("skip_margin", 0.0), 0.0, 1.0)
+        except ValueError as exc:
+            raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
         return OnnxSpec(
             kind, name, W, H, rotation, names["input"], names["output"], net=net,
-            symmetry=symmetry, members=members,
+            symmetry=symmetry, members=members, skip_margin=margin,
         )  # fmt: skip
     actions = _typed(where, "actions", vals["actions"], int)
     want = (2 if rotation else 1) * W * H + 1
@@ -387,6 +398,7 @@ class OnnxStrongPolicy(AfterstatePolicy):
         assert spec.net is not None
         super().__init__(spec.net, name=name, meta=meta, symmetry=spec.symmetry)
         self.spec = spec
+        self.skip_margin = spec.skip_margin
         self._session = session
         self._input, self._output = spec.input, spec.output
 

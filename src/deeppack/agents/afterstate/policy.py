@@ -122,8 +122,8 @@ class AfterstatePolicy(Policy):
 
     skip_margin = 0.0
     """How much (a share of the bin) skip must score above the best placement to be chosen;
-    ``deeppack.load(NAME, skip_margin=m)``. 0 (the shipped default) skips whenever skip scores
-    best."""
+    ``deeppack.load(NAME, skip_margin=m)``, else the model file's ``meta["skip_margin"]``, else
+    0: skip whenever skip scores best."""
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action; skip only when skip scores best or nothing fits."""

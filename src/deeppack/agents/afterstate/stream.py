@@ -148,8 +148,8 @@ class StrongBuffer(_StreamStrong):
 
     def __init__(self, *args, depth: int | None = None, beam: int = 3, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        if depth not in (None, 1, 2) or beam < 1:
-            raise ValueError(f"depth must be 1, 2 or None and beam >= 1, got {depth}, {beam}")
+        if not (depth is None or (isinstance(depth, int) and 1 <= depth <= 4)) or beam < 1:
+            raise ValueError(f"depth must be 1..4 or None and beam >= 1, got {depth}, {beam}")
         self.depth, self.beam = depth, int(beam)
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
@@ -164,27 +164,16 @@ class StrongBuffer(_StreamStrong):
         if not held:
             return codec.discard(0)
         depth = self.depth or (2 if len(view.items) >= 3 else 1)
-        discards = []  # (value, slot, area)
-        moves = []  # (one-step score, slot, row, col, orientation)
+        blocks = {}
         for i in held:
-            block = view.mask[i * codec.block : (i + 1) * codec.block]
+            blocks[i] = view.mask[i * codec.block : (i + 1) * codec.block]
             it = view.items[i]
             assert it is not None
-            if not block.any():  # fits nowhere, and never will: discard it first
+            if not blocks[i].any():  # fits nowhere, and never will: discard it first
                 self._discarded += it[0] * it[1]
                 self._t += 1
                 return codec.discard(i)
-            placements, skip = self._scores(free, it, self._t, self._discarded, view.cell, block)
-            moves += [(s, i, r, c, o) for s, r, c, o in placements]
-            discards.append((skip, i, it[0] * it[1]))
-        if depth == 2 and len(held) > 1:  # the other buffer items are seen: search them too
-            discards = [
-                (self._then(free, 0.0, view, held, i, area, v), i, area) for v, i, area in discards
-            ]
-            moves = [
-                (self._then(*self._placed(free, view, m), view, held, m[1], 0, m[0]), *m[1:])
-                for m in sorted(moves)[::-1][: self.beam]
-            ]
+        discards, moves = self._options(free, view, held, self._t, self._discarded, depth, blocks)
         best, action, area = -np.inf, None, 0
         for value, i, discarded in discards:
             if value > best:
@@ -197,6 +186,51 @@ class StrongBuffer(_StreamStrong):
         self._t += 1
         return action
 
+    def _options(
+        self,
+        free: np.ndarray,
+        view,
+        held: list[int],
+        t: int,
+        d: int,
+        depth: int,
+        blocks: dict[int, np.ndarray] | None = None,
+    ) -> tuple[list[tuple[float, int, int]], list[tuple[float, int, int, int, int]]]:
+        """Every option on the bin ``free`` with the buffer items ``held`` (``t`` items seen,
+        ``d`` cells discarded), valued over ``depth`` moves: ``([(value, slot, area) per
+        discard], [(value, slot, row, col, orientation) per placement])``. At the last move an
+        option's value is its one-step score. Before it, each discard and each of the ``beam``
+        best placements (by one-step score) is followed by the best option of the other items
+        on the bin it leaves (a placement that fills the bin keeps its one-step score), and the
+        other placements are dropped."""
+        discards, moves = [], []
+        for j in held:
+            it = view.items[j]
+            block = None if blocks is None else blocks[j]
+            placements, skip = self._scores(free, it, t, d, view.cell, block)
+            moves += [(s, j, r, c, o) for s, r, c, o in placements]
+            discards.append((skip, j, it[0] * it[1]))
+        if depth == 1 or len(held) == 1:
+            return discards, moves
+        searched = []
+        for m in sorted(moves)[::-1][: self.beam]:
+            after, gained = self._placed(free, view, m)
+            if not after.any():
+                searched.append(m)
+                continue
+            rest = [x for x in held if x != m[1]]
+            searched.append((gained + self._best(after, view, rest, t + 1, d, depth - 1), *m[1:]))
+        discards = [
+            (self._best(free, view, [x for x in held if x != j], t + 1, d + a, depth - 1), j, a)
+            for _, j, a in discards
+        ]
+        return discards, searched
+
+    def _best(self, free: np.ndarray, view, held: list[int], t: int, d: int, depth: int) -> float:
+        """The value of the best option over ``depth`` moves (see :meth:`_options`)."""
+        discards, moves = self._options(free, view, held, t, d, depth)
+        return max(v for v, *_ in discards + moves)
+
     @staticmethod
     def _placed(free: np.ndarray, view, move: tuple) -> tuple[np.ndarray, float]:
         """``move``'s bin and the share of the bin it fills."""
@@ -204,30 +238,6 @@ class StrongBuffer(_StreamStrong):
         it = view.items[i]
         w, h = (it[1], it[0]) if o else it
         return G.place(free, w, h, r, c), w * h / free.size
-
-    def _then(
-        self,
-        free: np.ndarray,
-        gained: float,
-        view,
-        held: list[int],
-        i: int,
-        discarded: int,
-        one_step: float,
-    ) -> float:
-        """An option's value over two moves: ``gained`` of the bin filled now (buffer item ``i``
-        placed, or discarded with ``discarded`` cells), then the best placement or discard of
-        another buffer item on the bin ``free`` it leaves; ``one_step`` when that bin is full."""
-        if not free.any():
-            return one_step
-        best = -np.inf
-        for j in held:
-            if j != i:
-                placements, skip = self._scores(
-                    free, view.items[j], self._t + 1, self._discarded + discarded, view.cell
-                )
-                best = max(best, skip, *(p[0] for p in placements))
-        return gained + best
 
 
 class StrongBins(_StreamStrong):
