@@ -25,7 +25,7 @@ import numpy as np
 
 from deeppack import policies
 from deeppack.benchmarks import BENCHMARKS
-from deeppack.evaluate import Job, evaluate_many
+from deeppack.evaluate import Job, evaluate_many, paired
 from deeppack.fileio import check_out_file
 from deeppack.limits import check_workers
 from deeppack.policies import reset_policy
@@ -48,13 +48,6 @@ DEFAULT = (
     "cut-8x5",
     "cut-5x8",
 )
-
-
-def paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Mean of ``a - b`` and the half-width of its 95 % confidence interval."""
-    d = a - b
-    half = 1.96 * d.std(ddof=1) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
-    return float(d.mean()), float(half)
 
 
 def main() -> None:

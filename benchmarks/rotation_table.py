@@ -16,7 +16,6 @@ Usage: python benchmarks/rotation_table.py [--episodes 300,200,100] [--sizes 10,
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import time
@@ -28,6 +27,7 @@ import deeppack
 from deeppack import policies
 from deeppack.benchmarks import BENCHMARKS
 from deeppack.evaluate import evaluate
+from deeppack.evaluate import paired as paired_ci
 
 HEURISTICS = (
     "maxrects-bl",
@@ -65,9 +65,8 @@ def heuristic(name: str, turns: bool) -> object:
 
 def paired(a: np.ndarray, b: np.ndarray) -> str:
     """``a - b`` in pp with the half-width of its 95 % confidence interval."""
-    d = 100 * (a - b)
-    half = 1.96 * d.std(ddof=1) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
-    return f"{d.mean():+.2f} ± {half:.2f}"
+    d, half = paired_ci(a, b)
+    return f"{100 * d:+.2f} ± {100 * half:.2f}"
 
 
 def main() -> None:

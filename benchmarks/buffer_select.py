@@ -1,0 +1,84 @@
+"""The buffer agent's search on held-out sequences: mean PE of each depth / beam / symmetry,
+paired against the first one named.
+
+Usage: python benchmarks/buffer_select.py [--benchmark strip-10x10] [--seed 12345]
+       [--episodes 500] [--buffer 3] [--model 10x10] [--json OUT] SPEC [SPEC ...]
+
+A SPEC is ``DEPTH:BEAM`` or ``DEPTH:BEAM:SYMMETRY`` (``buffer-agent:MODEL`` with those options)
+or a heuristic's name. The sequences are the benchmark's generator drawn with ``--seed`` instead
+of its own (12345 is disjoint from every named benchmark), so a choice made here is not made on
+a benchmark. Runs in one process (each SPEC after the other).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+from deeppack import benchmarks as B
+from deeppack.agents.afterstate.stream import stream_agent
+from deeppack.evaluate import evaluate, paired
+from deeppack.fileio import check_out_file
+from deeppack.policies import get
+
+
+def policy(spec: str, model: str):
+    if ":" not in spec:
+        return get(spec)
+    depth, beam, *sym = spec.split(":")
+    return stream_agent(
+        "buffer", model, depth=int(depth), beam=int(beam), symmetry=(sym or ["none"])[0]
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("specs", nargs="+", metavar="SPEC")
+    p.add_argument("--benchmark", default="strip-10x10")
+    p.add_argument("--seed", type=int, default=12345)
+    p.add_argument("--episodes", type=int, default=500)
+    p.add_argument("--buffer", type=int, default=3)
+    p.add_argument("--model", default="10x10")
+    p.add_argument("--json", default=None, help="also write every episode's PE to this file")
+    p.add_argument("--force", action="store_true", help="replace an existing --json file")
+    a = p.parse_args()
+    if a.benchmark not in B.BENCHMARKS or B.get(a.benchmark).make_generator is None:
+        p.error(f"--benchmark must be a generated named benchmark, got {a.benchmark!r}")
+    if a.episodes < 2 or not 2 <= a.buffer <= 8:
+        p.error("--episodes must be >= 2 and --buffer in 2 .. 8")
+    try:
+        if a.json:
+            check_out_file(a.json, a.force, "--json")
+        pols = [(spec, policy(spec, a.model)) for spec in a.specs]
+    except ValueError as exc:
+        p.error(str(exc))
+    b = dataclasses.replace(B.get(a.benchmark), seed=a.seed, episodes=a.episodes)
+    seqs = b.sequences()
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
+        f"{platform.python_version()}; {a.benchmark}'s generator, seed {a.seed}, "
+        f"{a.episodes} sequences, buffer {a.buffer}, model {a.model}"
+    )
+    pes = {}
+    for spec, pol in pols:
+        t0 = time.perf_counter()
+        recs = evaluate(pol, b.width, b.height, seqs, options={"buffer": a.buffer})
+        pes[spec] = np.array([r.pe for r in recs])
+        print(f"{spec}: {100 * pes[spec].mean():.2f} % ({time.perf_counter() - t0:.0f} s)")
+    first = a.specs[0]
+    for spec in a.specs[1:]:
+        d, ci = paired(pes[spec], pes[first])
+        print(f"{spec} - {first}: {100 * d:+.2f} ± {100 * ci:.2f} pp")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump({k: v.tolist() for k, v in pes.items()}, fh)
+
+
+if __name__ == "__main__":
+    main()
