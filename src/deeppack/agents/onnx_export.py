@@ -43,7 +43,7 @@ def _onnx() -> Any:
 
 def strong_graph(policy: Any) -> bytes:
     """The serialized ONNX model of a strong policy's value ``V`` (its members' mean), with its
-    metadata (the policy's symmetry included)."""
+    metadata (the policy's symmetry and skip margin included)."""
     onnx = _onnx()
     from onnx import TensorProto, helper, numpy_helper
 

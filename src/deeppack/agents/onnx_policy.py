@@ -84,9 +84,6 @@ FIELDS: dict[str, tuple[str, ...]] = {
         "output",
     ),
 }
-OPTIONAL: dict[str, tuple[str, ...]] = {"strong": ("skip_margin",), "dqn": ()}
-"""Metadata keys a model may carry and older exports lack: a strong model's ``skip_margin`` (its
-acting rule: skip must beat the best placement by this share of the bin; 0 when absent)."""
 """The metadata keys (after :data:`PREFIX`) of each kind, all required (and :data:`OPTIONAL`'s):
 
 - ``format``: :data:`FORMAT`; ``kind``: ``"strong"`` or ``"dqn"``; ``name``: the source model;
@@ -101,6 +98,10 @@ acting rule: skip must beat the best placement by this share of the bin; 0 when 
   :class:`~deeppack.agents.dqn.policy.AgentPolicy`), ``observation`` (:data:`OBSERVATION`),
   ``input`` / ``output``.
 """
+
+OPTIONAL: dict[str, tuple[str, ...]] = {"strong": ("skip_margin",), "dqn": ()}
+"""Metadata keys a model may carry and older exports lack: a strong model's ``skip_margin`` (its
+acting rule: skip must beat the best placement by this share of the bin; 0 when absent)."""
 
 MAX_PROPS = 64
 """Most ``metadata_props`` entries a model may carry."""
