@@ -4,7 +4,8 @@ paired against the first one named.
 Usage: python benchmarks/buffer_select.py [--benchmark strip-10x10] [--seed 12345]
        [--episodes 500] [--buffer 3] [--model 10x10] [--json OUT] SPEC [SPEC ...]
 
-A SPEC is ``DEPTH:BEAM`` or ``DEPTH:BEAM:SYMMETRY`` (``buffer-agent:MODEL`` with those options)
+A SPEC is ``DEPTH:BEAM``, ``DEPTH:BEAM:SYMMETRY`` or ``DEPTH:BEAM:SYMMETRY:MARGIN``
+(``buffer-agent:MODEL`` with those options; MARGIN is its ``skip_margin``, default the model's)
 or a heuristic's name. The sequences are the benchmark's generator drawn with ``--seed`` instead
 of its own (12345 is disjoint from every named benchmark), so a choice made here is not made on
 a benchmark. Runs in one process (each SPEC after the other).
@@ -31,10 +32,11 @@ from deeppack.policies import get
 def policy(spec: str, model: str):
     if ":" not in spec:
         return get(spec)
-    depth, beam, *sym = spec.split(":")
-    return stream_agent(
-        "buffer", model, depth=int(depth), beam=int(beam), symmetry=(sym or ["none"])[0]
-    )
+    depth, beam, *rest = spec.split(":")
+    kw = {"symmetry": rest[0]} if rest else {}
+    if len(rest) > 1:
+        kw["skip_margin"] = float(rest[1])
+    return stream_agent("buffer", model, depth=int(depth), beam=int(beam), **kw)
 
 
 def main() -> None:

@@ -432,3 +432,19 @@ def test_buffer_agent__a_third_move_searched_only_where_three_items_are_held():
     two, three = (stream_agent("buffer", "5x5", depth=d) for d in (2, 3))
     assert _buffer_actions(three, 2, n=3) == _buffer_actions(two, 2, n=3)
     assert _buffer_actions(three, 3, n=4) != _buffer_actions(two, 3, n=4)
+
+
+def test_stream_agents__keep_the_models_skip_margin():
+    """The lookahead and buffer agents judge skips and discards with the model's skip margin,
+    as the plain agent does: with it the 20x20 model packs all 400 unit items, without it
+    (skip_margin=0) it skips many of them."""
+    from deeppack.agents.afterstate.stream import stream_agent
+    from deeppack.benchmarks import get as bench
+
+    (items,) = bench("unit-20x20").sequences(1)
+    for kind, options in (("lookahead", {"lookahead": 1}), ("buffer", {"buffer": 2})):
+        shipped = stream_agent(kind, "20x20")
+        assert shipped.skip_margin == 0.01
+        plain = stream_agent(kind, "20x20", skip_margin=0)
+        assert evaluate(shipped, 20, 20, [items], options=options)[0].pe == 1.0
+        assert evaluate(plain, 20, 20, [items], options=options)[0].pe < 0.7

@@ -15,6 +15,9 @@
   12345, two moves with a beam of 3 against one move: -0.53 ± 0.56 pp at k = 2, +1.03 ± 0.55 at
   3, +1.21 ± 0.50 at 4, +1.32 ± 0.48 at 5; a beam of 6 against 3 at k = 3: -0.43 ± 0.38, of 12
   lower still: the more first moves the max ranges over, the more it picks V's errors).
+- The lookahead and buffer agents keep the model's skip margin (``skip_margin``, see
+  :class:`~deeppack.agents.afterstate.policy.AfterstatePolicy`): a skip, or a discard at any
+  move of the search, must beat the placements by it. The multi-bin agent never skips.
 - :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
   it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
   expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
@@ -118,7 +121,7 @@ class StrongLookahead(_StreamStrong):
         if len(items) == 1:
             if placements:
                 s, r, c, o = max(placements, key=lambda p: p[0])
-                if s >= skip:
+                if s >= skip - self.skip_margin:
                     return s, (r, c, o)
             return skip, None
         ranked = sorted(placements, key=lambda p: -p[0])[: self.beam]
@@ -132,8 +135,8 @@ class StrongLookahead(_StreamStrong):
             if value > best:
                 best, choice = value, (r, c, o)
         value = self._search(free, t + 1, d + w * h, items[1:], cell)[0]
-        if value > best:  # skip only when its continuation is strictly better
-            best, choice = value, None
+        if value - self.skip_margin > best:  # skip only when its continuation is better by more
+            best, choice = value, None  # than the model's skip margin
         return best, choice
 
 
@@ -209,7 +212,8 @@ class StrongBuffer(_StreamStrong):
             block = None if blocks is None else blocks[j]
             placements, skip = self._scores(free, it, t, d, view.cell, block)
             moves += [(s, j, r, c, o) for s, r, c, o in placements]
-            discards.append((skip, j, it[0] * it[1]))
+            # a discard must beat the placements by the model's skip margin, at every move
+            discards.append((skip - self.skip_margin, j, it[0] * it[1]))
         if depth == 1 or len(held) == 1:
             return discards, moves
         searched = []
@@ -221,7 +225,12 @@ class StrongBuffer(_StreamStrong):
             rest = [x for x in held if x != m[1]]
             searched.append((gained + self._best(after, view, rest, t + 1, d, depth - 1), *m[1:]))
         discards = [
-            (self._best(free, view, [x for x in held if x != j], t + 1, d + a, depth - 1), j, a)
+            (
+                self._best(free, view, [x for x in held if x != j], t + 1, d + a, depth - 1)
+                - self.skip_margin,
+                j,
+                a,
+            )
             for _, j, a in discards
         ]
         return discards, searched
@@ -318,5 +327,6 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     policy = classes[kind](
         base.nets, name=f"{kind}-agent:{name}", meta=base.meta, symmetry=base.symmetry, **extra
     )
+    policy.skip_margin = base.skip_margin  # the model's (or the caller's), as load gives it
     policy.reset()
     return policy
