@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -33,10 +34,19 @@ def policy(spec: str, model: str):
     if ":" not in spec:
         return get(spec)
     depth, beam, *rest = spec.split(":")
+    try:
+        depth_beam = int(depth), int(beam)
+        margin = float(rest[1]) if len(rest) > 1 else None
+    except ValueError:
+        raise ValueError(
+            f"SPEC {spec!r}: expected DEPTH:BEAM[:SYMMETRY[:MARGIN]] or a heuristic's name"
+        ) from None
+    if len(rest) > 2:
+        raise ValueError(f"SPEC {spec!r}: at most four fields, DEPTH:BEAM:SYMMETRY:MARGIN")
     kw = {"symmetry": rest[0]} if rest else {}
-    if len(rest) > 1:
-        kw["skip_margin"] = float(rest[1])
-    return stream_agent("buffer", model, depth=int(depth), beam=int(beam), **kw)
+    if margin is not None:
+        kw["skip_margin"] = margin
+    return stream_agent("buffer", model, depth=depth_beam[0], beam=depth_beam[1], **kw)
 
 
 def main() -> None:
@@ -52,11 +62,13 @@ def main() -> None:
     a = p.parse_args()
     if a.benchmark not in B.BENCHMARKS or B.get(a.benchmark).make_generator is None:
         p.error(f"--benchmark must be a generated named benchmark, got {a.benchmark!r}")
-    if a.episodes < 2 or not 2 <= a.buffer <= 8:
-        p.error("--episodes must be >= 2 and --buffer in 2 .. 8")
+    if a.episodes < 2 or not 2 <= a.buffer <= 8 or a.seed < 0:
+        p.error("--episodes must be >= 2, --buffer in 2 .. 8 and --seed >= 0")
     try:
         if a.json:
             check_out_file(a.json, a.force, "--json")
+            if not Path(a.json).resolve().parent.is_dir():
+                raise ValueError(f"--json {a.json}: no such folder")
         pols = [(spec, policy(spec, a.model)) for spec in a.specs]
     except ValueError as exc:
         p.error(str(exc))

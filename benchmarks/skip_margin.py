@@ -68,10 +68,18 @@ def main() -> None:
     p.add_argument("--benchmark", action="append", default=None)
     p.add_argument("--held-out", type=int, default=None, metavar="SEED")
     a = p.parse_args()
-    margins = [float(m) for m in a.margins.split(",")]
+    try:
+        margins = [float(m) for m in a.margins.split(",")]
+    except ValueError:
+        p.error(f"--margins takes comma-separated numbers, got {a.margins!r:.60}")
     names = a.benchmark or (SELECT if a.held_out is not None else DEFAULT)
     if a.episodes < 1 or not margins or any(not 0 <= m <= 1 for m in margins):
         p.error("--episodes must be >= 1 and each margin in 0 .. 1")
+    if a.held_out is not None and a.held_out < 0:
+        p.error(f"--held-out takes a seed >= 0, got {a.held_out}")
+    unknown = [n for n in names if n not in B.BENCHMARKS]
+    if unknown:
+        p.error(f"unknown benchmark {unknown[0]!r} (named benchmarks only: deeppack benchmarks)")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}; up to {a.episodes} episodes per benchmark"

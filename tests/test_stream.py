@@ -421,8 +421,9 @@ def test_buffer_agent__searches_two_moves_from_a_buffer_of_three_and_one_below()
     two = _buffer_actions(stream_agent("buffer", "5x5", depth=2), 3)
     assert _buffer_actions(default, 3) == two
     assert two != _buffer_actions(stream_agent("buffer", "5x5", depth=1), 3)
-    with pytest.raises(ValueError, match=r"depth must be 1\.\.4 or None"):
-        stream_agent("buffer", "5x5", depth=5)
+    for bad in (5, 0, True, 2.0):
+        with pytest.raises(ValueError, match=r"depth must be 1\.\.4 or None"):
+            stream_agent("buffer", "5x5", depth=bad)
 
 
 def test_buffer_agent__a_third_move_searched_only_where_three_items_are_held():

@@ -151,7 +151,13 @@ class StrongBuffer(_StreamStrong):
 
     def __init__(self, *args, depth: int | None = None, beam: int = 3, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        if not (depth is None or (isinstance(depth, int) and 1 <= depth <= 4)) or beam < 1:
+
+        def whole(v: object) -> bool:
+            return isinstance(v, int) and not isinstance(v, bool)
+
+        if not (depth is None or (whole(depth) and 1 <= depth <= 4)) or not (
+            whole(beam) and beam >= 1
+        ):
             raise ValueError(f"depth must be 1..4 or None and beam >= 1, got {depth}, {beam}")
         self.depth, self.beam = depth, int(beam)
 
