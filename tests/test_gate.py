@@ -125,3 +125,54 @@ def test_skip_margin__the_20x20_model_places_unit_items_it_would_skip():
     for bad in ("x", -0.1, 2.0, float("nan"), True):
         with pytest.raises(ValueError, match="skip_margin"):
             deeppack.load("20x20", skip_margin=bad)
+
+
+def _turned_by_rule(items, side: int) -> bool:
+    """Whether orient='stream' turns any decision of this sequence (its rule, restated)."""
+    ws, hs, fw, fh = set(), set(), 0, 0
+    for w, h in items:
+        ws.add(w), hs.add(h)
+        fw, fh = fw + (w == side), fh + (h == side)
+        if len(hs) < len(ws) or fw > fh:
+            return True
+    return False
+
+
+def test_orient_stream__turns_only_streams_that_look_turned_and_gains_on_horizontal_strips():
+    """The shipped 10x10 model plays orient='stream': on the vertical-strip sequences whose items
+    never look turned it decides exactly as with orient='none'; on horizontal strips it packs
+    more than without it (the first 60 hstrip-10x10 sequences)."""
+    from deeppack.evaluate import evaluate
+
+    shipped, plain = deeppack.load("10x10"), deeppack.load("10x10", orient="none")
+    assert shipped.orient == "stream" and plain.orient == "none"
+    strips = [s for s in BENCHMARKS["strip-10x10"].sequences(40) if not _turned_by_rule(s, 10)]
+    assert len(strips) >= 10
+    a = [r.pe for r in evaluate(shipped, 10, 10, strips)]
+    assert a == [r.pe for r in evaluate(plain, 10, 10, strips)]
+    turned = BENCHMARKS["hstrip-10x10"].sequences(60)
+    assert sum(_turned_by_rule(s, 10) for s in turned) > 40
+    with_rule = np.mean([r.pe for r in evaluate(shipped, 10, 10, turned)])
+    assert with_rule > np.mean([r.pe for r in evaluate(plain, 10, 10, turned)])
+
+
+def test_orient__one_line_errors_for_what_does_not_combine(tmp_path):
+    with pytest.raises(ValueError, match="orient must be one of"):
+        deeppack.load("10x10", orient="sideways")
+    with pytest.raises(ValueError, match="needs a square bin and symmetry 'none'"):
+        deeppack.load("10x10", orient="stream", symmetry="transpose")
+    with pytest.raises(ValueError, match="needs a square bin"):
+        deeppack.load("8x5", orient="stream", gate=False)
+    assert deeppack.load("10x10", symmetry="transpose").orient == "none"  # the caller's frames
+    policy = deeppack.load("10x10")
+    with pytest.raises(ValueError, match="set orient='none' first"):
+        policy.symmetry = "d4"
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"10x10{suffix}", tmp_path / f"m{suffix}")
+    doc = json.loads((tmp_path / "m.json").read_text())
+    doc["meta"]["orient"] = 3
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"m\.json: meta\.orient must be one of"):
+        deeppack.load(str(tmp_path / "m.json"))

@@ -306,15 +306,20 @@ def test_export__bad_model_is_a_one_line_error_exit_2(tmp_path, capsys, argv, me
     assert not out.exists()
 
 
-def test_onnx_strong__the_model_files_skip_margin_travels_in_the_metadata(exported, tmp_path):
+def test_onnx_strong__the_model_files_skip_margin_and_orient_travel_in_the_metadata(
+    exported, tmp_path
+):
     import onnx
 
     assert load("10x10").skip_margin == 0.01 and load_onnx(exported["10x10"]).skip_margin == 0.01
+    assert load_onnx(exported["10x10"]).orient == "stream"
+    assert load_onnx(exported["10x10-flips"]).orient == "none"  # frames given: no orient
     assert load_onnx(exported["5x5"]).skip_margin == 0.0
-    # an export written before the field existed has no skip_margin: it plays with none
+    # an export written before the fields existed has neither: it plays with no margin, no turn
     model = onnx.load(exported["10x10"])
-    kept = [p for p in model.metadata_props if not p.key.endswith("skip_margin")]
+    kept = [p for p in model.metadata_props if not p.key.endswith(("skip_margin", "orient"))]
     del model.metadata_props[:]
     model.metadata_props.extend(kept)
     onnx.save(model, tmp_path / "old.onnx")
-    assert load_onnx(tmp_path / "old.onnx").skip_margin == 0.0
+    old = load_onnx(tmp_path / "old.onnx")
+    assert old.skip_margin == 0.0 and old.orient == "none"

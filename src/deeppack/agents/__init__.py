@@ -268,7 +268,10 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
             (:func:`_gated`); for a strong model, ``symmetry`` (the frames ``V`` is averaged
             over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
-            ``meta["symmetry"]``, else ``"none"``), ``skip_margin`` (a share of the bin by which
+            ``meta["symmetry"]``, else ``"none"``), ``orient`` (``"none"`` or ``"stream"``, see
+            :attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.orient`; default: the
+            model's ``meta["orient"]`` when the symmetry is ``"none"``, else ``"none"``),
+            ``skip_margin`` (a share of the bin by which
             skip must beat the best placement; default: the model's ``meta["skip_margin"]``,
             else 0) and
             :func:`~deeppack.agents.afterstate.io.load_model`'s overrides (``top_k``); for a
@@ -304,9 +307,19 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)
         margin = kwargs.pop("skip_margin", None)
+        orient = kwargs.pop("orient", None)
         policy = load_model(path, name=name, **kwargs)
-        # the model's own default (its JSON's meta), unless the caller names one
-        policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
+        # the model's own defaults (its JSON's meta), unless the caller names them; a caller's
+        # symmetry other than "none" drops the model's orient (the two do not combine)
+        symmetry = symmetry or policy.meta.get("symmetry", "none")
+        from_meta = orient is None
+        if from_meta:
+            orient = policy.meta.get("orient", "none") if symmetry == "none" else "none"
+        policy.symmetry = symmetry
+        try:
+            policy.orient = orient
+        except ValueError as exc:
+            raise ValueError(f"{path}: meta.{exc}" if from_meta else str(exc)) from None
         from ..limits import check_finite
 
         if margin is not None:

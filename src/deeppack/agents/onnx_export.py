@@ -43,7 +43,7 @@ def _onnx() -> Any:
 
 def strong_graph(policy: Any) -> bytes:
     """The serialized ONNX model of a strong policy's value ``V`` (its members' mean), with its
-    metadata (the policy's symmetry and skip margin included)."""
+    metadata (the policy's symmetry, skip margin and orient included)."""
     onnx = _onnx()
     from onnx import TensorProto, helper, numpy_helper
 
@@ -125,6 +125,7 @@ def strong_graph(policy: Any) -> bytes:
         symmetry=policy.symmetry,
         members=M,
         skip_margin=policy.skip_margin,
+        orient=policy.orient,
     )
     helper.set_model_props(model, spec.to_props())
     onnx.checker.check_model(model)
@@ -204,7 +205,8 @@ def export_onnx(
         ) from None
     policy = load(model, gate=False)  # the model's own V (a Python gate is not exported)
     if isinstance(policy, StrongPolicy):
-        if symmetry is not None:
+        if symmetry is not None:  # frames given: the model's orient rule does not combine
+            policy.orient = "none"
             policy.symmetry = symmetry
         data = strong_graph(policy)
     else:

@@ -99,9 +99,11 @@ FIELDS: dict[str, tuple[str, ...]] = {
   ``input`` / ``output``.
 """
 
-OPTIONAL: dict[str, tuple[str, ...]] = {"strong": ("skip_margin",), "dqn": ()}
-"""Metadata keys a model may carry and older exports lack: a strong model's ``skip_margin`` (its
-acting rule: skip must beat the best placement by this share of the bin; 0 when absent)."""
+OPTIONAL: dict[str, tuple[str, ...]] = {"strong": ("skip_margin", "orient"), "dqn": ()}
+"""Metadata keys a model may carry and older exports lack, parts of a strong model's acting rule:
+``skip_margin`` (skip must beat the best placement by this share of the bin; 0 when absent) and
+``orient`` (:attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.orient`; ``"none"`` when
+absent)."""
 
 MAX_PROPS = 64
 """Most ``metadata_props`` entries a model may carry."""
@@ -141,6 +143,8 @@ class OnnxSpec:
     skip_only_when_stuck: bool = False
     skip_margin: float = 0.0
     """A strong model's skip margin (``AfterstatePolicy.skip_margin``; 0 when absent)."""
+    orient: str = "none"
+    """A strong model's frame rule (``AfterstatePolicy.orient``; ``"none"`` when absent)."""
 
     def to_props(self) -> dict[str, str]:
         """The ``metadata_props`` that :func:`check_metadata` reads back as this spec."""
@@ -164,6 +168,7 @@ class OnnxSpec:
                 net=net,
                 features=feature_layout(self.net),
                 skip_margin=self.skip_margin,
+                orient=self.orient,
             )
         else:
             vals.update(
@@ -265,9 +270,17 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
             margin = check_finite("skip_margin", vals.get("skip_margin", 0.0), 0.0, 1.0)
         except ValueError as exc:
             raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
+        orient = vals.get("orient", "none")
+        if orient not in ("none", "stream") or (
+            orient == "stream" and (W != H or symmetry != "none")
+        ):
+            raise ValueError(
+                f"{where}: metadata {PREFIX}orient must be 'none', or 'stream' on a square bin "
+                f"with symmetry 'none', got {orient!r:.30}"
+            )
         return OnnxSpec(
             kind, name, W, H, rotation, names["input"], names["output"], net=net,
-            symmetry=symmetry, members=members, skip_margin=margin,
+            symmetry=symmetry, members=members, skip_margin=margin, orient=orient,
         )  # fmt: skip
     actions = _typed(where, "actions", vals["actions"], int)
     want = (2 if rotation else 1) * W * H + 1
@@ -400,6 +413,7 @@ class OnnxStrongPolicy(AfterstatePolicy):
         super().__init__(spec.net, name=name, meta=meta, symmetry=spec.symmetry)
         self.spec = spec
         self.skip_margin = spec.skip_margin
+        self.orient = spec.orient
         self._session = session
         self._input, self._output = spec.input, spec.output
 
@@ -419,8 +433,9 @@ class OnnxStrongPolicy(AfterstatePolicy):
         # (bin, w, h, rows, cols, contact, its candidates in the bin's frame or None for "none")
         plans = []
         blocks = []  # the frames' (K_f + 1, F) features, in order
+        frames = self._frames()
         for w, h, feasible in items:
-            if self._symmetry == "none":
+            if frames == "none":
                 rows, cols, contact = select_candidates(
                     free, w, h, feasible, cfg.top_k, cfg.perimeter
                 )
@@ -428,7 +443,7 @@ class OnnxStrongPolicy(AfterstatePolicy):
             else:
                 rows, cols, _ = select_candidates(free, w, h, feasible, cfg.top_k, False)
                 views = []
-                for f, wf, hf, r, c in frame_views(free, w, h, rows, cols, self._symmetry):
+                for f, wf, hf, r, c in frame_views(free, w, h, rows, cols, frames):
                     only = np.zeros(f.shape, bool)
                     only[r, c] = True
                     rf, cf, contact = select_candidates(f, wf, hf, only, cfg.top_k, cfg.perimeter)

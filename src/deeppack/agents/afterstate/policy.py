@@ -53,6 +53,8 @@ class AfterstatePolicy(Policy):
         self._t = 0
         self._discarded = 0
         self._area = 0
+        self._shapes: tuple[frozenset, frozenset, int, int] = (frozenset(), frozenset(), 0, 0)
+        self._turned = False
         self.fallback = None
         """The stream gate's policy (see :attr:`oversubscribed`), ``None`` for no gate."""
 
@@ -86,6 +88,8 @@ class AfterstatePolicy(Policy):
     def symmetry(self, value: str) -> None:
         if value not in SYMMETRIES:
             raise ValueError(f"unknown symmetry {value!r}; known: {', '.join(SYMMETRIES)}")
+        if value != "none" and getattr(self, "_orient", "none") == "stream":
+            raise ValueError(f"symmetry {value!r} with orient='stream': set orient='none' first")
         cfg = self.config
         if cfg.width != cfg.height and any(f[0] for f in SYMMETRIES[value]):
             raise ValueError(
@@ -102,6 +106,7 @@ class AfterstatePolicy(Policy):
             reset_policy(self.fallback, seed)
         self._t = 0
         self._discarded = 0
+        self._shapes = (frozenset(), frozenset(), 0, 0)
 
     def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
         """Score each orientation's placements and skip with the current counters.
@@ -119,6 +124,50 @@ class AfterstatePolicy(Policy):
 
     masks = False
     """Whether :meth:`score` takes irregular items (a fourth entry, the mask, in ``items``)."""
+
+    ORIENTS = ("none", "stream")
+    """The values of :attr:`orient`."""
+
+    @property
+    def orient(self) -> str:
+        """``"none"`` (the default): ``V`` in the frames of :attr:`symmetry`. ``"stream"``
+        (square bins, ``symmetry="none"`` only): each decision is scored in the bin's own frame
+        or, when the items seen so far in the episode (this one included) look like a turned
+        stream, in the transposed frame alone (``"transposed"``): when they have fewer distinct
+        heights than distinct widths, or more items as wide as the bin than as tall as it. A
+        model trained on vertical strips then plays horizontal strips as the vertical strips
+        they are turned, at the cost of one frame, not two. ``deeppack.load(NAME,
+        orient=...)``, else the model file's ``meta["orient"]``."""
+        return getattr(self, "_orient", "none")
+
+    @orient.setter
+    def orient(self, value: str) -> None:
+        if value not in self.ORIENTS:
+            raise ValueError(f"orient must be one of {', '.join(self.ORIENTS)}, got {value!r:.30}")
+        cfg = self.config
+        if value == "stream" and (cfg.width != cfg.height or self._symmetry != "none"):
+            raise ValueError(
+                f"orient='stream' needs a square bin and symmetry 'none' ({cfg.width}x"
+                f"{cfg.height}, symmetry {self._symmetry!r})"
+            )
+        self._orient = value
+
+    def _frames(self) -> str:
+        """The frames this decision is scored in: :attr:`symmetry`, or ``"transposed"`` when
+        :attr:`orient` has turned it."""
+        return "transposed" if self._turned else self._symmetry
+
+    def _see_shape(self, w: int, h: int) -> None:
+        """Count an arriving item's sides for :attr:`orient`, and decide this decision's frame."""
+        if self.orient != "stream":
+            self._turned = False
+            return
+        widths, heights, full_w, full_h = self._shapes
+        widths, heights = widths | {w}, heights | {h}  # new sets: a copy keeps its own
+        full_w += w == self.config.width
+        full_h += h == self.config.height
+        self._shapes = (widths, heights, full_w, full_h)
+        self._turned = len(heights) < len(widths) or full_w > full_h
 
     skip_margin = 0.0
     """How much (a share of the bin) skip must score above the best placement to be chosen;
@@ -148,6 +197,7 @@ class AfterstatePolicy(Policy):
         if int(free.sum()) == free.size:  # an empty bin starts a new episode
             self._new_episode()
         self._area += item.area
+        self._see_shape(w, h)
         if self.fallback is not None and self.oversubscribed:
             return self._fallback_act(observation, action_mask, item, skip)
         mask = self.mask_for_item(free, item, action_mask)
@@ -180,6 +230,7 @@ class AfterstatePolicy(Policy):
     def _new_episode(self) -> None:
         """Clear the episode's counters (an empty bin starts a new episode)."""
         self._t, self._discarded, self._area = 0, 0, 0
+        self._shapes = (frozenset(), frozenset(), 0, 0)
 
     def _count(self, item, skipped: bool) -> None:
         """Count a decided item: one more seen, its area discarded when ``skipped``."""
@@ -242,7 +293,7 @@ class StrongPolicy(AfterstatePolicy):
                 self._t,
                 self._discarded,
                 entry[2],
-                self._symmetry,
+                self._frames(),
                 entry[3] if len(entry) > 3 else None,
             )
             for entry in items

@@ -92,14 +92,16 @@ Frame = tuple[bool, bool, bool]
 SYMMETRIES: dict[str, tuple[Frame, ...]] = {
     "none": ((False, False, False),),
     "transpose": ((False, False, False), (True, False, False)),
+    "transposed": ((True, False, False),),
     "flips": tuple((False, r, c) for r in (False, True) for c in (False, True)),
     "d4": tuple((t, r, c) for t in (False, True) for r in (False, True) for c in (False, True)),
 }
 """Sets of frames :func:`score_symmetric` averages ``V`` over. A bin turned or mirrored (with its
 item) is the same packing problem, so the value of a placement should not depend on the frame;
 averaging over frames makes the agent equivariant and lets a model trained on one orientation
-of a stream (vertical strips) judge the other (horizontal strips). ``transpose`` and ``d4`` need a
-square bin."""
+of a stream (vertical strips) judge the other (horizontal strips). ``transposed`` is the one
+frame of the bin turned (what :attr:`~.policy.AfterstatePolicy.orient` plays when the stream looks
+turned). ``transpose``, ``transposed`` and ``d4`` need a square bin."""
 
 
 def score_symmetric(
