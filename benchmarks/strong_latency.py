@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N] [--policy NAME@BENCHMARK ...]``
 (with ``--policy``, those policies on those benchmarks instead of the shipped models, e.g.
 ``--policy agent:generalist@strip-40x40``; ``NAME#SYMMETRY@BENCHMARK`` loads it with that
-symmetry, e.g. ``agent:generalist#transpose@strip-10x10``). Timed is
+symmetry, e.g. ``agent:generalist#transpose@strip-10x10``, and ``NAME#KEY=VALUE@BENCHMARK``
+with that load option, e.g. ``agent:10x10#orient=none@hstrip-10x10``). Timed is
 ``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
 benchmark episodes (so the bins are as full as they are in use), one thread.
 """
@@ -75,7 +76,14 @@ def main() -> None:
         name, _, bench = spec.rpartition("@")
         base, _, sym = name.partition("#")
         b = B.get(bench)
-        policy = policies.get(base, **({"symmetry": sym} if sym else {}))
+        key, eq, value = sym.partition("=")
+        option: dict = {"symmetry": sym} if sym and not eq else {}
+        if eq:
+            try:
+                option[key] = float(value)
+            except ValueError:
+                option[key] = value
+        policy = policies.get(base, **option)
         runs.append((f"{name} ({b.width}x{b.height})", policy, bench))
     for name, bench in () if a.policy else MODELS.items():
         path = shipped(name)
