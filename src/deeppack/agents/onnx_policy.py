@@ -34,7 +34,7 @@ import numpy as np
 
 from ..policies.base import Policy
 from .afterstate.config import StrongNetConfig
-from .afterstate.policy import AfterstatePolicy
+from .afterstate.policy import AfterstatePolicy, check_orient
 from .afterstate.scoring import (
     SYMMETRIES,
     Decision,
@@ -270,14 +270,10 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
             margin = check_finite("skip_margin", vals.get("skip_margin", 0.0), 0.0, 1.0)
         except ValueError as exc:
             raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
-        orient = vals.get("orient", "none")
-        if orient not in ("none", "stream") or (
-            orient == "stream" and (W != H or symmetry != "none")
-        ):
-            raise ValueError(
-                f"{where}: metadata {PREFIX}orient must be 'none', or 'stream' on a square bin "
-                f"with symmetry 'none', got {orient!r:.30}"
-            )
+        try:
+            orient = check_orient(vals.get("orient", "none"), W, H, symmetry)
+        except ValueError as exc:
+            raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
         return OnnxSpec(
             kind, name, W, H, rotation, names["input"], names["output"], net=net,
             symmetry=symmetry, members=members, skip_margin=margin, orient=orient,

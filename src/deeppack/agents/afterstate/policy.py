@@ -21,6 +21,23 @@ from .config import StrongNetConfig
 from .net import Ensemble, ValueNet, check_members
 from .scoring import SYMMETRIES, Decision, score_symmetric
 
+ORIENTS = ("none", "stream")
+"""The values of :attr:`AfterstatePolicy.orient`."""
+
+
+def check_orient(value: object, width: int, height: int, symmetry: str) -> str:
+    """``value`` as an :attr:`AfterstatePolicy.orient` for a ``width x height`` bin scored in
+    the frames ``symmetry``, or a one-line ``ValueError``: ``"stream"`` needs a square bin and
+    ``symmetry="none"``."""
+    if value not in ORIENTS:
+        raise ValueError(f"orient must be one of {', '.join(ORIENTS)}, got {value!r:.30}")
+    if value == "stream" and (width != height or symmetry != "none"):
+        raise ValueError(
+            f"orient='stream' needs a square bin and symmetry 'none' ({width}x{height}, "
+            f"symmetry {symmetry!r})"
+        )
+    return str(value)
+
 
 class AfterstatePolicy(Policy):
     """The afterstate lookahead's acting rule, whatever computes ``V``: the episode counters,
@@ -49,12 +66,12 @@ class AfterstatePolicy(Policy):
         self.config = config
         self.name = name
         self.meta = meta or {}
+        self._orient = "none"
         self.symmetry = symmetry
         self._t = 0
         self._discarded = 0
         self._area = 0
         self._shapes: tuple[frozenset, frozenset, int, int] = (frozenset(), frozenset(), 0, 0)
-        self._turned = False
         self.fallback = None
         """The stream gate's policy (see :attr:`oversubscribed`), ``None`` for no gate."""
 
@@ -88,7 +105,7 @@ class AfterstatePolicy(Policy):
     def symmetry(self, value: str) -> None:
         if value not in SYMMETRIES:
             raise ValueError(f"unknown symmetry {value!r}; known: {', '.join(SYMMETRIES)}")
-        if value != "none" and getattr(self, "_orient", "none") == "stream":
+        if value != "none" and self._orient == "stream":
             raise ValueError(f"symmetry {value!r} with orient='stream': set orient='none' first")
         cfg = self.config
         if cfg.width != cfg.height and any(f[0] for f in SYMMETRIES[value]):
@@ -99,14 +116,11 @@ class AfterstatePolicy(Policy):
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode counters."""
-        self._area = 0
+        self._new_episode()
         if self.fallback is not None:
             from ...policies import reset_policy
 
             reset_policy(self.fallback, seed)
-        self._t = 0
-        self._discarded = 0
-        self._shapes = (frozenset(), frozenset(), 0, 0)
 
     def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
         """Score each orientation's placements and skip with the current counters.
@@ -125,7 +139,7 @@ class AfterstatePolicy(Policy):
     masks = False
     """Whether :meth:`score` takes irregular items (a fourth entry, the mask, in ``items``)."""
 
-    ORIENTS = ("none", "stream")
+    ORIENTS = ORIENTS
     """The values of :attr:`orient`."""
 
     @property
@@ -138,36 +152,31 @@ class AfterstatePolicy(Policy):
         model trained on vertical strips then plays horizontal strips as the vertical strips
         they are turned, at the cost of one frame, not two. ``deeppack.load(NAME,
         orient=...)``, else the model file's ``meta["orient"]``."""
-        return getattr(self, "_orient", "none")
+        return self._orient
 
     @orient.setter
     def orient(self, value: str) -> None:
-        if value not in self.ORIENTS:
-            raise ValueError(f"orient must be one of {', '.join(self.ORIENTS)}, got {value!r:.30}")
         cfg = self.config
-        if value == "stream" and (cfg.width != cfg.height or self._symmetry != "none"):
-            raise ValueError(
-                f"orient='stream' needs a square bin and symmetry 'none' ({cfg.width}x"
-                f"{cfg.height}, symmetry {self._symmetry!r})"
-            )
-        self._orient = value
+        self._orient = check_orient(value, cfg.width, cfg.height, self._symmetry)
 
     def _frames(self) -> str:
         """The frames this decision is scored in: :attr:`symmetry`, or ``"transposed"`` when
-        :attr:`orient` has turned it."""
-        return "transposed" if self._turned else self._symmetry
+        :attr:`orient` is ``"stream"`` and the items seen so far look turned."""
+        if self._orient == "stream":
+            widths, heights, full_w, full_h = self._shapes
+            if len(heights) < len(widths) or full_w > full_h:
+                return "transposed"
+        return self._symmetry
 
     def _see_shape(self, w: int, h: int) -> None:
-        """Count an arriving item's sides for :attr:`orient`, and decide this decision's frame."""
-        if self.orient != "stream":
-            self._turned = False
+        """Count an arriving item's sides for :attr:`orient`."""
+        if self._orient != "stream":
             return
         widths, heights, full_w, full_h = self._shapes
         widths, heights = widths | {w}, heights | {h}  # new sets: a copy keeps its own
         full_w += w == self.config.width
         full_h += h == self.config.height
         self._shapes = (widths, heights, full_w, full_h)
-        self._turned = len(heights) < len(widths) or full_w > full_h
 
     skip_margin = 0.0
     """How much (a share of the bin) skip must score above the best placement to be chosen;

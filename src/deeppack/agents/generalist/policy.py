@@ -152,9 +152,9 @@ class GeneralistPolicy(AfterstatePolicy):
         self._symmetry = value
 
     def reset(self, seed: int | None = None) -> None:
-        """Clear the episode's counters and stream statistics."""
+        """Clear the episode's counters and stream statistics (:meth:`_new_episode`) and the
+        feature cache."""
         super().reset(seed)
-        self.stats = StreamStats()
         self._cache, self._cache_t = {}, {}
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
