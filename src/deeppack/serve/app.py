@@ -13,6 +13,7 @@ import asyncio
 import hmac
 import json
 import logging
+import os
 import secrets
 import threading
 import time
@@ -20,6 +21,8 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import anyio
+import anyio.to_thread
 import numpy as np
 from fastapi import FastAPI, File, Form, Header, Request, UploadFile
 from fastapi.exceptions import RequestValidationError
@@ -55,6 +58,8 @@ STATIC = Path(__file__).parent / "static"
 JSON = "application/json"
 CALIBRATIONS = 16
 """Calibrations kept (one per camera, reference frame and fields)."""
+FRAME_THREADS = max(1, os.cpu_count() or 1)
+"""Frames read at once (one per core): more threads than cores only fight over the GIL."""
 
 
 def _error(status: int, message: str, headers: dict | None = None) -> JSONResponse:
@@ -443,6 +448,7 @@ def create_app(db: str | Path, token: str | None) -> Guard:
     """The ASGI app over the database ``db``; ``token=None`` serves without auth. It is the
     :class:`Guard` around the FastAPI app (``.app``); ``.service`` holds the bins."""
     service = Service(db)
+    frame_limiter: list[anyio.CapacityLimiter] = []
     try:  # the frames path's modules, imported now rather than on the first frame
         import PIL.Image  # noqa: F401
 
@@ -674,7 +680,11 @@ def create_app(db: str | Path, token: str | None) -> Guard:
 
             b.check_room()
             try:
-                shown, cal, reading, it, src = await run_in_threadpool(perceive)
+                if not frame_limiter:  # made in the server's event loop, on the first frame
+                    frame_limiter.append(anyio.CapacityLimiter(FRAME_THREADS))
+                shown, cal, reading, it, src = await anyio.to_thread.run_sync(
+                    perceive, limiter=frame_limiter[0]
+                )
             except ModuleNotFoundError as exc:
                 raise BinError(
                     f"frames need {exc.name!r}: pip install 'deeppack[serve]'", 501
