@@ -2,8 +2,10 @@
 ensembles) with turns allowed, with and without the transposition average, beside the turning
 heuristics, on sequences disjoint from the benchmark seeds (910-940) and the trainer's seeds.
 
-Usage: python benchmarks/rotation_select.py [--episodes 500] [--seed 424242] MODEL[@SYMMETRY] ...
-    (MODEL: a strong model file or a shipped name; h:NAME for a heuristic, e.g. h:maxrects-bl-rot)
+Usage: python benchmarks/rotation_select.py [--episodes 500] [--seed 424242] [--side 10]
+    MODEL[@SYMMETRY][#KEY=VALUE ...] ...
+    (MODEL: a strong model file or a shipped name; h:NAME for a heuristic, e.g. h:maxrects-bl-rot;
+    each #KEY=VALUE is a deeppack.load option, e.g. rot-10x10@transpose#top_k=5#skip_margin=0.01)
 """
 
 from __future__ import annotations
@@ -40,8 +42,15 @@ def main() -> None:
         if spec.startswith("h:"):
             policy = policies.get(spec[2:])
         else:
-            path, _, sym = spec.partition("@")
-            policy = deeppack.load(path, symmetry=sym or "none")
+            head, *opts = spec.split("#")
+            path, _, sym = head.partition("@")
+            kw: dict = {"symmetry": sym or "none"}
+            for opt in opts:
+                key, eq, value = opt.partition("=")
+                if not eq:
+                    parser.error(f"{spec}: an option is KEY=VALUE, got {opt!r}")
+                kw[key] = int(value) if value.isdigit() else float(value)
+            policy = deeppack.load(path, **kw)
         pe = np.array([r.pe for r in evaluate(policy, a.side, a.side, seqs, rotation=True)])
         line = f"{spec}: {100 * pe.mean():.2f} %"
         if first is not None:

@@ -25,6 +25,7 @@ import numpy as np
 
 import deeppack
 from deeppack import policies
+from deeppack.agents import shipped_models
 from deeppack.benchmarks import BENCHMARKS
 from deeppack.evaluate import evaluate
 from deeppack.evaluate import paired as paired_ci
@@ -43,11 +44,12 @@ HEURISTICS = (
 
 
 def agents(side: int) -> dict[str, Callable[[], object]]:
-    """The agents of a ``side x side`` row block: the rotation model at 10x10, and the shipped
-    strip model (never trained with turns) with the transposition average."""
+    """The agents of a ``side x side`` row block: the rotation model ``rot-SxS`` where one ships,
+    and the shipped strip model (never trained with turns) with the transposition average."""
     out: dict[str, Callable[[], object]] = {}
-    if side == 10:
-        out["agent:rot-10x10"] = lambda: deeppack.load("rot-10x10")
+    rot = f"rot-{side}x{side}"
+    if rot in shipped_models():
+        out[f"agent:{rot}"] = lambda: deeppack.load(rot)
     out[f"agent:{side}x{side} transpose"] = lambda: deeppack.load(
         f"{side}x{side}", symmetry="transpose"
     )

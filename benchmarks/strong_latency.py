@@ -4,7 +4,8 @@ Run: ``.venv/bin/python benchmarks/strong_latency.py [--decisions N] [--policy N
 (with ``--policy``, those policies on those benchmarks instead of the shipped models, e.g.
 ``--policy agent:generalist@strip-40x40``; ``NAME#SYMMETRY@BENCHMARK`` loads it with that
 symmetry, e.g. ``agent:generalist#transpose@strip-10x10``, and ``NAME#KEY=VALUE@BENCHMARK``
-with that load option, e.g. ``agent:10x10#orient=none@hstrip-10x10``). Timed is
+with that load option, e.g. ``agent:10x10#orient=none@hstrip-10x10``; a ``rot:`` benchmark is
+played with turns allowed, e.g. ``agent:rot-10x10#d4@rot:strip-10x10``). Timed is
 ``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
 benchmark episodes (so the bins are as full as they are in use), one thread.
 """
@@ -39,7 +40,7 @@ MODELS = {
 def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
     """``(observation, mask, new_episode)`` triples played by ``policy`` on ``bench``."""
     b = B.get(bench)
-    env = DeepPackEnv(b.width, b.height)
+    env = DeepPackEnv(b.width, b.height, rotation=b.rotation)  # rot:*: with turns allowed
     out = []
     for items in b.sequences(2000):
         obs, info = env.reset(options={"items": items})

@@ -135,17 +135,20 @@ def test_evaluate__rotation_benchmark_plays_with_turns_allowed():
     assert all(r.invalid == 0 for r in with_turns)
 
 
-def test_shipped_rot_10x10__turns_items_validly_with_its_recorded_lineage():
+@pytest.mark.parametrize("side,episodes", [(10, 8), (20, 2), (40, 1)])
+def test_shipped_rotation_models__turn_items_validly_with_their_recorded_lineage(side, episodes):
     import deeppack
 
-    agent = deeppack.load("rot-10x10")
+    agent = deeppack.load(f"rot-{side}x{side}")
     meta = agent.meta
+    assert meta["rotation"] is True
     assert meta["symmetry"] == agent.symmetry and "selection" in meta
     assert all("--rotation" in m["training"] for m in meta["members"])
-    b = benchmarks.get("rot:strip-10x10")
-    env = DeepPackEnv(10, 10, rotation=True)
+    assert len(meta["members"]) == len(agent.nets)
+    b = benchmarks.get(f"rot:strip-{side}x{side}")
+    env = DeepPackEnv(side, side, rotation=True)
     turned = 0
-    for items in b.sequences(8):
+    for items in b.sequences(episodes):
         obs, info = env.reset(options={"items": items})
         agent.reset()
         done = False
