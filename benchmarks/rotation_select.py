@@ -24,6 +24,16 @@ from deeppack.evaluate import evaluate
 from deeppack.generators import make_generator
 
 
+def _value(text: str) -> int | float | str:
+    """A load option's value: an int, else a float, else the text (e.g. ``orient=none``)."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=500)
@@ -49,7 +59,7 @@ def main() -> None:
                 key, eq, value = opt.partition("=")
                 if not eq:
                     parser.error(f"{spec}: an option is KEY=VALUE, got {opt!r}")
-                kw[key] = int(value) if value.isdigit() else float(value)
+                kw[key] = _value(value)
             policy = deeppack.load(path, **kw)
         pe = np.array([r.pe for r in evaluate(policy, a.side, a.side, seqs, rotation=True)])
         line = f"{spec}: {100 * pe.mean():.2f} %"
