@@ -138,6 +138,8 @@ class Ensemble:
         self.config = nets[0].config
         self.n = len(nets)
         self._prefix = np.concatenate([m.prefix for m in nets], axis=2)  # (H+1, W+1, M*h1)
+        self._history = np.concatenate([m._history for m in nets], axis=1)  # (0 or 2, M*h1)
+        self._perimeter = np.concatenate([m._perimeter for m in nets], axis=1)  # (0 or 1, M*h1)
         self._later = [
             (np.stack([m.weights[i][0] for m in nets]), np.stack([m.weights[i][1] for m in nets]))
             for i in range(1, len(nets[0].weights))
@@ -152,14 +154,17 @@ class Ensemble:
         return np.concatenate([m.layer1_grid(free) for m in self.members])
 
     def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
-        """``(M * h1,)``: each member's :meth:`ValueNet.with_counters` on its slice."""
-        parts = np.split(grid_part, self.n)
-        pairs = zip(self.members, parts, strict=True)
-        return np.concatenate([m.with_counters(p, counters) for m, p in pairs])
+        """``(M * h1,)``: each member's :meth:`ValueNet.with_counters` on its slice, in one
+        product over the members' history rows side by side."""
+        if counters is not None and self.config.history:
+            return grid_part + counters.astype(np.float32) @ self._history
+        return grid_part
 
     def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
-        """``(K, M * h1)``."""
-        return np.concatenate([m.perimeter_term(perimeter) for m in self.members], axis=1)
+        """``(K, M * h1)``: each member's :meth:`ValueNet.perimeter_term`, side by side."""
+        if not self.config.perimeter:
+            return np.zeros((perimeter.shape[0], self._prefix.shape[2]), np.float32)
+        return perimeter[:, None].astype(np.float32) * self._perimeter[0][None, :]
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """``(K, M * h1)``, one gather for all members."""

@@ -332,10 +332,10 @@ def frame_views(
 
 def free_perimeter(free: np.ndarray) -> int:
     """Unit edges between a free cell and an occupied cell or a wall, in an ``(H, W)`` free map."""
-    f = np.pad(free.astype(np.int32), 1)  # walls = 0
-    inner = f[1:-1, 1:-1]
-    nbrs = f[:-2, 1:-1] + f[2:, 1:-1] + f[1:-1, :-2] + f[1:-1, 2:]
-    return int((inner * (4 - nbrs)).sum())
+    f = free.astype(bool, copy=False)
+    # each free cell has 4 edges; an edge between two free cells is counted by neither
+    pairs = np.count_nonzero(f[:, 1:] & f[:, :-1]) + np.count_nonzero(f[1:] & f[:-1])
+    return int(4 * np.count_nonzero(f) - 2 * pairs)
 
 
 def afterstate_features(
