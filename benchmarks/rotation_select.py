@@ -17,21 +17,12 @@ import platform
 import time
 
 import numpy as np
+from _options import option_value  # benchmarks/, beside this script
 
 import deeppack
 from deeppack import policies
 from deeppack.evaluate import evaluate
 from deeppack.generators import make_generator
-
-
-def _value(text: str) -> int | float | str:
-    """A load option's value: an int, else a float, else the text (e.g. ``orient=none``)."""
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def main() -> None:
@@ -59,7 +50,7 @@ def main() -> None:
                 key, eq, value = opt.partition("=")
                 if not eq:
                     parser.error(f"{spec}: an option is KEY=VALUE, got {opt!r}")
-                kw[key] = _value(value)
+                kw[key] = option_value(value)
             policy = deeppack.load(path, **kw)
         pe = np.array([r.pe for r in evaluate(policy, a.side, a.side, seqs, rotation=True)])
         line = f"{spec}: {100 * pe.mean():.2f} %"

@@ -18,6 +18,7 @@ import platform
 import time
 
 import numpy as np
+from _options import option_value  # benchmarks/, beside this script
 
 from deeppack import benchmarks as B
 from deeppack import policies
@@ -80,10 +81,7 @@ def main() -> None:
         key, eq, value = sym.partition("=")
         option: dict = {"symmetry": sym} if sym and not eq else {}
         if eq:
-            try:
-                option[key] = float(value)
-            except ValueError:
-                option[key] = value
+            option[key] = option_value(value)
         policy = policies.get(base, **option)
         runs.append((f"{name} ({b.width}x{b.height})", policy, bench))
     for name, bench in () if a.policy else MODELS.items():
