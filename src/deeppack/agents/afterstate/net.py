@@ -28,7 +28,31 @@ def rect_sums(P: np.ndarray, rows: np.ndarray, cols: np.ndarray, w: int, h: int)
     return P[rows + h, cols + w] - P[rows, cols + w] - P[rows + h, cols] + P[rows, cols]
 
 
-class ValueNet:
+class _Extras:
+    """The first layer's terms of the history counters and the perimeter, shared by
+    :class:`ValueNet` and :class:`Ensemble` (whose rows are its members' side by side): both
+    set ``config``, ``_history`` ``(0 or 2, units)`` and ``_perimeter`` ``(0 or 1, units)``."""
+
+    config: StrongNetConfig
+    _history: np.ndarray
+    _perimeter: np.ndarray
+
+    def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
+        """:meth:`layer1_base` from its :meth:`layer1_grid` part, so two counter settings of one
+        bin (place, skip) cost one matrix-vector product."""
+        if counters is not None and self.config.history:
+            return grid_part + counters.astype(np.float32) @ self._history
+        return grid_part
+
+    def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
+        """Layer-1 contribution ``(K, units)`` of normalized perimeters ``(K,)`` (zeros if
+        unused)."""
+        if not self.config.perimeter:
+            return np.zeros((perimeter.shape[0], self._perimeter.shape[1]), np.float32)
+        return perimeter[:, None].astype(np.float32) * self._perimeter[0][None, :]
+
+
+class ValueNet(_Extras):
     """The numpy afterstate value ``V``: ``F -> hidden[0] -> ... -> 1``, ReLU between.
 
     Args:
@@ -75,19 +99,6 @@ class ValueNet:
         """The bin's part of :meth:`layer1_base` (bias included): ``(h1,)``."""
         return free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
 
-    def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
-        """:meth:`layer1_base` from its :meth:`layer1_grid` part, so two counter settings of one
-        bin (place, skip) cost one matrix-vector product."""
-        if counters is not None and self.config.history:
-            return grid_part + counters.astype(np.float32) @ self._history
-        return grid_part
-
-    def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
-        """Layer-1 contribution ``(K, h1)`` of normalized perimeters ``(K,)`` (zeros if unused)."""
-        if not self.config.perimeter:
-            return np.zeros((perimeter.shape[0], self.prefix.shape[2]), np.float32)
-        return perimeter[:, None].astype(np.float32) * self._perimeter[0][None, :]
-
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """Sum of layer-1 weight rows over the item's cells at each ``(row, col)``: ``(K, h1)``."""
         return rect_sums(self.prefix, rows, cols, w, h)
@@ -123,14 +134,15 @@ def check_members(nets: list[ValueNet]) -> list[ValueNet]:
     return nets
 
 
-class Ensemble:
+class Ensemble(_Extras):
     """Members with one config evaluated together; ``V`` is the mean of the members' values.
 
     It has :class:`ValueNet`'s scoring interface (``layer1_base``, ``rect_sums``,
     ``perimeter_term``, ``head``) over the members' first-layer units side by side, and runs the
     later layers as one stacked matmul per layer (about half the time of one pass per member).
-    The first-layer matrix-vector products stay per member: one wide product would make BLAS
-    start threads, which cost milliseconds on a busy machine.
+    The bin's first-layer matrix-vector products (:meth:`layer1_grid`) stay per member: one wide
+    product would make BLAS start threads, which cost milliseconds on a busy machine; the
+    counters' and perimeter's terms are one small product over all members.
     """
 
     def __init__(self, nets: list[ValueNet]) -> None:
@@ -152,19 +164,6 @@ class Ensemble:
     def layer1_grid(self, free: np.ndarray) -> np.ndarray:
         """``(M * h1,)``: each member's :meth:`ValueNet.layer1_grid`."""
         return np.concatenate([m.layer1_grid(free) for m in self.members])
-
-    def with_counters(self, grid_part: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
-        """``(M * h1,)``: each member's :meth:`ValueNet.with_counters` on its slice, in one
-        product over the members' history rows side by side."""
-        if counters is not None and self.config.history:
-            return grid_part + counters.astype(np.float32) @ self._history
-        return grid_part
-
-    def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
-        """``(K, M * h1)``: each member's :meth:`ValueNet.perimeter_term`, side by side."""
-        if not self.config.perimeter:
-            return np.zeros((perimeter.shape[0], self._prefix.shape[2]), np.float32)
-        return perimeter[:, None].astype(np.float32) * self._perimeter[0][None, :]
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """``(K, M * h1)``, one gather for all members."""
