@@ -143,8 +143,9 @@ class StrongLookahead(_StreamStrong):
 class StrongBuffer(_StreamStrong):
     """The strong agent with a buffer: every buffer item's afterstates and discards scored.
 
-    Args (besides :class:`StrongPolicy`'s): ``depth``, moves searched (1, 2, or ``None``: 2 with
-    a buffer of 3 or more, else 1); ``beam``, the first placements searched a second move deep.
+    Args (besides :class:`StrongPolicy`'s): ``depth``, moves searched (1 to 4, or ``None``: 2
+    with a buffer of 3 or more, else 1); ``beam``, the placements searched a move deeper at each
+    move but the last (:meth:`_options`).
     """
 
     description = "strong agent scoring every buffer item's afterstates"
