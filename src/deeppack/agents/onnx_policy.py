@@ -266,11 +266,8 @@ def check_metadata(props: dict[str, str], where: str) -> OnnxSpec:
                 f"{where}: metadata {PREFIX}features {vals['features']!r:.80} is not the layout "
                 f"of its net ({feature_layout(net)})"
             )
-        try:
+        try:  # the optional fields, each error naming its field
             margin = check_finite("skip_margin", vals.get("skip_margin", 0.0), 0.0, 1.0)
-        except ValueError as exc:
-            raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
-        try:
             orient = check_orient(vals.get("orient", "none"), W, H, symmetry)
         except ValueError as exc:
             raise ValueError(f"{where}: metadata {PREFIX}{exc}") from None
