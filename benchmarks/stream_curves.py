@@ -4,9 +4,12 @@ k (paired over the same sequences, 95 % CI); and the multi-bin tables (bins used
 lower bound ceil(total area / bin area)) at m = 1, 2, 4 open bins.
 
 Usage: python benchmarks/stream_curves.py [--out docs/stream] [--workers 2] [--scale 1.0]
+[--family NAME ...] [--episodes N] [--no-bins]
 (``--scale`` multiplies every episode count; the defaults finish in about 15 minutes on two
-shared cores). Writes ``OUT/lookahead.png``, ``OUT/buffer.png``, ``OUT/results.md`` (the
-tables the README quotes) and ``OUT/records.csv``; refuses a non-empty OUT without ``--force``.
+shared cores; ``--family`` keeps only the named families of the curves, ``--episodes`` plays N
+sequences of each instead of its default, and ``--no-bins`` leaves out the multi-bin tables).
+Writes ``OUT/lookahead.png``, ``OUT/buffer.png``, ``OUT/results.md`` (the tables the README
+quotes) and ``OUT/records.csv``; refuses a non-empty OUT without ``--force``.
 """
 
 from __future__ import annotations
@@ -51,14 +54,21 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scale", type=float, default=1.0)
     p.add_argument("--bins-streams", type=int, default=12)
+    p.add_argument("--family", action="append", choices=sorted(FAMILIES), default=None)
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--no-bins", action="store_true")
     p.add_argument("--force", action="store_true")
     a = p.parse_args()
+    if a.episodes is not None and a.episodes < 2:
+        p.error(f"--episodes must be at least 2, got {a.episodes}")
+    families = {f: FAMILIES[f] for f in a.family or FAMILIES}
+    multibin = {} if a.no_bins else MULTIBIN
     check_out_dir(a.out, a.force)
     t0 = time.time()
     jobs, seqs = [], {}
-    for bench, (model, n) in FAMILIES.items():
+    for bench, (model, n) in families.items():
         b = benchmarks.get(bench)
-        seqs[bench] = b.sequences(max(2, int(n * a.scale)))
+        seqs[bench] = b.sequences(a.episodes or max(2, int(n * a.scale)))
         for opt, spec in (("lookahead", LOOKAHEAD), ("buffer", BUFFER)):
             for k in spec["ks"]:
                 options = (
@@ -75,7 +85,7 @@ def main() -> None:
                             options=options,
                         )
                     )
-    for bench, model in MULTIBIN.items():
+    for bench, model in multibin.items():
         b = benchmarks.get(bench)
         seqs[bench] = b.sequences(max(2, int(a.bins_streams * a.scale)))
         for m in (1, 2, 4):
@@ -93,8 +103,8 @@ def main() -> None:
     res = evaluate_many(jobs, workers=a.workers, progress=sys.stderr.isatty())
     a.out.mkdir(parents=True, exist_ok=True)
     lines = [
-        f"Measured by `python benchmarks/stream_curves.py --scale {a.scale} --bins-streams "
-        f"{a.bins_streams}` on {platform.machine()}, {os.cpu_count()} cores, "
+        f"Measured by `python {' '.join(sys.argv)}` on {platform.machine()}, "
+        f"{os.cpu_count()} cores, "
         f"{a.workers} workers, {time.time() - t0:.0f} s.",
         "",
     ]
@@ -107,7 +117,7 @@ def main() -> None:
             "| agent - heuristic (pp, 95 % CI) | met |",
             "| --- | ---: | ---: | --- | ---: | ---: | --- |",
         ]
-        for bench, (model, _) in FAMILIES.items():
+        for bench, (model, _) in families.items():
             agent = f"{opt}-agent:{model}"
             lines_for = {"agent": [], "best heuristic": []}
             for k in spec["ks"]:
@@ -131,14 +141,15 @@ def main() -> None:
             curves[f"{bench} ({len(seqs[bench])} episodes)"] = lines_for
         pe_vs_k(a.out / f"{opt}.png", curves, f"PE against {opt} k: strong agent vs best heuristic")
         lines.append("")
-    lines += [
-        "### several open bins: bins used",
-        "",
-        "| benchmark | m | agent bins | agent / bound | best heuristic | its bins | its / bound "
-        "| agent - heuristic (bins, 95 % CI) | agent fewer |",
-        "| --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | --- |",
-    ]
-    for bench, model in MULTIBIN.items():
+    if multibin:
+        lines += [
+            "### several open bins: bins used",
+            "",
+            "| benchmark | m | agent bins | agent / bound | best heuristic | its bins "
+            "| its / bound | agent - heuristic (bins, 95 % CI) | agent fewer |",
+            "| --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | --- |",
+        ]
+    for bench, model in multibin.items():
         agent = f"bins-agent:{model}"
         for m in (1, 2, 4):
             sums = {
