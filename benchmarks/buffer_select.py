@@ -1,12 +1,14 @@
-"""The buffer agent's search on held-out sequences: mean PE of each depth / beam / symmetry,
-paired against the first one named.
+"""The buffer (or lookahead) agent's search on held-out sequences: mean PE of each depth / beam /
+symmetry, paired against the first one named.
 
 Usage: python benchmarks/buffer_select.py [--benchmark strip-10x10] [--seed 12345]
-       [--episodes 500] [--buffer 3] [--model 10x10] [--json OUT] SPEC [SPEC ...]
+       [--episodes 500] [--buffer 3 | --lookahead K] [--model 10x10] [--json OUT] SPEC ...
 
 A SPEC is ``DEPTH:BEAM``, ``DEPTH:BEAM:SYMMETRY`` or ``DEPTH:BEAM:SYMMETRY:MARGIN``
-(``buffer-agent:MODEL`` with those options; MARGIN is its ``skip_margin``, default the model's)
-or a heuristic's name. The sequences are the benchmark's generator drawn with ``--seed`` instead
+(``buffer-agent:MODEL``, or with ``--lookahead`` ``lookahead-agent:MODEL``, with those options;
+MARGIN is its ``skip_margin``, default the model's),
+each optionally followed by ``#KEY=VALUE`` agent options (``2:3#dead=true``), or a heuristic's
+name. The sequences are the benchmark's generator drawn with ``--seed`` instead
 of its own (12345 is disjoint from every named benchmark), so a choice made here is not made on
 a benchmark. Runs in one process (each SPEC after the other).
 """
@@ -22,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _options import option_value  # benchmarks/, beside this script
 
 from deeppack import benchmarks as B
 from deeppack.agents.afterstate.stream import stream_agent
@@ -30,9 +33,16 @@ from deeppack.fileio import check_out_file
 from deeppack.policies import get
 
 
-def policy(spec: str, model: str):
+def policy(spec: str, model: str, kind: str = "buffer"):
     if ":" not in spec:
         return get(spec)
+    spec, *opts = spec.split("#")
+    extra = {}
+    for opt in opts:
+        key, eq, text = opt.partition("=")
+        if not eq:
+            raise ValueError(f"SPEC option {opt!r}: expected KEY=VALUE")
+        extra[key] = {"true": True, "false": False}.get(text, option_value(text))
     depth, beam, *rest = spec.split(":")
     try:
         depth_beam = int(depth), int(beam)
@@ -46,7 +56,7 @@ def policy(spec: str, model: str):
     kw = {"symmetry": rest[0]} if rest else {}
     if margin is not None:
         kw["skip_margin"] = margin
-    return stream_agent("buffer", model, depth=depth_beam[0], beam=depth_beam[1], **kw)
+    return stream_agent(kind, model, depth=depth_beam[0], beam=depth_beam[1], **kw, **extra)
 
 
 def main() -> None:
@@ -56,6 +66,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=12345)
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--buffer", type=int, default=3)
+    p.add_argument("--lookahead", type=int, default=None, help="a lookahead instead of a buffer")
     p.add_argument("--model", default="10x10")
     p.add_argument("--json", default=None, help="also write every episode's PE to this file")
     p.add_argument("--force", action="store_true", help="replace an existing --json file")
@@ -64,12 +75,19 @@ def main() -> None:
         p.error(f"--benchmark must be a generated named benchmark, got {a.benchmark!r}")
     if a.episodes < 2 or not 2 <= a.buffer <= 8 or a.seed < 0:
         p.error("--episodes must be >= 2, --buffer in 2 .. 8 and --seed >= 0")
+    if a.lookahead is not None and not 1 <= a.lookahead <= 8:
+        p.error("--lookahead must be in 1 .. 8")
+    kind, options = (
+        ("buffer", {"buffer": a.buffer})
+        if a.lookahead is None
+        else ("lookahead", {"lookahead": a.lookahead})
+    )
     try:
         if a.json:
             check_out_file(a.json, a.force, "--json")
             if not Path(a.json).resolve().parent.is_dir():
                 raise ValueError(f"--json {a.json}: no such folder")
-        pols = [(spec, policy(spec, a.model)) for spec in a.specs]
+        pols = [(spec, policy(spec, a.model, kind)) for spec in a.specs]
     except ValueError as exc:
         p.error(str(exc))
     b = dataclasses.replace(B.get(a.benchmark), seed=a.seed, episodes=a.episodes)
@@ -77,12 +95,12 @@ def main() -> None:
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}; {a.benchmark}'s generator, seed {a.seed}, "
-        f"{a.episodes} sequences, buffer {a.buffer}, model {a.model}"
+        f"{a.episodes} sequences, {kind} {options[kind]}, model {a.model}"
     )
     pes = {}
     for spec, pol in pols:
         t0 = time.perf_counter()
-        recs = evaluate(pol, b.width, b.height, seqs, options={"buffer": a.buffer})
+        recs = evaluate(pol, b.width, b.height, seqs, options=options)
         pes[spec] = np.array([r.pe for r in recs])
         print(f"{spec}: {100 * pes[spec].mean():.2f} % ({time.perf_counter() - t0:.0f} s)")
     first = a.specs[0]

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import deeppack
+from deeppack import grid as G
 from deeppack import transition
 from deeppack.env import DeepPackEnv
 from deeppack.evaluate import bins_lower_bound, evaluate, paired, summarize_bins
@@ -449,3 +450,79 @@ def test_stream_agents__keep_the_models_skip_margin():
         plain = stream_agent(kind, "20x20", skip_margin=0)
         assert evaluate(shipped, 20, 20, [items], options=options)[0].pe == 1.0
         assert evaluate(plain, 20, 20, [items], options=options)[0].pe < 0.7
+
+
+def test_lost_share__counts_seen_items_that_fit_nowhere_and_none_on_a_full_bin():
+    from deeppack.agents.afterstate.stream import lost_share
+
+    free = np.zeros((4, 4), np.uint8)
+    free[:, 3] = 1  # one free column: 1 x 4 fits, 2 x 1 does not (nor 1 x 2 turned)
+    assert lost_share(free, [(1, 4), (2, 1)], rotation=False) == 2 / 16
+    assert lost_share(free, [(4, 1)], rotation=False) == 4 / 16
+    assert lost_share(free, [(4, 1)], rotation=True) == 0.0  # turned, it fits the column
+    assert lost_share(np.zeros((4, 4), np.uint8), [(1, 1)], rotation=False) == 0.0
+    assert lost_share(free, [], rotation=False) == 0.0
+
+
+@pytest.mark.parametrize(
+    "kind, options", [("buffer", {"buffer": 3}), ("lookahead", {"lookahead": 4})]
+)
+def test_dead_items__the_lazy_best_is_the_best_of_every_corrected_option(
+    kind, options, monkeypatch
+):
+    """``dead=True`` corrects the last move's options best first and stops early; the option it
+    then takes scores what the best of all corrected options scores."""
+    from deeppack.agents.afterstate import stream as S
+    from deeppack.benchmarks import get as bench
+
+    agent = S.stream_agent(kind, "10x10", dead=True)
+    calls = []
+    if kind == "buffer":
+        real = S.StrongBuffer._less_dead
+
+        def full(self, free, view, held, discards, moves):
+            got = real(self, free, view, held, discards, moves)
+            others = {j: [x for x in held if x != j] for j in held}
+            want = max(
+                [v - self._lost(free, view, others[j]) for v, j, _ in discards]
+                + [
+                    m[0] - self._lost(self._placed(free, view, m)[0], view, others[m[1]])
+                    for m in moves
+                ]
+            )
+            calls.append((max(v for v, *_ in got[0] + got[1]), want, len(got[1]), len(moves)))
+            return got
+
+        monkeypatch.setattr(S.StrongBuffer, "_less_dead", full)
+    else:
+        real = S.StrongLookahead._less_dead
+
+        def full(self, free, item, cell, placements, floor):
+            got = real(self, free, item, cell, placements, floor)
+            w, h = item
+            every = [
+                s
+                - S.lost_share(
+                    G.place(free, *((h, w) if o else (w, h)), r, c), self._rest, cell.rotation
+                )
+                for s, r, c, o in placements
+            ]
+            calls.append(
+                (max([floor, *(v for v, *_ in got)]), max([floor, *every]), len(got), len(every))
+            )
+            return got
+
+        monkeypatch.setattr(S.StrongLookahead, "_less_dead", full)
+    evaluate(agent, 10, 10, bench("strip-10x10").sequences(4), options=options)
+    assert calls and all(abs(a - b) < 1e-6 for a, b, *_ in calls)
+    assert any(n < total for _, _, n, total in calls)  # and it did stop early
+
+
+def test_dead_items__on_by_default_and_refuses_a_non_bool():
+    from deeppack.agents.afterstate.stream import stream_agent
+
+    assert stream_agent("buffer", "5x5").dead is True
+    assert stream_agent("lookahead", "5x5").dead is True
+    for kind in ("buffer", "lookahead"):
+        with pytest.raises(ValueError, match="dead must be True or False"):
+            stream_agent(kind, "5x5", dead=1)

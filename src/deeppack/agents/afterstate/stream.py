@@ -15,6 +15,13 @@
   12345, two moves with a beam of 3 against one move: -0.53 ± 0.56 pp at k = 2, +1.03 ± 0.55 at
   3, +1.21 ± 0.50 at 4, +1.32 ± 0.48 at 5; a beam of 6 against 3 at k = 3: -0.43 ± 0.38, of 12
   lower still: the more first moves the max ranges over, the more it picks V's errors).
+- Seen items that will never fit (``dead=True``, the default of both): the bin only fills, so
+  an item the agent has seen (held in the buffer, or shown by the lookahead past the searched
+  depth) that fits nowhere on a leaf's bin will be discarded, and ``V``, which does not know
+  the item is coming, cannot count that. The last move's options are each scored less that
+  item's share of the bin (:func:`lost_share`; nothing on a bin the move fills).
+  ``dead=False`` gives the agents as they were. Chosen on held-out sequences (seed 12345;
+  ``python benchmarks/buffer_select.py``, README "Lookahead, a buffer, several open bins").
 - The lookahead and buffer agents keep the model's skip margin (``skip_margin``, see
   :class:`~deeppack.agents.afterstate.policy.AfterstatePolicy`): a skip, or a discard at any
   move of the search, must beat the placements by it. The multi-bin agent never skips.
@@ -33,6 +40,21 @@ from ...policies.stream import read_view
 from ...types import ActionCodec, BinsCodec, BufferCodec
 from .policy import StrongPolicy
 from .scoring import score_symmetric
+
+
+def lost_share(free: np.ndarray, items: list[tuple[int, int]], rotation: bool) -> float:
+    """The share of the bin of the seen ``items`` that fit nowhere on ``free`` (turned too, with
+    ``rotation``): the bin only fills, so each will be discarded. ``0`` on a full bin, whose
+    episode is over at PE 1."""
+    if not items or not free.any():
+        return 0.0
+    sat, lost = G.occupied_sat(free), 0
+    for w, h in items:
+        if not G.feasible_map(free, w, h, sat).any() and not (
+            rotation and w != h and G.feasible_map(free, h, w, sat).any()
+        ):
+            lost += w * h
+    return lost / free.size
 
 
 class _StreamStrong(StrongPolicy):
@@ -82,16 +104,21 @@ class StrongLookahead(_StreamStrong):
     """The strong agent with a lookahead (see the module docstring).
 
     Args (besides :class:`StrongPolicy`'s): ``depth``, the most seen items searched (the
-    current one included: ``depth=1`` is the plain agent); ``beam``, placements kept per level.
+    current one included: ``depth=1`` is the plain agent); ``beam``, placements kept per level;
+    ``dead``, score the leaves less the seen items past the search that no longer fit (module
+    docstring).
     """
 
     description = "strong agent searching over the items the lookahead shows"
 
-    def __init__(self, *args, depth: int = 3, beam: int = 4, **kwargs) -> None:
+    def __init__(self, *args, depth: int = 3, beam: int = 4, dead: bool = True, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         if depth < 1 or beam < 1:
             raise ValueError(f"depth and beam must be >= 1, got {depth}, {beam}")
-        self.depth, self.beam = int(depth), int(beam)
+        if not isinstance(dead, bool):
+            raise ValueError(f"dead must be True or False, got {dead!r}")
+        self.depth, self.beam, self.dead = int(depth), int(beam), dead
+        self._rest: list[tuple[int, int]] = []
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         view = read_view(observation, action_mask, "lookahead")
@@ -103,6 +130,7 @@ class StrongLookahead(_StreamStrong):
         if free.all():
             self._t, self._discarded = 0, 0
         items = [item, *view.upcoming][: self.depth]
+        self._rest = view.upcoming[self.depth - 1 :] if self.dead else []
         _, choice = self._search(free, self._t, self._discarded, items, cell, view.mask)
         w, h = item
         if choice is None:
@@ -119,6 +147,9 @@ class StrongLookahead(_StreamStrong):
         w, h = item
         placements, skip = self._scores(free, item, t, d, cell, mask)
         if len(items) == 1:
+            if self._rest:  # the seen items past the search that would no longer fit
+                skip -= lost_share(free, self._rest, cell.rotation)
+                placements = self._less_dead(free, item, cell, placements, skip - self.skip_margin)
             if placements:
                 s, r, c, o = max(placements, key=lambda p: p[0])
                 if s >= skip - self.skip_margin:
@@ -139,18 +170,36 @@ class StrongLookahead(_StreamStrong):
             best, choice = value, None  # than the model's skip margin
         return best, choice
 
+    def _less_dead(self, free, item, cell, placements, floor):
+        """The last item's placements, best first, each less :func:`lost_share` of the seen
+        items past the search on the bin it leaves (``dead=True``), until no uncorrected one
+        can beat the best corrected one (or ``floor``, skip's corrected score)."""
+        out, top = [], floor
+        for s, r, c, o in sorted(placements, reverse=True):
+            if s < top:
+                break
+            w, h = item
+            iw, ih = (h, w) if o else (w, h)
+            v = s - lost_share(G.place(free, iw, ih, r, c), self._rest, cell.rotation)
+            out.append((v, r, c, o))
+            top = max(top, v)
+        return out
+
 
 class StrongBuffer(_StreamStrong):
     """The strong agent with a buffer: every buffer item's afterstates and discards scored.
 
     Args (besides :class:`StrongPolicy`'s): ``depth``, moves searched (1 to 4, or ``None``: 2
     with a buffer of 3 or more, else 1); ``beam``, the placements searched a move deeper at each
-    move but the last (:meth:`_options`).
+    move but the last (:meth:`_options`); ``dead``, score the last move's options less the other
+    held items that no longer fit (module docstring).
     """
 
     description = "strong agent scoring every buffer item's afterstates"
 
-    def __init__(self, *args, depth: int | None = None, beam: int = 3, **kwargs) -> None:
+    def __init__(
+        self, *args, depth: int | None = None, beam: int = 3, dead: bool = True, **kwargs
+    ) -> None:
         super().__init__(*args, **kwargs)
 
         def whole(v: object) -> bool:
@@ -160,7 +209,9 @@ class StrongBuffer(_StreamStrong):
             whole(beam) and beam >= 1
         ):
             raise ValueError(f"depth must be 1..4 or None and beam >= 1, got {depth}, {beam}")
-        self.depth, self.beam = depth, int(beam)
+        if not isinstance(dead, bool):
+            raise ValueError(f"dead must be True or False, got {dead!r}")
+        self.depth, self.beam, self.dead = depth, int(beam), dead
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         view = read_view(observation, action_mask, "buffer")
@@ -222,6 +273,8 @@ class StrongBuffer(_StreamStrong):
             # a discard must beat the placements by the model's skip margin, at every move
             discards.append((skip - self.skip_margin, j, it[0] * it[1]))
         if depth == 1 or len(held) == 1:
+            if self.dead and len(held) > 1:
+                return self._less_dead(free, view, held, discards, moves)
             return discards, moves
         searched = []
         for m in sorted(moves)[::-1][: self.beam]:
@@ -241,6 +294,29 @@ class StrongBuffer(_StreamStrong):
             for _, j, a in discards
         ]
         return discards, searched
+
+    def _less_dead(self, free, view, held, discards, moves):
+        """The last move's options, each less the share of the bin of the other buffer items
+        that no longer fit anywhere on the bin it leaves (``dead=True``): the bin only fills,
+        so such an item will be discarded. Placements are taken best first and stop being
+        corrected once no uncorrected one can beat the best corrected one."""
+        others = {j: [x for x in held if x != j] for j in held}
+        discards = [(v - self._lost(free, view, others[j]), j, a) for v, j, a in discards]
+        out, top = [], max(v for v, *_ in discards)
+        for m in sorted(moves, reverse=True):
+            if m[0] < top:
+                break
+            after, _ = self._placed(free, view, m)
+            v = m[0] - self._lost(after, view, others[m[1]])
+            out.append((v, *m[1:]))
+            top = max(top, v)
+        return discards, out
+
+    @staticmethod
+    def _lost(free: np.ndarray, view, items: list[int]) -> float:
+        """The share of the bin of ``items`` that fit nowhere on ``free`` (none on a full bin:
+        the episode is over, at PE 1)."""
+        return lost_share(free, [view.items[x] for x in items], view.rotation)
 
     def _best(self, free: np.ndarray, view, held: list[int], t: int, d: int, depth: int) -> float:
         """The value of the best option over ``depth`` moves (see :meth:`_options`)."""
@@ -321,11 +397,11 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     if kind not in classes:
         raise ValueError(f"unknown stream agent {kind!r}; known: {', '.join(classes)}")
     own = {
-        "lookahead": ("depth", "beam"),
+        "lookahead": ("depth", "beam", "dead"),
         "bins": ("select", "close"),
-        "buffer": ("depth", "beam"),
+        "buffer": ("depth", "beam", "dead"),
     }[kind]
-    extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close") if k in kwargs}
+    extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close", "dead") if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
     base = load(name, gate=False, **kwargs)
