@@ -28,6 +28,7 @@ from deeppack import benchmarks, policies
 from deeppack import grid as G
 from deeppack.env import DeepPackEnv
 from deeppack.generators import GuillotineCut, PaperRandom, StripCut
+from deeppack.policies.base import Policy
 from deeppack.policies.guillotine import free_cover
 from deeppack.policies.maxrects import maximal_free_rects
 from deeppack.policies.simple import contact_scores
@@ -355,3 +356,63 @@ def test_max_contact__fast_scores_equal_contact_map_where_the_item_fits():
         full = np.where(mask[:-1].astype(bool), G.contact_map(free, w, h).ravel(), -1)
         want = int(np.argmax(full)) if mask[:-1].any() else W * H
         assert policies.get("max-contact").act(obs, mask) == want
+
+
+def _general_read(obs: np.ndarray) -> tuple[int, int] | str:
+    """The item as the general rule reads it (rows and columns holding a zero), or "irregular"
+    when those do not make a top-left rectangle of zeros."""
+    w, h = G.item_from_image(obs[1])
+    if w and not (obs[1][:h, :w] == 0).all():
+        return "irregular"
+    return w, h
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.integers(1, 6),
+    st.integers(1, 6),
+    st.data(),
+    st.sampled_from([np.uint8, np.int8, np.float32, bool]),
+)
+def test_decode__the_fast_reading_of_an_item_equals_the_general_one(W, H, data, dtype):
+    # Mostly top-left rectangles, sometimes one cell flipped or a free image: every image the
+    # fast path accepts must read as the general rule reads it, and every other must still be
+    # refused as irregular.
+    w, h = data.draw(st.integers(0, W)), data.draw(st.integers(0, H))
+    img = np.ones((H, W), np.uint8)
+    img[:h, :w] = 0
+    if data.draw(st.booleans()):
+        r, c = data.draw(st.integers(0, H - 1)), data.draw(st.integers(0, W - 1))
+        img[r, c] ^= 1
+    free = np.asarray(data.draw(st.lists(st.integers(0, 1), min_size=W * H, max_size=W * H)))
+    obs = np.stack([free.reshape(H, W), img]).astype(dtype)
+    expected = _general_read(obs)
+    if expected == "irregular":
+        with pytest.raises(ValueError, match="not a top-left rectangle"):
+            Policy.decode(obs)
+    else:
+        got_free, gw, gh = Policy.decode(obs)
+        assert (gw, gh) == expected
+        assert got_free.dtype == np.uint8 and (got_free == obs[0]).all()
+
+
+@pytest.mark.parametrize(
+    ("obs", "message"),
+    [
+        (np.full((2, 3, 3), 2, np.uint8), "must be 0 or 1, got 2"),
+        (np.full((2, 3, 3), -1, np.int8), "must be 0 or 1, got -1"),
+        (np.full((2, 3, 3), 0.5, np.float32), "must be 0 or 1, got 0.5"),
+    ],
+)
+def test_decode__a_cell_other_than_0_or_1_is_named_whatever_the_dtype(obs, message):
+    with pytest.raises(ValueError, match=message):
+        Policy.decode(obs)
+
+
+@pytest.mark.parametrize(
+    "mask",
+    [np.array([0, 2] + [1] * 8, np.uint8), np.array([-1] + [1] * 9, np.int8), np.full(10, 0.5)],
+)
+def test_mask_for__a_mask_value_other_than_0_or_1_is_refused(mask):
+    with pytest.raises(ValueError, match="action mask values must be 0 or 1"):
+        Policy.mask_for(np.ones((3, 3), np.uint8), 1, 1, mask)

@@ -90,21 +90,35 @@ class Policy:
                 text are refused), the bin exceeds :mod:`deeppack.limits`, or the item channel
                 is not a top-left rectangle of zeros.
         """
-        from ..limits import check_bin
+        from ..limits import MAX_BIN_CELLS, MAX_BIN_SIDE, check_bin
 
         obs = np.asarray(observation)
         if obs.ndim != 3 or obs.shape[0] != 2:
             raise ValueError(
                 f"observation must be the env's (2, H, W) array, got shape {obs.shape}"
             )
-        check_bin(obs.shape[2], obs.shape[1], "observation's bin")
-        if obs.dtype.kind not in "biuf":
+        _, H, W = obs.shape
+        if not (0 < W <= MAX_BIN_SIDE and 0 < H <= MAX_BIN_SIDE and W * H <= MAX_BIN_CELLS):
+            check_bin(W, H, "observation's bin")  # raises, with the limits named
+        kind = obs.dtype.kind
+        if kind not in "biuf":
             raise ValueError(f"observation must be numeric 0 / 1, got dtype {obs.dtype}")
-        if obs.dtype.kind != "b" and not ((obs == 0) | (obs == 1)).all():
-            bad = obs[(obs != 0) & (obs != 1)].ravel()[0]
+        # One reduction for the env's own uint8 (a 0 / 1 check that cannot be fooled: unsigned).
+        if kind == "u" and obs.max() > 1 or kind in "if" and not ((obs == 0) | (obs == 1)).all():
+            bad = obs[(obs != 0) & (obs != 1)].ravel()[0].item()
             raise ValueError(f"observation cells must be 0 or 1, got {bad!r}")
         free = obs[0].astype(np.uint8, copy=False)
-        w, h = G.item_from_image(obs[1])
+        img = obs[1]
+        zeros = img.size - int(np.count_nonzero(img))
+        if zeros == 0:
+            return free, 0, 0
+        # A top-left rectangle of zeros is as wide as row 0's zeros and as tall as column 0's,
+        # and holds every zero; anything else takes the general reading (and its error) below.
+        w = W - int(np.count_nonzero(img[0]))
+        h = H - int(np.count_nonzero(img[:, 0]))
+        if w * h == zeros and not img[:h, :w].any():
+            return free, w, h
+        w, h = G.item_from_image(img)
         if w and not (obs[1][:h, :w] == 0).all():
             raise ValueError(
                 "observation's item channel is not a top-left rectangle of zeros: an irregular "
@@ -159,7 +173,14 @@ class Policy:
                     f"({4 * n - 3},) for polyominoes with rotation) for a "
                     f"{free.shape[1]} x {free.shape[0]} bin, got {mask.shape}"
                 )
-            if mask.dtype.kind not in "biuf" or not ((mask == 0) | (mask == 1)).all():
+            kind = mask.dtype.kind
+            if kind == "b":
+                return mask
+            if kind in "iu" and mask.dtype.itemsize == 1:  # the env's int8: 0 / 1 as unsigned
+                ok = mask.view(np.uint8).max() <= 1
+            else:
+                ok = kind in "iuf" and ((mask == 0) | (mask == 1)).all()
+            if not ok:
                 raise ValueError("action mask values must be 0 or 1")
             return mask
         codec = ActionCodec(free.shape[1], free.shape[0])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import grid as G
+from ..types import Item
 from .base import Policy
 
 
@@ -69,6 +70,11 @@ class MaxContact(Policy):
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         free, item = self.decode_item(observation)
+        return self.act_item(free, item, action_mask)
+
+    def act_item(self, free: np.ndarray, item: Item | None, action_mask: np.ndarray | None) -> int:
+        """:meth:`act` on an observation already decoded (:meth:`decode_item`): what a strong
+        agent's stream gate calls, so the observation is read once."""
         mask = self.mask_for_item(free, item, action_mask)
         codec = self.codec(free, mask)
         H, W = free.shape

@@ -208,7 +208,7 @@ class AfterstatePolicy(Policy):
         self._area += item.area
         self._see_shape(w, h)
         if self.fallback is not None and self.oversubscribed:
-            return self._fallback_act(observation, action_mask, item, skip)
+            return self._fallback_act(observation, action_mask, item, skip, free)
         mask = self.mask_for_item(free, item, action_mask)
         turns = []
         seen: list = []
@@ -247,12 +247,16 @@ class AfterstatePolicy(Policy):
             self._discarded += item.area
         self._t += 1
 
-    def _fallback_act(self, observation, action_mask, item, skip: int) -> int:
-        """The fallback's decision; a strong fallback is handed this episode's counters."""
+    def _fallback_act(self, observation, action_mask, item, skip: int, free=None) -> int:
+        """The fallback's decision; a strong fallback is handed this episode's counters, and
+        one with ``act_item`` (max contact) the observation as decoded here (``free``)."""
         fb = self.fallback
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
-        action = fb.act(observation, action_mask)
+        if free is not None and hasattr(fb, "act_item"):
+            action = fb.act_item(free, item, action_mask)
+        else:
+            action = fb.act(observation, action_mask)
         self._count(item, action == skip)
         return action
 
