@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 GLOBALS = (
     "free_share",
@@ -223,6 +222,10 @@ class ConvValueNet:
                     np.asarray(tensors[f"conv.{i}.bias"], np.float32),
                 )
             )
+        # the same weights as one (in, out) matrix per tap of the 3 x 3 kernel: (3, 3, in, out)
+        self._taps = [
+            w.reshape(-1, 3, 3, w.shape[1]).transpose(1, 2, 0, 3).copy() for w, _ in self.convs
+        ]
         n_mlp = len(config.hidden) + 1
         self.mlp = [
             (
@@ -246,15 +249,20 @@ class ConvValueNet:
     def _conv(self, i: int, x: np.ndarray, pad: bool) -> np.ndarray:
         """Convolution ``i`` (ReLU after) of ``(B, h, w, C)`` planes: the same size with
         ``pad`` (zeros around), else the ``(B, h-2, w-2, C')`` valid part."""
-        w, b = self.convs[i]
+        taps, b = self._taps[i], self.convs[i][1]
         if pad:
             x = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
-        B, h, wd = x.shape[0], x.shape[1] - 2, x.shape[2] - 2
-        win = sliding_window_view(x, (3, 3), axis=(1, 2))  # (B, h, w, C, 3, 3)
-        y = win.reshape(B * h * wd, -1) @ w
+        h, wd = x.shape[1] - 2, x.shape[2] - 2
+        # nine shifted products, one per tap, summed: no (B, h, w, C*9) window copy, which
+        # on a 40 x 40 bin cost about 8 times the products
+        y = x[:, :h, :wd] @ taps[0, 0]
+        for dy in range(3):
+            for dx in range(3):
+                if dy or dx:
+                    y += x[:, dy : dy + h, dx : dx + wd] @ taps[dy, dx]
         y += b
         np.maximum(y, 0, out=y)
-        return y.reshape(B, h, wd, -1)
+        return y
 
     def decision_bytes(self, H: int, W: int, K: int, w: int, h: int) -> int:
         """Bytes of the largest arrays :meth:`pooled_placements` builds for ``K`` placements of a
