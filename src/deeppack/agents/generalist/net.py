@@ -336,23 +336,17 @@ class ConvValueNet:
         x_pad[M : M + H, M : M + W] = planes(free, self.config.coords)
         inside = x_pad[..., 1:2]
         hh, ww = h + 2 * M, w + 2 * M
-        x = np.stack([x_pad[r : r + hh, c : c + ww] for r, c in zip(rows, cols, strict=True)])
+        # the K windows in one gather each: rows r..r+hh and columns c..c+ww of the padded bin
+        rr = (rows[:, None] + np.arange(hh))[:, :, None]
+        cc = (cols[:, None] + np.arange(ww))[:, None, :]
+        x = x_pad[rr, cc]  # (K, hh, ww, planes)
+        ins = inside[rr, cc]  # (K, hh, ww, 1), 1 inside the bin
         x[:, M : M + h, M : M + w, 0] = 0.0  # the item placed
         for i in range(L):
             x = self._conv(i, x, False)
             o = i + 1
-            x *= np.stack(
-                [
-                    inside[r + o : r + hh - o, c + o : c + ww - o]
-                    for r, c in zip(rows, cols, strict=True)
-                ]
-            )
-        old = np.stack(
-            [
-                based[r : r + h + 2 * L, c : c + w + 2 * L].sum(axis=(0, 1))
-                for r, c in zip(rows, cols, strict=True)
-            ]
-        )
+            x *= ins[:, o : hh - o, o : ww - o]
+        old = based[rr[:, : h + 2 * L], cc[:, :, : w + 2 * L]].sum(axis=(1, 2))
         sums = total[None] - old + x.sum(axis=(1, 2))
         if cache is not None:
             cache.clear()
