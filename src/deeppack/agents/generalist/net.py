@@ -226,6 +226,7 @@ class ConvValueNet:
         self._taps = [
             w.reshape(-1, 3, 3, w.shape[1]).transpose(1, 2, 0, 3).copy() for w, _ in self.convs
         ]
+        self._planes: dict[tuple[int, int, int], np.ndarray] = {}  # see _padded_planes
         n_mlp = len(config.hidden) + 1
         self.mlp = [
             (
@@ -332,8 +333,8 @@ class ConvValueNet:
         K = rows.size
         if K == 0:
             return (total / (H * W))[None]
-        x_pad = np.zeros((H + 2 * M, W + 2 * M, n_planes(self.config)), np.float32)
-        x_pad[M : M + H, M : M + W] = planes(free, self.config.coords)
+        x_pad = self._padded_planes(H, W, M).copy()  # the bin's constant planes, made once
+        x_pad[M : M + H, M : M + W, 0] = free
         inside = x_pad[..., 1:2]
         hh, ww = h + 2 * M, w + 2 * M
         # the K windows in one gather each: rows r..r+hh and columns c..c+ww of the padded bin
@@ -361,6 +362,20 @@ class ConvValueNet:
                 after[r : r + h, c : c + w] = 0
                 cache[(after.shape, after.tobytes())] = patched
         return np.concatenate([sums, total[None]]) / (H * W)
+
+    def _padded_planes(self, H: int, W: int, M: int) -> np.ndarray:
+        """:func:`planes` of an ``H x W`` bin (its free plane zero) inside ``M`` cells of zeros
+        on every side: ``(H + 2M, W + 2M, n_planes)``, kept per bin size (read-only)."""
+        key = (H, W, M)
+        x = self._planes.get(key)
+        if x is None:
+            if len(self._planes) >= 64:  # a few bin sizes in use; never grow without bound
+                self._planes.clear()
+            x = np.zeros((H + 2 * M, W + 2 * M, n_planes(self.config)), np.float32)
+            x[M : M + H, M : M + W] = planes(np.zeros((H, W), np.uint8), self.config.coords)
+            x.flags.writeable = False
+            self._planes[key] = x
+        return x
 
     def head(self, pooled: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``V`` from pooled features ``(B, C)`` and ``g`` ``(B, N_GLOBALS)``: ``(B,)``."""
