@@ -4,10 +4,11 @@ k (paired over the same sequences, 95 % CI); and the multi-bin tables (bins used
 lower bound ceil(total area / bin area)) at m = 1, 2, 4 open bins.
 
 Usage: python benchmarks/stream_curves.py [--out docs/stream] [--workers 2] [--scale 1.0]
-[--family NAME ...] [--episodes N] [--no-bins]
+[--family NAME ...] [--episodes N] [--no-bins | --no-curves]
 (``--scale`` multiplies every episode count; the defaults finish in about 15 minutes on two
 shared cores; ``--family`` keeps only the named families of the curves, ``--episodes`` plays N
-sequences of each instead of its default, and ``--no-bins`` leaves out the multi-bin tables).
+sequences of each instead of its default, ``--no-bins`` leaves out the multi-bin tables and
+``--no-curves`` everything else).
 Writes ``OUT/lookahead.png``, ``OUT/buffer.png``, ``OUT/results.md`` (the tables the README
 quotes) and ``OUT/records.csv``; refuses a non-empty OUT without ``--force``.
 """
@@ -57,11 +58,14 @@ def main() -> None:
     p.add_argument("--family", action="append", choices=sorted(FAMILIES), default=None)
     p.add_argument("--episodes", type=int, default=None)
     p.add_argument("--no-bins", action="store_true")
+    p.add_argument("--no-curves", action="store_true", help="only the multi-bin tables")
     p.add_argument("--force", action="store_true")
     a = p.parse_args()
     if a.episodes is not None and a.episodes < 2:
         p.error(f"--episodes must be at least 2, got {a.episodes}")
-    families = {f: FAMILIES[f] for f in a.family or FAMILIES}
+    if a.no_bins and a.no_curves:
+        p.error("--no-bins with --no-curves leaves nothing to measure")
+    families = {} if a.no_curves else {f: FAMILIES[f] for f in a.family or FAMILIES}
     multibin = {} if a.no_bins else MULTIBIN
     check_out_dir(a.out, a.force)
     t0 = time.time()
@@ -108,7 +112,7 @@ def main() -> None:
         f"{a.workers} workers, {time.time() - t0:.0f} s.",
         "",
     ]
-    for opt, spec in (("lookahead", LOOKAHEAD), ("buffer", BUFFER)):
+    for opt, spec in (("lookahead", LOOKAHEAD), ("buffer", BUFFER)) if families else ():
         curves: dict = {}
         lines += [
             f"### {opt}: PE against k",

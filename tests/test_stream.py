@@ -526,3 +526,53 @@ def test_dead_items__on_by_default_and_refuses_a_non_bool():
     for kind in ("buffer", "lookahead"):
         with pytest.raises(ValueError, match="dead must be True or False"):
             stream_agent(kind, "5x5", dead=1)
+
+
+# ------------------------------------------------------------------ the bins agent's residual
+def _bins_agent(residual=None, model="10x10"):
+    from deeppack.agents.afterstate.stream import stream_agent
+
+    kw = {} if residual is None else {"residual": residual}
+    return stream_agent("bins", model, **kw)
+
+
+def test_bins_agent__scores_by_the_prior_alone_by_default_where_the_model_has_one():
+    import dataclasses
+
+    from deeppack.agents.afterstate import ValueNet
+    from deeppack.agents.afterstate.stream import StrongBins
+
+    default, learned = _bins_agent(), _bins_agent(residual=1)
+    assert default.residual == 0.0 and learned.residual == 1.0
+    nets = [
+        ValueNet(dataclasses.replace(n.config, residual_scale=0.0), n.weights) for n in learned.nets
+    ]
+    by_hand = StrongBins(nets, name="prior", meta=learned.meta)
+    by_hand.skip_margin = learned.skip_margin
+    env = DeepPackEnv(10, 10, bins=2)
+    differs = 0
+    for seed in range(3):
+        items = env.generator(np.random.default_rng(seed), 10, 10).items * 3
+        obs, info = env.reset(seed=seed, options={"items": items})
+        for p in (default, learned, by_hand):
+            p.reset(seed)
+        done = False
+        while not done:
+            a = default.act(obs, info["action_mask"])
+            assert a == by_hand.act(obs, info["action_mask"])  # the prior alone, exactly
+            differs += a != learned.act(obs, info["action_mask"])
+            obs, _, done, _, info = env.step(a)
+    assert differs > 0  # the learned part, when kept, does change decisions
+
+
+def test_bins_agent__a_model_without_a_prior_keeps_its_value_and_bad_residuals_are_refused():
+    assert _bins_agent(model="random-5x5").residual == 1.0  # random-5x5 has no prior
+    with pytest.raises(ValueError, match="has none"):
+        _bins_agent(residual=0, model="random-5x5")
+    for bad in (-0.5, 1.5, "0", True, float("nan")):
+        with pytest.raises(ValueError, match="residual must be a number in"):
+            _bins_agent(residual=bad)
+    with pytest.raises(ValueError, match="lookahead-agent takes"):  # a bins option only
+        from deeppack.agents.afterstate.stream import stream_agent
+
+        stream_agent("lookahead", "10x10", residual=0)

@@ -25,19 +25,26 @@
 - The lookahead and buffer agents keep the model's skip margin (``skip_margin``, see
   :class:`~deeppack.agents.afterstate.policy.AfterstatePolicy`): a skip, or a discard at any
   move of the search, must beat the placements by it. The multi-bin agent never skips.
-- :class:`StrongBins` (``bins-agent:NAME``): the item goes to the open bin in use where placing
-  it loses the least value, ``area / (W*H) + V(after) - V(before)`` (each bin's ``V`` is its
-  expected further fill); a fresh bin only when it fits no bin in use; when every bin is in use
-  and none fits, the bin with the lowest ``V`` (least expected further fill) is closed.
+- :class:`StrongBins` (``bins-agent:NAME``): the item goes, at its best-scoring placement, to
+  the fullest open bin in use it fits (``select="fullest"``; ``"gain"``: where placing it loses
+  the least value, ``area / (W*H) + V(after) - V(before)``; ``"value"``: the best score); a
+  fresh bin only when it fits no bin in use; when every bin is in use and none fits, the fullest
+  bin is closed (``close="fullest"``; ``"value"``: the bin with the lowest ``V``). Its
+  placements are scored by the model's prior alone (``residual=None``, for a model with a
+  prior): the learned part of ``V`` was trained on one bin whose episode goes on after a misfit,
+  and on held-out streams it cost bins (README "Lookahead, a buffer, several open bins").
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from ... import grid as G
 from ...policies.stream import read_view
 from ...types import ActionCodec, BinsCodec, BufferCodec
+from .net import Ensemble, ValueNet
 from .policy import StrongPolicy
 from .scoring import score_symmetric
 
@@ -337,11 +344,46 @@ class StrongBins(_StreamStrong):
 
     description = "strong agent choosing bin, place and when to close by its value net"
 
-    def __init__(self, *args, select: str = "fullest", close: str = "fullest", **kwargs) -> None:
+    def __init__(
+        self,
+        *args,
+        select: str = "fullest",
+        close: str = "fullest",
+        residual: float | None = None,
+        **kwargs,
+    ) -> None:
         super().__init__(*args, **kwargs)
         if select not in ("gain", "value", "fullest") or close not in ("value", "fullest"):
             raise ValueError(f"unknown select {select!r} or close {close!r}")
         self.select, self.close_rule = select, close
+        if residual is None:  # the prior alone where the model has one
+            residual = 0.0 if self.config.prior else 1.0
+        if (
+            isinstance(residual, bool)
+            or not isinstance(residual, (int, float))
+            or not 0.0 <= residual <= 1.0
+        ):
+            raise ValueError(f"residual must be a number in [0, 1] or None, got {residual!r:.30}")
+        if residual == 0.0 and not self.config.prior:
+            raise ValueError(
+                "residual=0 scores by the model's prior alone, and this model has none "
+                "(prior 0): every placement would tie"
+            )
+        self.residual = float(residual)
+        """The weight of the value net's learned part in the placement scores, relative to the
+        model's own (``1``: the model as trained; ``0``: its prior alone, ``-prior *
+        perimeter / (W*H)``, max contact with a leftmost tie-break over its ``top_k``)."""
+        if self.residual != 1.0:
+            nets = [
+                ValueNet(
+                    dataclasses.replace(
+                        n.config, residual_scale=n.config.residual_scale * self.residual
+                    ),
+                    n.weights,
+                )
+                for n in self.nets
+            ]
+            self._scorer = Ensemble(nets) if len(nets) > 1 else nets[0]
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -398,10 +440,11 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
         raise ValueError(f"unknown stream agent {kind!r}; known: {', '.join(classes)}")
     own = {
         "lookahead": ("depth", "beam", "dead"),
-        "bins": ("select", "close"),
+        "bins": ("select", "close", "residual"),
         "buffer": ("depth", "beam", "dead"),
     }[kind]
-    extra = {k: kwargs.pop(k) for k in ("depth", "beam", "select", "close", "dead") if k in kwargs}
+    keys = ("depth", "beam", "select", "close", "dead", "residual")
+    extra = {k: kwargs.pop(k) for k in keys if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
     base = load(name, gate=False, **kwargs)
