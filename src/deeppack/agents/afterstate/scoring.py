@@ -72,14 +72,17 @@ def score_placements(
     ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
     if cfg.perimeter:
         per = candidate_perimeters(free, w, h, contact, mask)  # (K+1,)
-    grid_part = net.layer1_grid(free)  # one matrix-vector product for place and skip
-    base = net.with_counters(grid_part, ex_place)
-    z = base[None, :] - _covered_sums(net, rows, cols, w, h, mask)  # (K, h1)
-    z_skip = net.with_counters(grid_part, ex_skip) if cfg.history else base
-    z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
-    if cfg.perimeter:
-        z += net.perimeter_term(per)
-    v = net.head(z)  # (K+1,)
+    if cfg.residual_scale == 0.0:  # the prior alone: the net's output would be multiplied by 0
+        v = np.zeros(rows.size + 1, np.float32)
+    else:
+        grid_part = net.layer1_grid(free)  # one matrix-vector product for place and skip
+        base = net.with_counters(grid_part, ex_place)
+        z = base[None, :] - _covered_sums(net, rows, cols, w, h, mask)  # (K, h1)
+        z_skip = net.with_counters(grid_part, ex_skip) if cfg.history else base
+        z = np.concatenate([z, z_skip[None]], axis=0)  # (K+1, h1)
+        if cfg.perimeter:
+            z += net.perimeter_term(per)
+        v = net.head(z)  # (K+1,)
     if cfg.prior:
         v -= cfg.prior * per
     finish_scores(cfg, v, rows, cols, area)
