@@ -342,7 +342,7 @@ class StrongBuffer(_StreamStrong):
 class StrongBins(_StreamStrong):
     """The strong agent choosing the bin, the place and when to close (module docstring)."""
 
-    description = "strong agent choosing bin, place and when to close by its value net"
+    description = "strong model choosing bin, place and when to close (by its prior by default)"
 
     def __init__(
         self,
