@@ -46,7 +46,7 @@ MULTIBIN = {
     "bins-random-5x5": "random-5x5",
     "bins-random-10x10": "10x10",
 }
-BIN_HEURISTICS = ["bins-next-fit", "bins-first-fit", "bins-best-fit"]
+BIN_HEURISTICS = ["bins-next-fit", "bins-first-fit", "bins-best-fit", "bins-max-contact"]
 
 
 def main() -> None:

@@ -323,6 +323,8 @@ def test_bins_heuristics__use_the_bins_rectpack_online_uses(name, algo, m):
         ("buffer-bssf", {"buffer": 2, "rotation": True}),
         ("buffer-max-contact", {"buffer": 2, "lookahead": 1}),
         ("bins-best-fit", {"bins": 2, "lookahead": 1}),
+        ("bins-max-contact", {"bins": 3}),
+        ("bins-max-contact", {"bins": 2, "rotation": True, "lookahead": 1}),
         ("lookahead-agent:5x5", {"lookahead": 2}),
         ("buffer-agent:5x5", {"buffer": 3}),
         ("bins-agent:5x5", {"bins": 2}),
@@ -576,3 +578,33 @@ def test_bins_agent__a_model_without_a_prior_keeps_its_value_and_bad_residuals_a
         from deeppack.agents.afterstate.stream import stream_agent
 
         stream_agent("lookahead", "10x10", residual=0)
+
+
+def test_bins_max_contact__fills_the_fullest_bin_it_fits_at_max_contact():
+    from deeppack.policies.simple import MaxContact
+
+    # one bin: every item at max contact's own placement until one does not fit, then a close
+    env = DeepPackEnv(6, 6, bins=1)
+    items = env.generator(np.random.default_rng(3), 6, 6).items * 4
+    obs, info = env.reset(seed=3, options={"items": items})
+    pol, mc, closes, done = get("bins-max-contact"), MaxContact(), 0, False
+    while not done:
+        a = pol.act(obs, info["action_mask"])
+        free = obs[0]
+        w, h = info["item"]
+        single = np.stack([free, G.item_image(w, h, 6, 6)])
+        if G.feasible_map(free, w, h).any():
+            assert a == mc.act(single, None)  # the same cell as plain max contact
+        else:
+            assert a == 36  # close bin 0
+            closes += 1
+        obs, _, done, _, info = env.step(a)
+    assert closes > 0 and info["invalid"] == 0
+    # several bins: the fullest one the item fits
+    env = DeepPackEnv(5, 5, bins=3)
+    obs, info = env.reset(seed=0, options={"items": [(5, 4), (2, 2), (1, 1)]})
+    obs, _, _, _, info = env.step(get("bins-max-contact").act(obs, info["action_mask"]))
+    obs, _, _, _, info = env.step(get("bins-max-contact").act(obs, info["action_mask"]))
+    assert obs[0].sum() == 5 and obs[1].sum() == 21  # 5x4 in bin 0; 2x2 did not fit, bin 1
+    a = get("bins-max-contact").act(obs, info["action_mask"])
+    assert a // 25 == 0  # the 1x1 goes to the fullest bin it fits: bin 0

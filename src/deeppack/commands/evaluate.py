@@ -17,7 +17,7 @@ DEFAULT_BENCHMARK = "paper-5x5"
 STREAM_BASELINES = {
     "lookahead": ["lookahead-max-contact", "lookahead-maxrects-bssf"],
     "buffer": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact"],
-    "bins": ["bins-next-fit", "bins-first-fit", "bins-best-fit"],
+    "bins": ["bins-next-fit", "bins-first-fit", "bins-best-fit", "bins-max-contact"],
 }
 """Without ``--policy``, the heuristics of each stream option (``--lookahead``, ``--buffer``,
 ``--bins``)."""

@@ -46,6 +46,7 @@ _REGISTRY: dict[str, str] = {
     "bins-next-fit": "deeppack.policies.stream:BinsNextFit",
     "bins-first-fit": "deeppack.policies.stream:BinsFirstFit",
     "bins-best-fit": "deeppack.policies.stream:BinsBestFit",
+    "bins-max-contact": "deeppack.policies.stream:BinsMaxContact",
 }
 
 

@@ -20,6 +20,8 @@ option's action (:class:`~deeppack.types.ActionCodec`, :class:`~deeppack.types.B
   ``PackingBin.BNF / BFF / BBF`` and ``MaxRectsBssf``, no rotation: the same bins used, pinned in
   ``tests/test_stream.py``). A fresh bin is used only when the item fits no bin in use; when
   every open bin is in use and none fits, the fullest is closed (next fit: its one bin).
+  ``bins-max-contact``: the fullest open bin the item fits, at its max-contact placement (the
+  bin rule of ``bins-agent`` with max contact inside; no reference implementation).
 """
 
 from __future__ import annotations
@@ -398,3 +400,47 @@ class BinsBestFit(BinsPolicy):
     def _select(self, fits, used, m):
         cand = [(fits[b][0], b) for b in used if b in fits]
         return min(cand)[1] if cand else None
+
+
+class BinsMaxContact(Policy):
+    """The fullest open bin in use the item fits (ties: the lowest slot), at the placement
+    touching the most occupied cells or walls (ties: no turn, then row-major); a fresh bin when
+    it fits no bin in use; when every bin is in use and none fits, the fullest is closed. The
+    bin rule of ``bins-agent`` with max contact inside, the heuristic to measure it against."""
+
+    name = "bins-max-contact"
+    description = "fullest open bin the item fits, max contact inside (bins env option)"
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        view = read_view(observation, action_mask, "bins")
+        m = len(view.bins)
+        H, W = view.bins[0].shape
+        codec = BinsCodec(W, H, m, view.rotation)
+        item = view.items[0]
+        if item is None:
+            return codec.close(0)
+        fill = [int(H * W - view.bins[b].sum()) for b in range(m)]
+        used = sorted((b for b in range(m) if fill[b]), key=lambda b: (-fill[b], b))
+        empty = [b for b in range(m) if not fill[b]]
+        for b in used + empty[:1]:
+            best = self._contact(view, codec, b, item)
+            if best is not None:
+                return codec.encode(b, *best)
+        return codec.close(used[0] if used else 0)  # every bin in use and none fits
+
+    @staticmethod
+    def _contact(view: StreamView, codec: BinsCodec, b: int, item: tuple[int, int]):
+        """``(row, col, orientation)`` of the item's max-contact placement in bin ``b``."""
+        cell, free = view.cell, view.bins[b]
+        block = view.mask[b * codec.block : (b + 1) * codec.block]
+        best = None
+        for o in range(cell.orientations if item[0] != item[1] else 1):
+            w, h = (item[1], item[0]) if o else item
+            feasible = cell.feasible(block, o)[: free.shape[0] - h + 1, : free.shape[1] - w + 1]
+            if feasible.size == 0 or not feasible.any():
+                continue
+            scores = np.where(feasible, contact_scores(free, w, h), -1)
+            k = int(np.argmax(scores))
+            if best is None or scores.flat[k] > best[0]:
+                best = (int(scores.flat[k]), (*divmod(k, scores.shape[1]), o))
+        return None if best is None else best[1]
