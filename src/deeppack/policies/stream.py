@@ -423,24 +423,19 @@ class BinsMaxContact(Policy):
         used = sorted((b for b in range(m) if fill[b]), key=lambda b: (-fill[b], b))
         empty = [b for b in range(m) if not fill[b]]
         for b in used + empty[:1]:
-            best = self._contact(view, codec, b, item)
+            best = self._contact(view, b, item)
             if best is not None:
                 return codec.encode(b, *best)
         return codec.close(used[0] if used else 0)  # every bin in use and none fits
 
     @staticmethod
-    def _contact(view: StreamView, codec: BinsCodec, b: int, item: tuple[int, int]):
-        """``(row, col, orientation)`` of the item's max-contact placement in bin ``b``."""
-        cell, free = view.cell, view.bins[b]
-        block = view.mask[b * codec.block : (b + 1) * codec.block]
+    def _contact(view: StreamView, b: int, item: tuple[int, int]) -> tuple[int, int, int] | None:
+        """``(row, col, orientation)`` of the item's max-contact placement in bin ``b``
+        (:func:`_contact_best` in each orientation; ties: no turn)."""
         best = None
-        for o in range(cell.orientations if item[0] != item[1] else 1):
+        for o in range(view.cell.orientations if item[0] != item[1] else 1):
             w, h = (item[1], item[0]) if o else item
-            feasible = cell.feasible(block, o)[: free.shape[0] - h + 1, : free.shape[1] - w + 1]
-            if feasible.size == 0 or not feasible.any():
-                continue
-            scores = np.where(feasible, contact_scores(free, w, h), -1)
-            k = int(np.argmax(scores))
-            if best is None or scores.flat[k] > best[0]:
-                best = (int(scores.flat[k]), (*divmod(k, scores.shape[1]), o))
+            found = _contact_best(view.bins[b], w, h)
+            if found is not None and (best is None or found[0] > best[0]):
+                best = (found[0], (found[1], found[2], o))
         return None if best is None else best[1]

@@ -247,13 +247,13 @@ class AfterstatePolicy(Policy):
             self._discarded += item.area
         self._t += 1
 
-    def _fallback_act(self, observation, action_mask, item, skip: int, free=None) -> int:
+    def _fallback_act(self, observation, action_mask, item, skip: int, free) -> int:
         """The fallback's decision; a strong fallback is handed this episode's counters, and
         one with ``act_item`` (max contact) the observation as decoded here (``free``)."""
         fb = self.fallback
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
-        if free is not None and hasattr(fb, "act_item"):
+        if hasattr(fb, "act_item"):
             action = fb.act_item(free, item, action_mask)
         else:
             action = fb.act(observation, action_mask)
