@@ -128,7 +128,16 @@ def _contact_best(free: np.ndarray, w: int, h: int) -> tuple[int, int, int] | No
     H, W = free.shape
     if w > W or h > H:
         return None
-    feasible = G.feasible_map(free, w, h)[: H - h + 1, : W - w + 1]
+    return _contact_argmax(free, w, h, G.feasible_map(free, w, h))
+
+
+def _contact_argmax(
+    free: np.ndarray, w: int, h: int, feasible: np.ndarray
+) -> tuple[int, int, int] | None:
+    """``(contact, row, col)`` of the most contact among the ``feasible`` top-left cells (a
+    map of the bin's shape; first in row-major order), or ``None`` when none is."""
+    H, W = free.shape
+    feasible = feasible[: H - h + 1, : W - w + 1]
     if not feasible.any():
         return None
     scores = np.where(feasible, contact_scores(free, w, h), -1)
@@ -255,14 +264,8 @@ class BufferPolicy(Policy):
         each item at its max-contact cell (ties: the lowest slot, then row-major)."""
         best = None
         for i, o, w, h, feasible in self._options(view, codec):
-            scores = np.where(
-                feasible[: feasible.shape[0] - h + 1, : feasible.shape[1] - w + 1],
-                contact_scores(view.bins[0], w, h),
-                -1,
-            )
-            k = int(np.argmax(scores))
-            r, c = divmod(k, scores.shape[1])
-            rank = key(w * h, int(scores.flat[k]))
+            contact, r, c = _contact_argmax(view.bins[0], w, h, feasible)
+            rank = key(w * h, contact)
             if best is None or rank > best[0]:
                 best = (rank, (i, r, c, o))
         return None if best is None else best[1]
