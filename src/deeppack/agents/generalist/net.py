@@ -212,19 +212,16 @@ class ConvValueNet:
                 got = None if name not in tensors else tuple(tensors[name].shape)
                 raise ValueError(f"tensor {name}: expected shape {shape}, got {got}")
         self.config = config
-        self.convs = []
-        for i, c in enumerate(config.channels):
-            w = np.asarray(tensors[f"conv.{i}.weight"], np.float32)
-            # (out, in, 3, 3) -> (in * 9, out), matching the (in, 3, 3) window order below
-            self.convs.append(
-                (
-                    np.ascontiguousarray(w.reshape(c, -1).T),
-                    np.asarray(tensors[f"conv.{i}.bias"], np.float32),
-                )
+        # each convolution as one (in, out) matrix per tap of its 3 x 3 kernel, (3, 3, in, out)
+        # (torch's (out, in, 3, 3) turned), and its bias
+        self.convs = [
+            (
+                np.ascontiguousarray(
+                    np.asarray(tensors[f"conv.{i}.weight"], np.float32).transpose(2, 3, 1, 0)
+                ),
+                np.asarray(tensors[f"conv.{i}.bias"], np.float32),
             )
-        # the same weights as one (in, out) matrix per tap of the 3 x 3 kernel: (3, 3, in, out)
-        self._taps = [
-            w.reshape(-1, 3, 3, w.shape[1]).transpose(1, 2, 0, 3).copy() for w, _ in self.convs
+            for i in range(len(config.channels))
         ]
         self._planes: dict[tuple[int, int, int], np.ndarray] = {}  # see _padded_planes
         n_mlp = len(config.hidden) + 1
@@ -239,8 +236,8 @@ class ConvValueNet:
     def tensors(self) -> dict[str, np.ndarray]:
         """The weights by name, in the model file's layout."""
         out = {}
-        for i, (w, b) in enumerate(self.convs):
-            out[f"conv.{i}.weight"] = w.T.reshape(w.shape[1], -1, 3, 3).copy()
+        for i, (taps, b) in enumerate(self.convs):
+            out[f"conv.{i}.weight"] = taps.transpose(3, 2, 0, 1).copy()
             out[f"conv.{i}.bias"] = b.copy()
         for i, (w, b) in enumerate(self.mlp):
             out[f"mlp.{i}.weight"] = w.copy()
@@ -250,7 +247,7 @@ class ConvValueNet:
     def _conv(self, i: int, x: np.ndarray, pad: bool) -> np.ndarray:
         """Convolution ``i`` (ReLU after) of ``(B, h, w, C)`` planes: the same size with
         ``pad`` (zeros around), else the ``(B, h-2, w-2, C')`` valid part."""
-        taps, b = self._taps[i], self.convs[i][1]
+        taps, b = self.convs[i]
         if pad:
             x = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
         h, wd = x.shape[1] - 2, x.shape[2] - 2
@@ -267,14 +264,16 @@ class ConvValueNet:
 
     def decision_bytes(self, H: int, W: int, K: int, w: int, h: int) -> int:
         """Bytes of the largest arrays :meth:`pooled_placements` builds for ``K`` placements of a
-        ``w x h`` item on an ``H x W`` bin: each convolution's input windows and output, over the
-        whole bin and over the ``K`` windows around the item."""
+        ``w x h`` item on an ``H x W`` bin: the stacked windows around the item, and each
+        convolution's padded input, output and one tap's product, over the whole bin and over
+        the ``K`` windows."""
         M = 2 * len(self.convs)
         cin, hh, ww = n_planes(self.config), h + 2 * M, w + 2 * M
         most = K * hh * ww * cin  # the stacked windows
         for c in self.config.channels:
+            full = (H + 2) * (W + 2) * cin + 2 * H * W * c
             hh, ww = hh - 2, ww - 2
-            most = max(most, H * W * (cin * 9 + c), K * hh * ww * (cin * 9 + c))
+            most = max(most, full, K * ((hh + 2) * (ww + 2) * cin + 2 * hh * ww * c))
             cin = c
         return 4 * most
 
