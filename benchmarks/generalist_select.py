@@ -16,7 +16,6 @@ symmetry=S)``, stream gate included) for each ``S`` listed, paired against the f
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import platform
@@ -74,9 +73,8 @@ def main() -> None:
     for path in a.models:
         net = load_generalist(path).net
         for kappa in (float(k) for k in a.kappa.split(",")):
-            cfg = dataclasses.replace(net.config, residual_scale=kappa)
             t0 = time.perf_counter()
-            v = pes(ConvValueNet(cfg, net.tensors()), seqs)
+            v = pes(net.reconfigured(residual_scale=kappa), seqs)
             if kappa == 0 and base is None:
                 base = v
             rows.append((f"{path} kappa={kappa:g}", v, time.perf_counter() - t0))

@@ -15,7 +15,6 @@ Usage: python benchmarks/poly_select.py MODEL.json --side 6 [--episodes 500]
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import platform
 import time
@@ -23,7 +22,7 @@ import time
 import numpy as np
 
 from deeppack import policies
-from deeppack.agents.afterstate import ValueNet, load_model, save_model
+from deeppack.agents.afterstate import load_model, save_model
 from deeppack.agents.afterstate.policy import StrongPolicy
 from deeppack.evaluate import evaluate
 from deeppack.generators import PolyominoCut
@@ -35,12 +34,7 @@ GRID = ((0.0, 1.0), (0.25, 1.0), (0.25, 0.5), (0.25, 0.25), (0.25, 0.1), (0.25, 
 def blend(policy: StrongPolicy, prior: float, scale: float, column_bias: float) -> StrongPolicy:
     """The policy's nets with another prior, residual scale and column bias."""
     nets = [
-        ValueNet(
-            dataclasses.replace(
-                n.config, prior=prior, residual_scale=scale, column_bias=column_bias
-            ),
-            n.weights,
-        )
+        n.reconfigured(prior=prior, residual_scale=scale, column_bias=column_bias)
         for n in policy.nets
     ]
     return StrongPolicy(nets, name=f"p={prior:g} s={scale:g}", meta=dict(policy.meta))

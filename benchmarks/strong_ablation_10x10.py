@@ -8,8 +8,6 @@ prior without the column tie-break (which is max contact).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from deeppack import benchmarks as B
@@ -22,8 +20,9 @@ def main() -> None:
     w = [(a.copy(), b.copy()) for a, b in learned.net.weights]
     w[-1] = (np.zeros_like(w[-1][0]), np.zeros_like(w[-1][1]))
     prior = StrongPolicy(ValueNet(learned.config, w), name="prior")
-    no_col = dataclasses.replace(learned.config, column_bias=0.0)
-    plain = StrongPolicy(ValueNet(no_col, w), name="prior without column ties")
+    plain = StrongPolicy(
+        ValueNet(learned.config, w).reconfigured(column_bias=0.0), name="prior without column ties"
+    )
     print("| benchmark | variant | mean PE | paired vs shipped (pp) |")
     print("| --- | --- | ---: | ---: |")
     for name in ("strip-10x10", "file:/work/shared/benchmarks/pat/strip-10x10.jsonl"):

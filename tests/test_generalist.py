@@ -309,3 +309,18 @@ def test_transpose__loads_by_name_and_refuses_other_frames():
     assert deeppack.load("generalist").symmetry == "none"
     with pytest.raises(ValueError, match="symmetry"):
         deeppack.load("generalist", symmetry="d4")
+
+
+def test_reconfigured__scales_the_learned_part_and_keeps_the_weights():
+    net = _random_net()
+    rng = np.random.default_rng(4)
+    grids = (rng.random((5, 7, 9)) < 0.7).astype(np.uint8)
+    g = rng.random((5, N_GLOBALS)).astype(np.float32)
+    half = net.reconfigured(residual_scale=0.5)
+    assert half.config == dataclasses.replace(net.config, residual_scale=0.5)
+    for k, v in net.tensors().items():
+        np.testing.assert_array_equal(half.tensors()[k], v)
+    prior = np.float32(net.config.prior) * g[:, 1]
+    np.testing.assert_allclose(
+        half.values(grids, g) + prior, 0.5 * (net.values(grids, g) + prior), rtol=1e-5, atol=1e-6
+    )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -349,3 +351,14 @@ def test_save_model__float16_file_is_half_the_size_and_scores_alike(tmp_path) ->
     free[0, :2] = 0
     a, b = score_placements(net, free, 2, 2, 1, 0), score_placements(loaded.net, free, 2, 2, 1, 0)
     np.testing.assert_allclose(a.scores, b.scores, rtol=0.02, atol=0.05)
+
+
+def test_value_net_reconfigured__scales_the_learned_part_and_keeps_the_weights():
+    net = _random_net(6, 5, seed=3)
+    x = np.random.default_rng(2).random((4, net.config.n_features)).astype(np.float32)
+    half = net.reconfigured(residual_scale=0.5)
+    assert half.config == dataclasses.replace(net.config, residual_scale=0.5)
+    for (a, b), (c, d) in zip(half.weights, net.weights, strict=True):
+        np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(b, d)
+    np.testing.assert_allclose(half.values(x), 0.5 * net.values(x), rtol=1e-5, atol=1e-6)

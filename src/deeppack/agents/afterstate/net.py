@@ -8,6 +8,8 @@ every candidate costs ``O(K * hidden)`` for layer 1 instead of ``O(K * W*H * hid
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .config import StrongNetConfig
@@ -89,6 +91,10 @@ class ValueNet(_Extras):
         n_hist = 2 if config.history else 0
         self._history = w1[H * W : H * W + n_hist]  # (0 or 2, h1)
         self._perimeter = w1[H * W + n_hist :]  # (0 or 1, h1)
+
+    def reconfigured(self, **changes) -> ValueNet:
+        """The same weights under the config with ``changes`` (e.g. ``residual_scale``)."""
+        return ValueNet(dataclasses.replace(self.config, **changes), self.weights)
 
     def layer1_base(self, free: np.ndarray, counters: np.ndarray | None) -> np.ndarray:
         """Layer-1 pre-activation of the bin ``free`` with the history ``counters``, without the

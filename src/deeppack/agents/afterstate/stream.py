@@ -37,14 +37,12 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ... import grid as G
 from ...policies.stream import read_view
 from ...types import ActionCodec, BinsCodec, BufferCodec
-from .net import Ensemble, ValueNet
+from .net import Ensemble
 from .policy import StrongPolicy
 from .scoring import score_symmetric
 
@@ -375,12 +373,7 @@ class StrongBins(_StreamStrong):
         perimeter / (W*H)``, max contact with a leftmost tie-break over its ``top_k``)."""
         if self.residual != 1.0:
             nets = [
-                ValueNet(
-                    dataclasses.replace(
-                        n.config, residual_scale=n.config.residual_scale * self.residual
-                    ),
-                    n.weights,
-                )
+                n.reconfigured(residual_scale=n.config.residual_scale * self.residual)
                 for n in self.nets
             ]
             self._scorer = Ensemble(nets) if len(nets) > 1 else nets[0]

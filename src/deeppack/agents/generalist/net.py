@@ -21,6 +21,7 @@ numpy only (:class:`ConvValueNet`); :func:`torch_value` builds the trainable twi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -243,6 +244,10 @@ class ConvValueNet:
             out[f"mlp.{i}.weight"] = w.copy()
             out[f"mlp.{i}.bias"] = b.copy()
         return out
+
+    def reconfigured(self, **changes) -> ConvValueNet:
+        """The same weights under the config with ``changes`` (e.g. ``residual_scale``)."""
+        return ConvValueNet(dataclasses.replace(self.config, **changes), self.tensors())
 
     def _conv(self, i: int, x: np.ndarray, pad: bool) -> np.ndarray:
         """Convolution ``i`` (ReLU after) of ``(B, h, w, C)`` planes: the same size with
