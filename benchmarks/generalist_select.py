@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/generalist_select.py MODEL.json [MODEL.json ...] [--kappa 0,0.5,1]
        [--per-cell 20] [--seed 77000]
-       python benchmarks/generalist_select.py --symmetry none,transpose [--per-cell 20]
+       python benchmarks/generalist_select.py --symmetry none,transpose,stream [--per-cell 20]
 
 The selection set is the trainer's validation layout (every training family on each of
 ``deeppack.training.generalist.VAL_BINS``) drawn from ``--seed``, disjoint from the trainer's
@@ -10,7 +10,8 @@ validation seed, its training seeds and every named benchmark's. Each candidate 
 same sequences; ``kappa`` scales the learned part of ``V`` (0 = the max-contact prior alone).
 Printed: mean PE per family and overall, and the paired difference to the prior with its 95 %
 CI. ``--symmetry`` instead plays the shipped policy (``deeppack.load("generalist",
-symmetry=S)``, stream gate included) for each ``S`` listed, paired against the first.
+symmetry=S, orient="none")``, stream gate included) for each ``S`` listed, paired against the
+first; ``S = stream`` is ``orient="stream"`` (symmetry ``"none"``).
 """
 
 from __future__ import annotations
@@ -67,9 +68,11 @@ def main() -> None:
 
         for sym in a.symmetry.split(","):
             t0 = time.perf_counter()
-            v = policy_pes(deeppack.load("generalist", symmetry=sym), seqs)
+            kw = {"orient": "stream"} if sym == "stream" else {"symmetry": sym, "orient": "none"}
+            v = policy_pes(deeppack.load("generalist", **kw), seqs)
             base = v if base is None else base
-            rows.append((f"agent:generalist symmetry={sym}", v, time.perf_counter() - t0))
+            label = "orient=stream" if sym == "stream" else f"symmetry={sym}"
+            rows.append((f"agent:generalist {label}", v, time.perf_counter() - t0))
     for path in a.models:
         net = load_generalist(path).net
         for kappa in (float(k) for k in a.kappa.split(",")):

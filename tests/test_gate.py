@@ -176,3 +176,54 @@ def test_orient__one_line_errors_for_what_does_not_combine(tmp_path):
     (tmp_path / "m.json").write_text(json.dumps(doc))
     with pytest.raises(ValueError, match=r"m\.json: meta\.orient must be one of"):
         deeppack.load(str(tmp_path / "m.json"))
+
+
+def _actions(policy, seqs, side: int) -> list[list[int]]:
+    """Every action ``policy`` takes on each sequence."""
+    from deeppack.env import DeepPackEnv
+    from deeppack.evaluate import run_episode
+
+    taken: list[int] = []
+
+    class Recording:
+        name = policy.name
+
+        def reset(self, seed=None):
+            policy.reset(seed)
+
+        def act(self, observation, action_mask=None):
+            taken.append(int(policy.act(observation, action_mask)))
+            return taken[-1]
+
+    out, env = [], DeepPackEnv(width=side, height=side)
+    for items in seqs:
+        taken.clear()
+        run_episode(env, Recording(), items, seed=0)
+        out.append(list(taken))
+    return out
+
+
+def test_generalist_orient_stream__decides_as_none_unless_the_stream_looks_turned():
+    """The generalist takes orient='stream' as the strong models do: on the strip sequences whose
+    items never look turned it decides exactly as with orient='none'; on horizontal strips the
+    rule turns decisions, and the play changes."""
+    plain = deeppack.load("generalist", orient="none")
+    stream = deeppack.load("generalist", orient="stream")
+    assert plain.orient == "none" and stream.orient == "stream"
+    strips = [s for s in BENCHMARKS["strip-10x10"].sequences(30) if not _turned_by_rule(s, 10)]
+    assert len(strips) >= 8
+    assert _actions(stream, strips, 10) == _actions(plain, strips, 10)
+    turned = BENCHMARKS["hstrip-10x10"].sequences(20)
+    assert _actions(stream, turned, 10) != _actions(plain, turned, 10)
+
+
+def test_generalist_orient__one_line_errors_for_what_does_not_combine():
+    with pytest.raises(ValueError, match="orient must be one of"):
+        deeppack.load("generalist", orient="sideways")
+    with pytest.raises(ValueError, match="needs symmetry 'none'"):
+        deeppack.load("7x7", orient="stream", symmetry="transpose")
+    policy = deeppack.load("generalist", orient="stream")
+    with pytest.raises(ValueError, match="set orient first"):
+        policy.symmetry = "transpose"
+    with pytest.raises(ValueError, match="takes only symmetry and orient"):
+        deeppack.load("generalist", skip_margin=0.1)

@@ -324,3 +324,31 @@ def test_reconfigured__scales_the_learned_part_and_keeps_the_weights():
     np.testing.assert_allclose(
         half.values(grids, g) + prior, 0.5 * (net.values(grids, g) + prior), rtol=1e-5, atol=1e-6
     )
+
+
+def test_transposed__scores_a_placement_as_the_transposed_bin_scores_it():
+    """``symmetry="transposed"`` (orient="stream"'s turned decisions) is the plain score of the
+    transposed bin, item and stream, placement by placement (no tie-break, every placement)."""
+    cfg = GeneralistConfig(channels=(4, 5), hidden=(6,), top_k=0, column_bias=0.0)
+    net = _random_net(cfg, seed=5)
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        free = (rng.random((7, 9)) < 0.75).astype(np.uint8)
+        w, h = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        feas = G.feasible_map(free, w, h)
+        if not feas.any():
+            continue
+        stats = StreamStats(n=2, seen_area=9).see(w, 1, w, 9, 7)
+        turned = score_item(net, free, w, h, feas, stats, symmetry="transposed")
+        plain = score_item(net, free.T.copy(), h, w, feas.T.copy(), stats.transposed())
+        want = {
+            (int(c), int(r)): v
+            for r, c, v in zip(plain.rows, plain.cols, plain.scores[:-1], strict=True)
+        }
+        got = {
+            (int(r), int(c)): v
+            for r, c, v in zip(turned.rows, turned.cols, turned.scores[:-1], strict=True)
+        }
+        assert got.keys() == want.keys()
+        np.testing.assert_allclose([got[k] for k in want], list(want.values()), rtol=1e-5)
+        np.testing.assert_allclose(turned.scores[-1], plain.scores[-1], rtol=1e-5)

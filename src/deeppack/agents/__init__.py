@@ -111,15 +111,14 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
             "trained on those; agent:generalist plays any bin when asked by name)"
         )
     if not exact and not embed and generalist:
-        from .generalist import load_generalist
-
+        orient = kwargs.pop("orient", None)
         if kwargs:
             raise ValueError(
-                f"agent:{name_or_path} is the generalist, which takes only symmetry "
+                f"agent:{name_or_path} is the generalist, which takes only symmetry and orient "
                 f"(got {sorted(kwargs)})"
             )
         path = MODELS_DIR / f"{GENERALIST}.json"
-        policy = load_generalist(path, name=f"agent:{name_or_path}", symmetry=symmetry)
+        policy = _generalist(path, f"agent:{name_or_path}", symmetry, orient)
         policy.bin_size = (W, H)  # named for this bin: another one is refused, as a model's
         return _gated(policy, path) if gate else policy
     if embed and host is None:
@@ -257,6 +256,22 @@ def check_dqn_files(path: str | Path) -> None:
         )
 
 
+def _generalist(path: Path, name: str | None, symmetry: str | None, orient: str | None) -> Any:
+    """The generalist at ``path`` with ``symmetry`` and ``orient`` (``None``: the model's
+    ``meta``; a caller's symmetry other than ``"none"`` drops the model's orient)."""
+    from .generalist import load_generalist
+
+    policy = load_generalist(path, name=name, symmetry=symmetry)
+    from_meta = orient is None
+    if from_meta:
+        orient = policy.meta.get("orient", "none") if policy.symmetry == "none" else "none"
+    try:
+        policy.orient = orient
+    except ValueError as exc:
+        raise ValueError(f"{path}: meta.{exc}" if from_meta else str(exc)) from None
+    return policy
+
+
 def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     """A trained agent as a policy, named ``agent:NAME`` (shipped) or ``agent:PATH``.
 
@@ -296,13 +311,16 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     if embedded is not None:
         return embedded
     path, name = _resolve(name_or_path)
-    from .generalist import is_generalist, load_generalist
+    from .generalist import is_generalist
 
     if is_generalist(path):
         symmetry = kwargs.pop("symmetry", None)
+        orient = kwargs.pop("orient", None)
         if kwargs:
-            raise ValueError(f"a generalist model takes only symmetry, got {sorted(kwargs)}")
-        policy = load_generalist(path, name=name, symmetry=symmetry)
+            raise ValueError(
+                f"a generalist model takes only symmetry and orient, got {sorted(kwargs)}"
+            )
+        policy = _generalist(path, name, symmetry, orient)
         return _gated(policy, path) if gate else policy
     if is_strong_checkpoint(path):
         symmetry = kwargs.pop("symmetry", None)

@@ -48,7 +48,8 @@ def score_item(
     (the learned part at zero, as training starts), without computing the net. ``cache``: see
     :meth:`~.net.ConvValueNet.pooled_placements`. ``symmetry="transpose"`` averages ``V`` with
     its value on the transposed bin (an ``H x W`` bin, the item and the stream turned with it;
-    ``cache_t`` is that frame's cache): the candidates are chosen once.
+    ``cache_t`` is that frame's cache): the candidates are chosen once; ``"transposed"`` scores
+    in that frame alone (``orient="stream"``'s turned decisions).
 
     Returns:
         The :class:`~deeppack.agents.afterstate.scoring.Decision` (scores: placements, then
@@ -67,16 +68,17 @@ def score_item(
     if prior_only:
         v = -np.float32(cfg.prior) * per
     else:
-        v = net.head(net.pooled_placements(free, rows, cols, w, h, cache), g)
-        if symmetry == "transpose":
+        if symmetry not in ("none", "transpose", "transposed"):
+            raise ValueError(f"the generalist averages over 'none' or 'transpose', not {symmetry}")
+        if symmetry != "transposed":
+            v = net.head(net.pooled_placements(free, rows, cols, w, h, cache), g)
+        if symmetry != "none":
             seen_t = seen.transposed()
             g_t = global_features(share, per, H, W, seen_t)
             g_t[-1] = global_features(share[-1:], per[-1:], H, W, seen_t.discard(w * h))[0]
             free_t = np.ascontiguousarray(free.T)
             v_t = net.head(net.pooled_placements(free_t, cols, rows, h, w, cache_t), g_t)
-            v = (v + v_t) / 2
-        elif symmetry != "none":
-            raise ValueError(f"the generalist averages over 'none' or 'transpose', not {symmetry}")
+            v = v_t if symmetry == "transposed" else (v + v_t) / 2
     v[:-1] += w * h / (W * H)
     if cfg.column_bias and rows.size:
         # leftmost-column ties among the placements; skip is judged against the chosen
@@ -149,7 +151,26 @@ class GeneralistPolicy(AfterstatePolicy):
             raise ValueError(
                 f"the generalist's symmetry is one of {GENERALIST_SYMMETRIES}, got {value!r}"
             )
+        if value != "none" and self._orient != "none":
+            raise ValueError(f"symmetry {value!r} with orient={self._orient!r}: set orient first")
         self._symmetry = value
+
+    @property
+    def orient(self) -> str:
+        """``"none"`` (the default) or ``"stream"``: as the strong agent's
+        (:attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.orient`), each decision
+        scored in the bin's own frame or, when the items seen so far look like a turned stream,
+        in the transposed frame alone; with ``symmetry="none"`` only. A rectangular bin's
+        transposed frame is the ``H x W`` bin, which the generalist plays as well."""
+        return self._orient
+
+    @orient.setter
+    def orient(self, value: str) -> None:
+        if value not in self.ORIENTS:
+            raise ValueError(f"orient must be one of {self.ORIENTS}, got {value!r:.30}")
+        if value != "none" and self._symmetry != "none":
+            raise ValueError(f"orient={value!r} needs symmetry 'none', not {self._symmetry!r}")
+        self._orient = value
 
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode's counters and stream statistics (:meth:`_new_episode`) and the
@@ -198,7 +219,7 @@ class GeneralistPolicy(AfterstatePolicy):
                 e[2],
                 self.stats,
                 cache=cache,
-                symmetry=self.symmetry,
+                symmetry=self._frames(),
                 cache_t=cache_t,
             )
             for e in items
