@@ -65,3 +65,19 @@ def test_file_benchmark__mixed_bins_is_an_error(tmp_path):
     path.write_text('{"bin": [4, 3], "items": [[1, 1]]}\n{"bin": [3, 3], "items": [[1, 1]]}\n')
     with pytest.raises(ValueError, match="different bin sizes"):
         benchmarks.get(f"file:{path}")
+
+
+def test_benchmarks__each_generated_one_has_its_own_seed():
+    """Two named benchmarks never draw from the same seed, so no sequence is shared by accident
+    (a family added later takes a fresh one)."""
+    seeds = [b.seed for b in benchmarks.BENCHMARKS.values() if b.make_generator is not None]
+    assert len(seeds) == len(set(seeds))
+
+
+def test_mix_benchmark__draws_each_family_of_the_mixture():
+    """mix-10x10: one family per sequence, so both perfectly packable cuts (area = the bin) and
+    the paper's random items (W * H items) occur among its first 60 sequences."""
+    seqs = benchmarks.get("mix-10x10").sequences(60)
+    areas = [sum(w * h for w, h in s) for s in seqs]
+    assert any(a == 100 for a in areas) and any(len(s) == 100 for s in seqs)
+    assert any(len(s) == 40 and max(max(it) for it in s) <= 3 for s in seqs)  # small items

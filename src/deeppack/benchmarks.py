@@ -34,6 +34,7 @@ from .generators import (
     StripCut,
     Turned,
     Unit,
+    make_generator,
     read_jsonl,
 )
 
@@ -357,6 +358,42 @@ def _generalist() -> dict[str, Benchmark]:
         1000,
         seed=890,
         description="40 small items on 10 x 10, sides uniform in 1..3",
+        optimum="unknown",
+        tags=("generalist", "random"),
+    )
+    mix = "mix:cut,strip,turned:strip,paper-random,small,squares"
+    for k, side in enumerate((10, 20)):
+        out[f"mix-{side}x{side}"] = Benchmark(
+            f"mix-{side}x{side}",
+            side,
+            side,
+            partial(make_generator, mix),
+            1000,
+            seed=891 + k,
+            description=f"each sequence from one family, drawn with equal weights: guillotine "
+            f"cuts, strips, horizontal strips, the paper's random items, 40 small items, square "
+            f"tilings ({side} x {side})",
+            optimum="unknown",
+            tags=("generalist", "mix"),
+        )
+    out["cut-40x40"] = Benchmark(
+        "cut-40x40",
+        40,
+        40,
+        GuillotineCut,
+        1000,
+        seed=893,
+        description="guillotine cuts of a 40 x 40 bin, sides <= half the bin's",
+        tags=("generalist", "cut"),
+    )
+    out["random-20x20"] = Benchmark(
+        "random-20x20",
+        20,
+        20,
+        PaperRandom,
+        1000,
+        seed=894,
+        description="400 random items on 20 x 20, sides uniform in 1..20 (the paper's rule)",
         optimum="unknown",
         tags=("generalist", "random"),
     )
