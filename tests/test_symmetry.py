@@ -122,3 +122,43 @@ def test_strong_policy__symmetric_choice_is_feasible_on_every_generator():
             while not done:
                 obs, _, done, _, info = env.step(policy.act(obs, info["action_mask"]))
             assert info["invalid"] == 0
+
+
+def _frame_by_frame(net, free, w, h, t, d, symmetry):
+    """The averaged scores computed one frame at a time with score_placements (the reference
+    the one-pass scoring must equal to the last bit: ties between mirror images decide)."""
+    from deeppack import grid as G
+    from deeppack.agents.afterstate.scoring import frame_views, select_candidates
+
+    rows, cols, _ = select_candidates(
+        free, w, h, G.feasible_map(free, w, h), net.config.top_k, False
+    )
+    total = np.zeros(rows.size + 1, np.float32)
+    views = frame_views(free, w, h, rows, cols, symmetry)
+    for f, wf, hf, r, c in views:
+        only = np.zeros(f.shape, bool)
+        only[r, c] = True
+        dec = score_placements(net, f, wf, hf, t, d, only)
+        grid = np.zeros(f.shape, np.float32)
+        grid[dec.rows, dec.cols] = dec.scores[:-1]
+        total[:-1] += grid[r, c]
+        total[-1] += dec.scores[-1]
+    return total / len(views)
+
+
+@pytest.mark.parametrize("model", ["5x5", "10x10", "8x5"])
+def test_score_symmetric__one_pass_equals_frame_by_frame_to_the_last_bit(model):
+    net = deeppack.load(model, gate=False)._scorer
+    H, W = net.config.height, net.config.width
+    rng = np.random.default_rng(3)
+    names = ["flips"] + ([] if W != H else ["transpose", "transposed", "d4"])
+    for _ in range(40):
+        free = (rng.random((H, W)) < 0.65).astype(np.uint8)
+        w, h = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        if not deeppack.grid.feasible_map(free, w, h).any():
+            continue
+        for sym in names:
+            want = _frame_by_frame(net, free, w, h, 4, 3, sym)
+            for reuse in (False, True, True):  # the second True reads the kept products
+                got = score_symmetric(net, free, w, h, 4, 3, None, sym, reuse=reuse).scores
+                np.testing.assert_array_equal(got, want)

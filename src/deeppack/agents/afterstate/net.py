@@ -46,6 +46,24 @@ class _Extras:
             return grid_part + counters.astype(np.float32) @ self._history
         return grid_part
 
+    _GRID_MEMO = 16
+    """How many bins' first-layer products ``layer1_grid_kept`` keeps (a symmetric decision
+    scores one bin in up to eight frames, once per orientation of the item)."""
+
+    def _memo_grid(self, free: np.ndarray, compute) -> np.ndarray:
+        """``compute(free)``, or the same product kept from an earlier call on the same bin
+        (read-only; a memo of the last :attr:`_GRID_MEMO` bins)."""
+        memo = self.__dict__.setdefault("_grid_memo", {})
+        key = (free.shape, free.dtype.str, free.tobytes())
+        out = memo.get(key)
+        if out is None:
+            out = compute(free)
+            out.flags.writeable = False
+            if len(memo) >= self._GRID_MEMO:
+                memo.clear()
+            memo[key] = out
+        return out
+
     def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
         """Layer-1 contribution ``(K, units)`` of normalized perimeters ``(K,)`` (zeros if
         unused)."""
@@ -104,6 +122,10 @@ class ValueNet(_Extras):
     def layer1_grid(self, free: np.ndarray) -> np.ndarray:
         """The bin's part of :meth:`layer1_base` (bias included): ``(h1,)``."""
         return free.ravel().astype(np.float32) @ self._cells + self.weights[0][1]
+
+    def layer1_grid_kept(self, free: np.ndarray) -> np.ndarray:
+        """:meth:`layer1_grid`, read-only, kept for the next calls on the same bin."""
+        return self._memo_grid(free, self.layer1_grid)
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """Sum of layer-1 weight rows over the item's cells at each ``(row, col)``: ``(K, h1)``."""
@@ -170,6 +192,10 @@ class Ensemble(_Extras):
     def layer1_grid(self, free: np.ndarray) -> np.ndarray:
         """``(M * h1,)``: each member's :meth:`ValueNet.layer1_grid`."""
         return np.concatenate([m.layer1_grid(free) for m in self.members])
+
+    def layer1_grid_kept(self, free: np.ndarray) -> np.ndarray:
+        """:meth:`layer1_grid`, read-only, kept for the next calls on the same bin."""
+        return self._memo_grid(free, self.layer1_grid)
 
     def rect_sums(self, rows: np.ndarray, cols: np.ndarray, w: int, h: int) -> np.ndarray:
         """``(K, M * h1)``, one gather for all members."""

@@ -308,6 +308,7 @@ class StrongPolicy(AfterstatePolicy):
                 entry[2],
                 self._frames(),
                 entry[3] if len(entry) > 3 else None,
+                reuse=len(items) > 1,  # the item turned scores the same bin's frames again
             )
             for entry in items
         ]

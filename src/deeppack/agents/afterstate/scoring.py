@@ -117,13 +117,15 @@ def score_symmetric(
     feasible: np.ndarray | None = None,
     symmetry: str = "none",
     mask: np.ndarray | None = None,
+    reuse: bool = False,
 ) -> Decision:
     """:func:`score_placements` averaged over the frames of :data:`SYMMETRIES` ``[symmetry]``.
 
     The candidates are chosen once, in the bin's own frame (all feasible placements, or the
     ``top_k`` with the most contact, which is the same in every frame); each frame scores exactly
     those, turned and mirrored with the bin, and the scores (and skip's) are averaged. With
-    ``"none"`` this is :func:`score_placements`.
+    ``"none"`` this is :func:`score_placements`. ``reuse``: the same bin is scored again next
+    (another orientation of the item), so its frames' first-layer products are kept for it.
 
     Returns:
         The :class:`Decision` in the bin's own coordinates.
@@ -141,7 +143,8 @@ def score_symmetric(
     rows, cols, _ = select_candidates(free, w, h, feasible, net.config.top_k, False, mask)
     views = frame_views(free, w, h, rows, cols, symmetry)
     if mask is None:
-        return Decision(rows, cols, _frames_at_once(net, free, w, h, t, discarded, views))
+        scores = _frames_at_once(net, free, w, h, t, discarded, views, reuse)
+        return Decision(rows, cols, scores)
     masks = frame_masks(mask, symmetry)
     total = np.zeros(rows.size + 1, np.float32)
     for (f, wf, hf, r, c), m in zip(views, masks, strict=True):
@@ -163,6 +166,7 @@ def _frames_at_once(
     t: int,
     discarded: int,
     views: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]],
+    reuse: bool = False,
 ) -> np.ndarray:
     """:func:`score_symmetric`'s averaged scores ``(K+1,)`` of a rectangle's candidates, every
     frame's afterstates through the net's later layers in one batch.
@@ -190,7 +194,7 @@ def _frames_at_once(
         orders = [np.lexsort((c, r)) for _, _, _, r, c in views]
         z = None
         for i, (f, wf, hf, r, c) in enumerate(views):
-            grid_part = net.layer1_grid(f)
+            grid_part = net.layer1_grid_kept(f) if reuse else net.layer1_grid(f)
             base = net.with_counters(grid_part, ex_place)
             if z is None:
                 z = np.empty((n, K + 1, base.shape[0]), np.float32)
