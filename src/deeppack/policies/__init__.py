@@ -80,12 +80,16 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
     - a registered name (``available()`` lists them), e.g. ``"max-contact"``;
     - ``agent:NAME`` loads a trained model (``deeppack.load(NAME)``); ``lookahead-agent:NAME``,
       ``buffer-agent:NAME`` and ``bins-agent:NAME`` the strong model ``NAME`` for the env's
-      stream options (:mod:`deeppack.agents.afterstate.stream`);
+      stream options (:mod:`deeppack.agents.afterstate.stream`); each may end in load options,
+      ``#KEY=VALUE`` each (``agent:rot-10x10#symmetry=transpose``, ``agent:10x10#skip_margin=0``;
+      values are read by :func:`option_value`), which is how the command line passes them;
     - ``onnx:PATH`` runs a model exported by ``deeppack export MODEL --onnx PATH`` with
       onnxruntime (:func:`deeppack.agents.onnx_policy.load_onnx`);
     - ``module:Class`` or ``path/to/file.py:Class`` builds a user's policy class (any class with
       ``act(observation, action_mask)`` and ``reset(seed=None)``), with ``kwargs``.
     """
+    if "#" in name and "agent:" in name.partition("#")[0] and not _a_path(name):
+        return _with_options(name, kwargs)
     if name.startswith("agent:"):
         from .. import load
 
@@ -114,6 +118,45 @@ def get(name: str, **kwargs: Any) -> PolicyProtocol:
             "bins-agent:MODEL) or onnx:PATH"
         )
     return _resolve(_REGISTRY[name])(**kwargs)
+
+
+def option_value(text: str) -> bool | int | float | str:
+    """A load option's value from its text: ``true`` / ``false``, an int (``top_k=5``), a float
+    (``skip_margin=0.01``), else the text itself (``symmetry=d4``)."""
+    if text in ("true", "false"):
+        return text == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _a_path(spec: str) -> bool:
+    """Whether the model named after ``agent:`` is a file as it is (a path may hold a ``#``)."""
+    from pathlib import Path
+
+    target = Path(spec.partition("agent:")[2])
+    return target.exists() or target.with_suffix(".json").exists()
+
+
+def _with_options(spec: str, kwargs: dict) -> PolicyProtocol:
+    """``agent:NAME#KEY=VALUE...`` (or a stream agent's): the agent loaded with those options,
+    named by the whole spec; one-line errors for a malformed or repeated option."""
+    head, _, _ = spec.partition("#")
+    options: dict[str, Any] = {}
+    for opt in spec.split("#")[1:]:
+        key, eq, text = opt.partition("=")
+        if not eq or not key.isidentifier() or not text:
+            raise ValueError(f"policy {spec!r:.80}: a load option is #KEY=VALUE, got {opt!r:.40}")
+        if key in options or key in kwargs:
+            raise ValueError(f"policy {spec!r:.80}: option {key!r} given twice")
+        options[key] = option_value(text)
+    policy = get(head, **kwargs, **options)
+    with contextlib.suppress(AttributeError):
+        policy.name = spec
+    return policy
 
 
 def _outside(spec: str, **kwargs: Any) -> PolicyProtocol:
