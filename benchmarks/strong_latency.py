@@ -41,7 +41,8 @@ MODELS = {
 def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
     """``(observation, mask, new_episode)`` triples played by ``policy`` on ``bench``."""
     b = B.get(bench)
-    env = DeepPackEnv(b.width, b.height, rotation=b.rotation)  # rot:*: with turns allowed
+    items = "polyomino" if "polyomino" in b.tags else "rect"  # a polyomino family's masks
+    env = DeepPackEnv(b.width, b.height, rotation=b.rotation, items=items)  # rot:*: turns on
     out = []
     for items in b.sequences(2000):
         obs, info = env.reset(options={"items": items})

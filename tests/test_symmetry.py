@@ -124,21 +124,21 @@ def test_strong_policy__symmetric_choice_is_feasible_on_every_generator():
             assert info["invalid"] == 0
 
 
-def _frame_by_frame(net, free, w, h, t, d, symmetry):
+def _frame_by_frame(net, free, w, h, t, d, symmetry, mask=None):
     """The averaged scores computed one frame at a time with score_placements (the reference
     the one-pass scoring must equal to the last bit: ties between mirror images decide)."""
     from deeppack import grid as G
-    from deeppack.agents.afterstate.scoring import frame_views, select_candidates
+    from deeppack.agents.afterstate.scoring import frame_masks, frame_views, select_candidates
 
-    rows, cols, _ = select_candidates(
-        free, w, h, G.feasible_map(free, w, h), net.config.top_k, False
-    )
+    feas = G.feasible_map(free, w, h) if mask is None else G.mask_feasible_map(free, mask)
+    rows, cols, _ = select_candidates(free, w, h, feas, net.config.top_k, False, mask)
     total = np.zeros(rows.size + 1, np.float32)
     views = frame_views(free, w, h, rows, cols, symmetry)
-    for f, wf, hf, r, c in views:
+    masks = [None] * len(views) if mask is None else frame_masks(mask, symmetry)
+    for (f, wf, hf, r, c), m in zip(views, masks, strict=True):
         only = np.zeros(f.shape, bool)
         only[r, c] = True
-        dec = score_placements(net, f, wf, hf, t, d, only)
+        dec = score_placements(net, f, wf, hf, t, d, only, m)
         grid = np.zeros(f.shape, np.float32)
         grid[dec.rows, dec.cols] = dec.scores[:-1]
         total[:-1] += grid[r, c]
@@ -162,3 +162,23 @@ def test_score_symmetric__one_pass_equals_frame_by_frame_to_the_last_bit(model):
             for reuse in (False, True, True):  # the second True reads the kept products
                 got = score_symmetric(net, free, w, h, 4, 3, None, sym, reuse=reuse).scores
                 np.testing.assert_array_equal(got, want)
+
+
+def test_score_symmetric__one_pass_equals_frame_by_frame_for_masks_too():
+    from deeppack import grid as G
+    from deeppack.generators import make_generator
+
+    net = deeppack.load("poly-cut-6x6", gate=False)._scorer
+    rng = np.random.default_rng(5)
+    shapes = [it for it in make_generator("poly-cut")(rng, 6, 6).items if not it.mask.all()]
+    assert shapes
+    for k in range(30):
+        free = (rng.random((6, 6)) < 0.7).astype(np.uint8)
+        mask = shapes[k % len(shapes)].mask
+        if not G.mask_feasible_map(free, mask).any():
+            continue
+        h, w = mask.shape
+        for sym in ("flips", "transpose", "d4"):
+            want = _frame_by_frame(net, free, w, h, 2, 1, sym, mask)
+            got = score_symmetric(net, free, w, h, 2, 1, None, sym, mask, reuse=True).scores
+            np.testing.assert_array_equal(got, want)

@@ -142,52 +142,44 @@ def score_symmetric(
         feasible = G.feasible_map(free, w, h) if mask is None else G.mask_feasible_map(free, mask)
     rows, cols, _ = select_candidates(free, w, h, feasible, net.config.top_k, False, mask)
     views = frame_views(free, w, h, rows, cols, symmetry)
-    if mask is None:
-        scores = _frames_at_once(net, free, w, h, t, discarded, views, reuse)
-        return Decision(rows, cols, scores)
-    masks = frame_masks(mask, symmetry)
-    total = np.zeros(rows.size + 1, np.float32)
-    for (f, wf, hf, r, c), m in zip(views, masks, strict=True):
-        only = np.zeros(f.shape, bool)
-        only[r, c] = True
-        dec = score_placements(net, f, wf, hf, t, discarded, only, m)
-        grid = np.zeros(f.shape, np.float32)
-        grid[dec.rows, dec.cols] = dec.scores[:-1]
-        total[:-1] += grid[r, c]
-        total[-1] += dec.scores[-1]
-    return Decision(rows, cols, total / len(views))
+    masks = frame_masks(mask, symmetry) if mask is not None else None
+    scores = _frames_at_once(net, w, h, t, discarded, views, masks, reuse)
+    return Decision(rows, cols, scores)
 
 
 def _frames_at_once(
     net: ValueNet | Ensemble,
-    free: np.ndarray,
     w: int,
     h: int,
     t: int,
     discarded: int,
     views: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]],
+    masks: list[np.ndarray] | None = None,
     reuse: bool = False,
 ) -> np.ndarray:
-    """:func:`score_symmetric`'s averaged scores ``(K+1,)`` of a rectangle's candidates, every
-    frame's afterstates through the net's later layers in one batch.
+    """:func:`score_symmetric`'s averaged scores ``(K+1,)``: each frame's scores as
+    :func:`score_placements` gives them, with what no frame changes computed once.
 
-    What :func:`score_placements` does frame by frame, with what no frame changes done once: a
-    placement's contact and its afterstate's free perimeter are the same in every frame (so are
-    the prior and the area term); the bin's first-layer product, the covered cells' sums and the
-    column tie-break are each frame's own.
+    A placement's contact and its afterstate's free perimeter are the same in every frame (so
+    are the prior and the area term); the bin's first-layer product, the covered cells' sums, the
+    later layers and the column tie-break are each frame's own. ``masks``: an irregular item in
+    each frame (:func:`frame_masks`), else ``None``. ``reuse``: keep the frames' first-layer
+    products for the next call on the same bin.
     """
     cfg = net.config
     HW = cfg.width * cfg.height
     n, K = len(views), views[0][3].size
+    ms = masks if masks is not None else [None] * n
+    area = w * h if masks is None else int(masks[0].sum())
     if cfg.perimeter:
         f0, w0, h0, r0, c0 = views[0]
-        contact = G.contact_map(f0, w0, h0)[r0, c0]
-        per = candidate_perimeters(f0, w0, h0, contact)  # (K+1,), the same in every frame
+        cmap = G.contact_map(f0, w0, h0) if ms[0] is None else G.mask_contact_map(f0, ms[0])
+        per = candidate_perimeters(f0, w0, h0, cmap[r0, c0], ms[0])  # the same in every frame
     if cfg.residual_scale == 0.0:
         v = np.zeros((n, K + 1), np.float32)
     else:
         ex_place = np.array([(t + 1) / HW, discarded / HW], np.float32)
-        ex_skip = np.array([(t + 1) / HW, (discarded + w * h) / HW], np.float32)
+        ex_skip = np.array([(t + 1) / HW, (discarded + area) / HW], np.float32)
         # each frame's rows in its own row-major order, as score_placements would have them:
         # the later layers then see the same batches, and the averaged scores (whose ties
         # between mirror-image placements decide) are the same to the last bit
@@ -199,7 +191,7 @@ def _frames_at_once(
             if z is None:
                 z = np.empty((n, K + 1, base.shape[0]), np.float32)
             o = orders[i]
-            z[i, :K] = base[None, :] - net.rect_sums(r[o], c[o], wf, hf)
+            z[i, :K] = base[None, :] - _covered_sums(net, r[o], c[o], wf, hf, ms[i])
             z[i, K] = net.with_counters(grid_part, ex_skip) if cfg.history else base
         assert z is not None
         if cfg.perimeter:
@@ -213,7 +205,7 @@ def _frames_at_once(
     if cfg.prior:
         v -= cfg.prior * per[None, :]
     for i, (_, _, _, r, c) in enumerate(views):
-        finish_scores(cfg, v[i], r, c, w * h)
+        finish_scores(cfg, v[i], r, c, area)
     total = np.zeros(K + 1, np.float32)
     for i in range(n):
         total += v[i]
