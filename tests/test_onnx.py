@@ -295,8 +295,10 @@ def test_export__refuses_to_overwrite_without_force(tmp_path, capsys):
         (["no-such-model"], "no model named 'no-such-model'"),
         (["missing/dir/model.json"], "no model or checkpoint at"),
         (["8x5", "--symmetry", "d4"], "8x5 is not square"),
+        (["generalist"], "generalist is played by the size-generic generalist"),
+        (["7x7"], "7x7 is played by the size-generic generalist"),
     ],
-    ids=["unknown-name", "missing-path", "symmetry-not-square"],
+    ids=["unknown-name", "missing-path", "symmetry-not-square", "generalist", "generalist-bin"],
 )
 def test_export__bad_model_is_a_one_line_error_exit_2(tmp_path, capsys, argv, message):
     out = tmp_path / "m.onnx"

@@ -204,6 +204,14 @@ def export_onnx(
             name="onnxruntime",
         ) from None
     policy = load(model, gate=False)  # the model's own V (a Python gate is not exported)
+    from .generalist import GeneralistPolicy
+
+    if isinstance(policy, GeneralistPolicy):
+        raise ValueError(
+            f"{model} is played by the size-generic generalist (a convolutional value), which "
+            "has no ONNX export: export a per-size strong model (the agent:NAME ones "
+            "deeppack policies lists) or a Double-DQN model"
+        )
     if isinstance(policy, StrongPolicy):
         if symmetry is not None:  # frames given: the model's orient rule does not combine
             policy.orient = "none"
