@@ -297,8 +297,16 @@ def test_export__refuses_to_overwrite_without_force(tmp_path, capsys):
         (["8x5", "--symmetry", "d4"], "8x5 is not square"),
         (["generalist"], "generalist is played by the size-generic generalist"),
         (["7x7"], "7x7 is played by the size-generic generalist"),
+        (["5x8"], "5x8 is the 8x5 model played on the turned bin"),
     ],
-    ids=["unknown-name", "missing-path", "symmetry-not-square", "generalist", "generalist-bin"],
+    ids=[
+        "unknown-name",
+        "missing-path",
+        "symmetry-not-square",
+        "generalist",
+        "generalist-bin",
+        "turned-model",
+    ],
 )
 def test_export__bad_model_is_a_one_line_error_exit_2(tmp_path, capsys, argv, message):
     out = tmp_path / "m.onnx"

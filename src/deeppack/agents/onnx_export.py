@@ -212,6 +212,15 @@ def export_onnx(
             "has no ONNX export: export a per-size strong model (the agent:NAME ones "
             "deeppack policies lists) or a Double-DQN model"
         )
+    from .afterstate.embed import EmbeddedPolicy
+
+    if isinstance(policy, EmbeddedPolicy):
+        inner = policy.inner.name.removeprefix("agent:")
+        how = "on the turned bin" if policy.turned else "padded into its own bin"
+        raise ValueError(
+            f"{model} is the {inner} model played {how}, which has no ONNX export: export "
+            f"{inner} itself"
+        )
     if isinstance(policy, StrongPolicy):
         if symmetry is not None:  # frames given: the model's orient rule does not combine
             policy.orient = "none"
