@@ -76,3 +76,27 @@ def test_cli__evaluate_takes_an_agent_with_options():
     )
     assert out.returncode == 0, out.stderr
     assert "agent:5x5#symmetry=d4" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "option, match",
+    [
+        ("device=cuda:7", "CUDA device"),
+        ("device=banana", "is not a torch device"),
+        ("device=meta", "only 'cpu' and 'cuda"),
+        ("threads=0", "threads must be a whole number"),
+        ("compiled=maybe", "compiled must be True or False"),
+        ("masked=2", "masked must be True, False or None"),
+    ],
+)
+def test_dqn_options__bad_ones_are_one_line_errors_before_loading(option, match):
+    """The Double-DQN's load options (they were a traceback from inside torch)."""
+    pytest.importorskip("torch")
+    with pytest.raises(ValueError, match=match):
+        policies.get(f"agent:paper-5x5#{option}")
+
+
+def test_dqn_options__good_ones_load():
+    pytest.importorskip("torch")
+    p = policies.get("agent:paper-5x5#threads=1#masked=true")
+    assert p.name == "agent:paper-5x5#threads=1#masked=true"

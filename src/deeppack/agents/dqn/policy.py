@@ -169,6 +169,35 @@ class AgentPolicy:
         return f"<agent {self.name}: {self.width} x {self.height}>"
 
 
+def _check_load_options(masked: object, device: object, compiled: object, threads: object) -> None:
+    """One-line errors for :func:`load_dqn`'s options, before any file is read: a device torch
+    does not know or this machine does not have, threads that are not a count."""
+    if masked is not None and not isinstance(masked, bool):
+        raise ValueError(f"masked must be True, False or None, got {masked!r:.30}")
+    if not isinstance(compiled, bool):
+        raise ValueError(f"compiled must be True or False, got {compiled!r:.30}")
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 1024
+    ):
+        raise ValueError(f"threads must be a whole number in 1..1024 or None, got {threads!r:.30}")
+    if not isinstance(device, str):
+        raise ValueError(f"device must be a torch device name such as 'cpu', got {device!r:.30}")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, ValueError):
+        raise ValueError(
+            f"device {device!r:.40} is not a torch device (e.g. 'cpu', 'cuda')"
+        ) from None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0 or (dev.index or 0) >= n:
+            raise ValueError(
+                f"device {device!r:.40}: this machine has {n} CUDA device(s) torch can use"
+            )
+    elif dev.type != "cpu":
+        raise ValueError(f"device {device!r:.40}: only 'cpu' and 'cuda[:N]' are supported")
+
+
 def load_dqn(
     path: str | Path,
     name: str | None = None,
@@ -193,8 +222,10 @@ def load_dqn(
             ten times slower. ``None`` leaves torch's setting alone.
 
     Raises:
-        ValueError: corrupt files, or weights that do not fit the saved config.
+        ValueError: corrupt files, weights that do not fit the saved config, or an option that
+            is not one (checked before anything is read).
     """
+    _check_load_options(masked, device, compiled, threads)
     meta, weights_path = model_files(path)
     cfg = TrainConfig.from_dict(meta["config"])
     W, H = meta["bin"]
