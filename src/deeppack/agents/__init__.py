@@ -256,12 +256,10 @@ def check_dqn_files(path: str | Path) -> None:
         )
 
 
-def _generalist(path: Path, name: str | None, symmetry: str | None, orient: str | None) -> Any:
-    """The generalist at ``path`` with ``symmetry`` and ``orient`` (``None``: the model's
-    ``meta``; a caller's symmetry other than ``"none"`` drops the model's orient)."""
-    from .generalist import load_generalist
-
-    policy = load_generalist(path, name=name, symmetry=symmetry)
+def _set_orient(policy: Any, path: Path, orient: str | None) -> None:
+    """Set ``policy.orient`` to the caller's ``orient``, or (``None``) to the model's
+    ``meta["orient"]`` when its symmetry is ``"none"`` (a caller's other symmetry drops the
+    model's orient: the two do not combine); a bad value in the file names the file."""
     from_meta = orient is None
     if from_meta:
         orient = policy.meta.get("orient", "none") if policy.symmetry == "none" else "none"
@@ -269,6 +267,15 @@ def _generalist(path: Path, name: str | None, symmetry: str | None, orient: str 
         policy.orient = orient
     except ValueError as exc:
         raise ValueError(f"{path}: meta.{exc}" if from_meta else str(exc)) from None
+
+
+def _generalist(path: Path, name: str | None, symmetry: str | None, orient: str | None) -> Any:
+    """The generalist at ``path`` with ``symmetry`` and ``orient`` (``None``: the model's
+    ``meta``, :func:`_set_orient`)."""
+    from .generalist import load_generalist
+
+    policy = load_generalist(path, name=name, symmetry=symmetry)
+    _set_orient(policy, path, orient)
     return policy
 
 
@@ -327,17 +334,9 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
         margin = kwargs.pop("skip_margin", None)
         orient = kwargs.pop("orient", None)
         policy = load_model(path, name=name, **kwargs)
-        # the model's own defaults (its JSON's meta), unless the caller names them; a caller's
-        # symmetry other than "none" drops the model's orient (the two do not combine)
-        symmetry = symmetry or policy.meta.get("symmetry", "none")
-        from_meta = orient is None
-        if from_meta:
-            orient = policy.meta.get("orient", "none") if symmetry == "none" else "none"
-        policy.symmetry = symmetry
-        try:
-            policy.orient = orient
-        except ValueError as exc:
-            raise ValueError(f"{path}: meta.{exc}" if from_meta else str(exc)) from None
+        # the model's own defaults (its JSON's meta), unless the caller names them
+        policy.symmetry = symmetry or policy.meta.get("symmetry", "none")
+        _set_orient(policy, path, orient)
         from ..limits import check_finite
 
         if margin is not None:
