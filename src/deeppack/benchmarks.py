@@ -307,14 +307,14 @@ def _generalist() -> dict[str, Benchmark]:
             description=f"strip cuts turned 90° (horizontal strips) of a {side} x {side} bin",
             tags=("generalist", "strip"),
         )
-    for k, (w, h) in enumerate(((10, 10), (20, 20), (5, 8))):
+    for w, h, seed in ((10, 10, 851), (20, 20, 852), (5, 8, 853), (40, 40, 893)):
         out[f"cut-{w}x{h}"] = Benchmark(
             f"cut-{w}x{h}",
             w,
             h,
             GuillotineCut,
             1000,
-            seed=851 + k,
+            seed=seed,
             description=f"guillotine cuts of a {w} x {h} bin, sides <= half the bin's",
             tags=("generalist", "cut"),
         )
@@ -339,17 +339,19 @@ def _generalist() -> dict[str, Benchmark]:
             description=f"random square tilings of a {side} x {side} bin, sides <= half",
             tags=("generalist", "squares"),
         )
-    out["random-10x10"] = Benchmark(
-        "random-10x10",
-        10,
-        10,
-        PaperRandom,
-        1000,
-        seed=880,
-        description="100 random items on 10 x 10, sides uniform in 1..10 (the paper's rule)",
-        optimum="unknown",
-        tags=("generalist", "random"),
-    )
+    for side, seed in ((10, 880), (20, 894)):
+        out[f"random-{side}x{side}"] = Benchmark(
+            f"random-{side}x{side}",
+            side,
+            side,
+            PaperRandom,
+            1000,
+            seed=seed,
+            description=f"{side * side} random items on {side} x {side}, sides uniform in "
+            f"1..{side} (the paper's rule)",
+            optimum="unknown",
+            tags=("generalist", "random"),
+        )
     out["small-10x10"] = Benchmark(
         "small-10x10",
         10,
@@ -376,27 +378,6 @@ def _generalist() -> dict[str, Benchmark]:
             optimum="unknown",
             tags=("generalist", "mix"),
         )
-    out["cut-40x40"] = Benchmark(
-        "cut-40x40",
-        40,
-        40,
-        GuillotineCut,
-        1000,
-        seed=893,
-        description="guillotine cuts of a 40 x 40 bin, sides <= half the bin's",
-        tags=("generalist", "cut"),
-    )
-    out["random-20x20"] = Benchmark(
-        "random-20x20",
-        20,
-        20,
-        PaperRandom,
-        1000,
-        seed=894,
-        description="400 random items on 20 x 20, sides uniform in 1..20 (the paper's rule)",
-        optimum="unknown",
-        tags=("generalist", "random"),
-    )
     return out
 
 
