@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 
 import numpy as np
 
@@ -45,6 +46,19 @@ MAX_DECISION_BYTES = 1024 * 1024 * 1024
 and around each scored placement), checked before any of it is allocated."""
 MAX_ONNX_BYTES = 1024 * 1024 * 1024
 """Largest exported ONNX model file (``onnx:PATH``), in bytes: read whole before it is parsed."""
+
+
+def kept(memo: dict, key: object, limit: int, compute: Callable[[], np.ndarray]) -> np.ndarray:
+    """``memo[key]``, else ``compute()`` stored there read-only; the memo is emptied when it
+    holds ``limit`` entries, so a cache of bins or bin sizes never grows without bound."""
+    out = memo.get(key)
+    if out is None:
+        out = compute()
+        out.flags.writeable = False
+        if len(memo) >= limit:
+            memo.clear()
+        memo[key] = out
+    return out
 
 
 def _positive_int(name: str, value: object) -> int:

@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 
+from ...limits import kept
 from .config import StrongNetConfig
 
 
@@ -52,17 +53,10 @@ class _Extras:
 
     def _memo_grid(self, free: np.ndarray, compute) -> np.ndarray:
         """``compute(free)``, or the same product kept from an earlier call on the same bin
-        (read-only; a memo of the last :attr:`_GRID_MEMO` bins)."""
+        (read-only; a memo of the last :attr:`_GRID_MEMO` bins, :func:`~deeppack.limits.kept`)."""
         memo = self.__dict__.setdefault("_grid_memo", {})
         key = (free.shape, free.dtype.str, free.tobytes())
-        out = memo.get(key)
-        if out is None:
-            out = compute(free)
-            out.flags.writeable = False
-            if len(memo) >= self._GRID_MEMO:
-                memo.clear()
-            memo[key] = out
-        return out
+        return kept(memo, key, self._GRID_MEMO, lambda: compute(free))
 
     def perimeter_term(self, perimeter: np.ndarray) -> np.ndarray:
         """Layer-1 contribution ``(K, units)`` of normalized perimeters ``(K,)`` (zeros if

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...limits import kept
+
 GLOBALS = (
     "free_share",
     "perimeter",
@@ -370,16 +372,13 @@ class ConvValueNet:
     def _padded_planes(self, H: int, W: int, M: int) -> np.ndarray:
         """:func:`planes` of an ``H x W`` bin (its free plane zero) inside ``M`` cells of zeros
         on every side: ``(H + 2M, W + 2M, n_planes)``, kept per bin size (read-only)."""
-        key = (H, W, M)
-        x = self._planes.get(key)
-        if x is None:
-            if len(self._planes) >= 64:  # a few bin sizes in use; never grow without bound
-                self._planes.clear()
+
+        def build() -> np.ndarray:
             x = np.zeros((H + 2 * M, W + 2 * M, n_planes(self.config)), np.float32)
             x[M : M + H, M : M + W] = planes(np.zeros((H, W), np.uint8), self.config.coords)
-            x.flags.writeable = False
-            self._planes[key] = x
-        return x
+            return x
+
+        return kept(self._planes, (H, W, M), 64, build)  # a few bin sizes in use
 
     def head(self, pooled: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``V`` from pooled features ``(B, C)`` and ``g`` ``(B, N_GLOBALS)``: ``(B,)``."""
