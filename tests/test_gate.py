@@ -28,40 +28,146 @@ def test_gate__never_opens_on_perfectly_packable_streams():
 
 def test_gate__past_the_bins_area_the_fallback_decides():
     """On random items the 5x5 model plays until the area seen exceeds 25 cells; from then on
-    each action is agent:random-5x5's, with the episode's counters handed to it."""
+    each action is agent:random-5x5's, with the episode's counters handed to it. Before that,
+    once an item wider or taller than 3 (a 5x5 cut's largest piece) has come, max contact
+    decides (the oversized gate)."""
+    from deeppack import policies
+
     gated = deeppack.load("5x5")
     model = deeppack.load("5x5", gate=False)
     fallback = deeppack.load("random-5x5", gate=False)
+    mc = policies.get("max-contact")
     env = DeepPackEnv(5, 5, generator="paper-random")
-    opened = 0
+    opened, oversized = 0, 0
     for seed in range(8):
         obs, info = env.reset(seed=seed)
         gated.reset()
         model.reset()
-        area, done = 0, False
+        area, big, done = 0, False, False
         while not done:
-            item_area = int((obs[1] == 0).sum())
-            area += item_area
+            cols, rows = (obs[1] == 0).any(axis=0).sum(), (obs[1] == 0).any(axis=1).sum()
+            area += int((obs[1] == 0).sum())
+            big = big or max(cols, rows) > 3
             mask = info["action_mask"]
             if area > 25:
                 fallback._t, fallback._discarded = gated._t, gated._discarded
                 want = fallback.act(obs, mask)
+            elif big:
+                want = mc.act(obs, mask)
             else:
                 want = model.act(obs, mask)
             got = gated.act(obs, mask)
             assert got == want and gated.oversubscribed == (area > 25)
-            if area <= 25:
-                # keep the plain model's counters in step with the gated one's
-                model._t, model._discarded = gated._t, gated._discarded
+            assert gated.oversized == big
+            # keep the plain model's counters in step with the gated one's
+            model._t, model._discarded = gated._t, gated._discarded
             opened += area > 25
+            oversized += big and area <= 25
             obs, _, done, _, info = env.step(got)
-    assert opened > 20
+    assert opened > 20 and oversized > 5
+
+
+def test_oversized_gate__never_opens_on_the_family_the_model_was_trained_on():
+    """Guillotine cuts of a W x H bin have no piece wider than ceil(W/2) or taller than
+    ceil(H/2), nor have the unit items and square tilings the small models were also trained on:
+    on them each default model decides exactly as with the gate off."""
+    for name, benches in (
+        ("4x4", ("paper-4x4", "paper-squares-4x4", "paper-unit-4x4")),
+        ("5x5", ("paper-5x5", "paper-squares-5x5")),
+        ("8x5", ("cut-8x5",)),
+        ("5x8", ("cut-5x8",)),
+    ):
+        gated, plain = deeppack.load(name), deeppack.load(name)
+        plain.oversized_fallback = None
+        assert gated.oversized_fallback.name == "max-contact"
+        W, H = (int(v) for v in name.split("x"))
+        for bench in benches:
+            for items in BENCHMARKS[bench].sequences(30):
+                _, env_a = run_episode(DeepPackEnv(W, H), gated, items)
+                _, env_b = run_episode(DeepPackEnv(W, H), plain, items)
+                assert not gated.oversized
+                np.testing.assert_array_equal(env_a.state.free, env_b.state.free)
+
+
+def test_oversized_gate__an_item_larger_than_any_cut_piece_hands_the_episode_to_max_contact():
+    """Table I's 4x4 r3 (one 4 x 2, two 2 x 2) holds an item wider than a 4x4 cut's pieces
+    (at most 2 x 2): from the item on, every decision is max contact's, and the items before
+    it are the model's. With the 4 x 2 first, max contact plays the episode and packs it."""
+    from deeppack import policies
+    from deeppack.types import Item
+
+    gated = deeppack.load("4x4")
+    assert gated.largest_item == (2, 2)
+    plain = deeppack.load("4x4")
+    plain.oversized_fallback = None
+    mc = policies.get("max-contact")
+    orders = [
+        [Item(4, 2), Item(2, 2), Item(2, 2)],
+        [Item(2, 2), Item(4, 2), Item(2, 2)],
+        [Item(2, 2), Item(2, 2), Item(4, 2)],
+    ]
+    for items in orders:
+        env = DeepPackEnv(4, 4)
+        obs, info = env.reset(options={"items": items})
+        gated.reset(), plain.reset()
+        seen_big, done = False, False
+        while not done:
+            seen_big = seen_big or int((obs[1] == 0).any(axis=0).sum()) == 4
+            mask = info["action_mask"]
+            want = mc.act(obs, mask) if seen_big else plain.act(obs, mask)
+            got = gated.act(obs, mask)
+            assert got == want and gated.oversized == seen_big
+            plain._t, plain._discarded = gated._t, gated._discarded
+            obs, _, done, _, info = env.step(got)
+        if items[0] == (4, 2):
+            assert info["pe"] == 1.0
+
+
+def test_oversized_gate__turned_bins_and_turns():
+    """agent:5x8 plays the 8x5 model turned, so its largest item is turned too (3 x 4); with
+    turns allowed an item that fits turned does not open the gate."""
+    turned, model = deeppack.load("5x8"), deeppack.load("8x5")
+    assert model.largest_item == (4, 3) and turned.largest_item == (3, 4)
+    assert copy.copy(turned).oversized_fallback is not turned.oversized_fallback
+    for (w, h, turns), want in (
+        ((4, 3, False), False),
+        ((3, 4, False), True),
+        ((3, 4, True), False),
+        ((5, 1, True), True),
+    ):
+        model._new_episode()
+        model._see_size(w, h, turns)
+        assert model.oversized == want, (w, h, turns)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"fallback": "max-contact"}, "must be an object with 'fallback', 'largest_item'"),
+        ({"fallback": "max-contact", "largest_item": [3]}, r"largest_item must be \[width"),
+        ({"fallback": "max-contact", "largest_item": [3, 0]}, "two positive integers"),
+        ({"fallback": "max-contact", "largest_item": [3, True]}, "two positive integers"),
+        ({"fallback": "max-contact", "largest_item": "3x3"}, "two positive integers"),
+        ({"fallback": "/tmp/x.json", "largest_item": [3, 3]}, "must be a heuristic or agent:NAME"),
+    ],
+)
+def test_oversized_gate__a_malformed_entry_is_a_one_line_error(tmp_path, spec, message):
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"5x5{suffix}", tmp_path / f"5x5{suffix}")
+    doc = json.loads((tmp_path / "5x5.json").read_text())
+    doc["meta"]["oversized"] = spec
+    (tmp_path / "5x5.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message):
+        deeppack.load(str(tmp_path / "5x5.json"))
 
 
 def test_gate__copies_keep_their_own_fallback():
     gated = deeppack.load("5x5")
     twin = copy.copy(gated)
     assert twin.fallback is not gated.fallback and twin.nets is gated.nets
+    assert twin.oversized_fallback is not gated.oversized_fallback
 
 
 @pytest.mark.parametrize(

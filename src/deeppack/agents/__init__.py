@@ -133,28 +133,61 @@ def _embedded(name_or_path: str | Path, kwargs: dict, gate: bool = True) -> Any:
             f"agent:{name_or_path} plays the {host[0]} model inside its bin: symmetry "
             f"{symmetry!r} is not offered there (only 'none')"
         )
-    inner = load_model(MODELS_DIR / f"{host[0]}.json", name=f"agent:{host[0]}", **kwargs)
-    return EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
+    path = MODELS_DIR / f"{host[0]}.json"
+    inner = load_model(path, name=f"agent:{host[0]}", **kwargs)
+    policy = EmbeddedPolicy(inner, W, H, turned=host[1], name=f"agent:{name_or_path}")
+    # an exact fit (the model's bin turned) plays with the model's gates; a padded one without
+    return _gated(policy, path) if gate and exact else policy
 
 
 def _gated(policy: Any, path: Path) -> Any:
-    """The model with the stream gate its JSON names (``meta["oversubscribed"]``: ``{"fallback":
-    a heuristic or "agent:NAME" of another shipped model}``) as its
-    :attr:`~.afterstate.policy.AfterstatePolicy.fallback`; unchanged when it names none. The
+    """The model with the stream gates its JSON names; unchanged when it names none. The
     fallback is never a path: a model file cannot make deeppack load another file.
 
+    - ``meta["oversubscribed"]``: ``{"fallback": a heuristic or "agent:NAME" of another shipped
+      model}``, the :attr:`~.afterstate.policy.AfterstatePolicy.fallback` once the items seen
+      outweigh the bin (:attr:`~.afterstate.policy.AfterstatePolicy.oversubscribed`);
+    - ``meta["oversized"]``: ``{"fallback": ..., "largest_item": [w, h]}``, the
+      :attr:`~.afterstate.policy.AfterstatePolicy.oversized_fallback` once an item is wider
+      than ``w`` or taller than ``h`` (:attr:`~.afterstate.policy.AfterstatePolicy.oversized`;
+      a model played turned, as ``agent:5x8`` plays the 8x5 model, turns it too).
+
     Raises:
-        ValueError: a malformed ``oversubscribed`` entry, naming the file.
+        ValueError: a malformed entry, naming the file and the field.
     """
     spec = policy.meta.get("oversubscribed")
-    if spec is None:
-        return policy
+    if spec is not None:
+        policy.fallback = _gate_fallback(policy, path, "oversubscribed", spec, ())
+    spec = policy.meta.get("oversized")
+    if spec is not None:
+        policy.oversized_fallback = _gate_fallback(
+            policy, path, "oversized", spec, ("largest_item",)
+        )
+        where = f"{path}: meta.oversized.largest_item"
+        largest = spec.get("largest_item")
+        if not (
+            isinstance(largest, list)
+            and len(largest) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in largest)
+        ):
+            raise ValueError(f"{where} must be [width, height], two positive integers")
+        w, h = largest
+        if getattr(policy, "turned", False):  # the model's frame is this bin turned
+            w, h = h, w
+        policy.largest_item = (w, h)
+    return policy
+
+
+def _gate_fallback(policy: Any, path: Path, key: str, spec: object, fields: tuple) -> Any:
+    """The fallback policy a gate entry ``meta[key]`` names (see :func:`_gated`)."""
     from ..policies import available
     from ..policies import get as get_policy
 
-    where = f"{path}: meta.oversubscribed"
-    if not isinstance(spec, dict) or set(spec) - {"fallback", "note"}:
-        raise ValueError(f"{where} must be an object with 'fallback' (and a 'note')")
+    where = f"{path}: meta.{key}"
+    known = {"fallback", "note", *fields}
+    if not isinstance(spec, dict) or set(spec) - known or not set(fields) <= set(spec):
+        more = "".join(f", '{f}'" for f in fields)
+        raise ValueError(f"{where} must be an object with 'fallback'{more} (and a 'note')")
     fallback = spec.get("fallback")
     model = fallback[len("agent:") :] if isinstance(fallback, str) else None
     if not (
@@ -175,8 +208,7 @@ def _gated(policy: Any, path: Path) -> Any:
             f"{where}.fallback {fallback} plays a {' x '.join(map(str, _bin_of(other)))} bin, "
             f"the model {'any bin' if mine is None else ' x '.join(map(str, mine))}"
         )
-    policy.fallback = other
-    return policy
+    return other
 
 
 def _bin_of(policy: Any) -> tuple[int, int] | None:

@@ -94,8 +94,7 @@ class EmbeddedPolicy(AfterstatePolicy):
         """A copy with its own episode counters and its own (shallow) copy of the model."""
         import copy
 
-        new = object.__new__(type(self))
-        new.__dict__.update(self.__dict__)
+        new = super().__copy__()  # its own counters and gate fallbacks
         new.inner = copy.copy(self.inner)
         return new
 

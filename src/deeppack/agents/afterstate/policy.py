@@ -74,6 +74,12 @@ class AfterstatePolicy(Policy):
         self._shapes: tuple[frozenset, frozenset, int, int] = (frozenset(), frozenset(), 0, 0)
         self.fallback = None
         """The stream gate's policy (see :attr:`oversubscribed`), ``None`` for no gate."""
+        self.largest_item: tuple[int, int] | None = None
+        """The widest and tallest item of the family the model was trained on (``meta
+        ["oversized"]["largest_item"]``), ``None`` for no such gate (see :attr:`oversized`)."""
+        self.oversized_fallback = None
+        """The policy that plays an episode once :attr:`oversized`, ``None`` for no gate."""
+        self._oversized = False
 
     @property
     def oversubscribed(self) -> bool:
@@ -84,6 +90,27 @@ class AfterstatePolicy(Policy):
         On a perfectly packable stream the gate never opens."""
         return self._area > self.config.width * self.config.height
 
+    @property
+    def oversized(self) -> bool:
+        """Whether this episode has shown an item wider or taller than any item of the family
+        the model was trained on (:attr:`largest_item`; with turns allowed, in both
+        orientations). A guillotine cut of a ``W x H`` bin has no piece wider than
+        ``ceil(W / 2)`` or taller than ``ceil(H / 2)``, so a model trained on cuts has never
+        seen such an item; with an :attr:`oversized_fallback` (``meta["oversized"]`` of a
+        shipped model) that policy then plays the rest of the episode, unless the
+        :attr:`oversubscribed` gate has opened, which comes first. On a stream of the training
+        family the gate never opens."""
+        return self._oversized
+
+    def _see_size(self, w: int, h: int, turns: bool) -> None:
+        """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
+        :attr:`largest_item` (both ways when ``turns``)."""
+        if self.largest_item is None or self._oversized:
+            return
+        mw, mh = self.largest_item
+        fits = (w <= mw and h <= mh) or (turns and h <= mw and w <= mh)
+        self._oversized = not fits
+
     def __copy__(self) -> AfterstatePolicy:
         """A copy with its own episode state (the networks shared) and its own copy of the
         fallback."""
@@ -93,6 +120,8 @@ class AfterstatePolicy(Policy):
         new.__dict__.update(self.__dict__)
         if self.fallback is not None:
             new.fallback = episode_copy(self.fallback)
+        if self.oversized_fallback is not None:
+            new.oversized_fallback = episode_copy(self.oversized_fallback)
         return new
 
     @property
@@ -117,10 +146,11 @@ class AfterstatePolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         """Clear the episode counters."""
         self._new_episode()
-        if self.fallback is not None:
-            from ...policies import reset_policy
+        from ...policies import reset_policy
 
-            reset_policy(self.fallback, seed)
+        for fb in (self.fallback, self.oversized_fallback):
+            if fb is not None:
+                reset_policy(fb, seed)
 
     def score(self, free: np.ndarray, items: list[tuple[int, int, np.ndarray]]) -> list[Decision]:
         """Score each orientation's placements and skip with the current counters.
@@ -207,8 +237,12 @@ class AfterstatePolicy(Policy):
             self._new_episode()
         self._area += item.area
         self._see_shape(w, h)
+        self._see_size(w, h, codec.orientations > 1)
         if self.fallback is not None and self.oversubscribed:
-            return self._fallback_act(observation, action_mask, item, skip, free)
+            return self._fallback_act(self.fallback, observation, action_mask, item, skip, free)
+        if self.oversized_fallback is not None and self._oversized:
+            fb = self.oversized_fallback
+            return self._fallback_act(fb, observation, action_mask, item, skip, free)
         mask = self.mask_for_item(free, item, action_mask)
         turns = []
         seen: list = []
@@ -240,6 +274,7 @@ class AfterstatePolicy(Policy):
         """Clear the episode's counters (an empty bin starts a new episode)."""
         self._t, self._discarded, self._area = 0, 0, 0
         self._shapes = (frozenset(), frozenset(), 0, 0)
+        self._oversized = False
 
     def _count(self, item, skipped: bool) -> None:
         """Count a decided item: one more seen, its area discarded when ``skipped``."""
@@ -247,10 +282,10 @@ class AfterstatePolicy(Policy):
             self._discarded += item.area
         self._t += 1
 
-    def _fallback_act(self, observation, action_mask, item, skip: int, free) -> int:
-        """The fallback's decision; a strong fallback is handed this episode's counters, and
-        one with ``act_item`` (max contact) the observation as decoded here (``free``)."""
-        fb = self.fallback
+    def _fallback_act(self, fb, observation, action_mask, item, skip: int, free) -> int:
+        """The decision of a gate's fallback ``fb``; a strong fallback is handed this episode's
+        counters, and one with ``act_item`` (max contact) the observation as decoded here
+        (``free``)."""
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
         if hasattr(fb, "act_item"):
