@@ -224,9 +224,15 @@ def test_skip_margin__the_20x20_model_places_unit_items_it_would_skip():
     one-line error when it is not a number in [0, 1]."""
     (items,) = BENCHMARKS["unit-20x20"].sequences(1)
     assert deeppack.load("20x20").skip_margin == 0.01
-    plain = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20", skip_margin=0), items)[0]
-    shipped = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20"), items)[0]
-    placed = run_episode(DeepPackEnv(20, 20), deeppack.load("20x20", skip_margin=0.02), items)[0]
+
+    def model(**kwargs):  # the model itself: unit items look like a cut to its cut gate
+        policy = deeppack.load("20x20", **kwargs)
+        policy.cut_fallback = None
+        return policy
+
+    plain = run_episode(DeepPackEnv(20, 20), model(skip_margin=0), items)[0]
+    shipped = run_episode(DeepPackEnv(20, 20), model(), items)[0]
+    placed = run_episode(DeepPackEnv(20, 20), model(skip_margin=0.02), items)[0]
     assert plain.pe < 0.5 and shipped.pe == 1.0 and placed.pe == 1.0
     for bad in ("x", -0.1, 2.0, float("nan"), True):
         with pytest.raises(ValueError, match="skip_margin"):
@@ -333,3 +339,95 @@ def test_generalist_orient__one_line_errors_for_what_does_not_combine():
         policy.symmetry = "transpose"
     with pytest.raises(ValueError, match="takes only symmetry and orient"):
         deeppack.load("generalist", skip_margin=0.1)
+
+
+def _no_cut_gate(name: str):
+    policy = deeppack.load(name)
+    policy.cut_fallback = None
+    return policy
+
+
+def test_cut_like_gate__on_a_cut_the_generalist_decides_from_the_fourth_item():
+    """The 10x10 strip model names the generalist for streams that look like a guillotine cut
+    (no piece larger than 5 x 5): the first three items are the model's own decisions, every
+    later one is the generalist's, handed the episode's counters, and the generalist's stream
+    statistics have counted every item of the episode, the three it did not decide included."""
+    from deeppack.agents.generalist.net import StreamStats
+
+    shipped, own = deeppack.load("10x10"), _no_cut_gate("10x10")
+    assert shipped.cut_after == 3 and shipped.largest_item == (5, 5)
+    seqs = [s for s in BENCHMARKS["cut-10x10"].sequences(12) if len(s) > 4]
+    assert len(seqs) >= 8
+    only_generalist = deeppack.load("10x10")
+    only_generalist.cut_after = 0  # the generalist from the first item
+    reference = deeppack.load("generalist")
+    for items in seqs:
+        a = _actions(shipped, [items], 10)[0]
+        b = _actions(own, [items], 10)[0]
+        assert a[:3] == b[:3]
+        stats = StreamStats()
+        for (w, h), action in zip(items, a, strict=False):
+            stats = stats.see(w, h, w * h, 10, 10)
+            if action == 100:  # skipped
+                stats = stats.discard(w * h)
+        assert shipped.cut_fallback.stats == stats
+        assert _actions(only_generalist, [items], 10) == _actions(reference, [items], 10)
+    assert any(
+        _actions(shipped, [s], 10) != _actions(own, [s], 10) for s in seqs
+    )  # the gate changes play
+
+
+def test_cut_like_gate__a_larger_item_hands_the_episode_back_to_the_model():
+    """On strips a piece larger than 5 x 5 soon comes: from it on the model decides alone, so an
+    episode whose first item is larger is the model's alone; polyominoes and a bin with turns
+    are never handed to the generalist (it packs rectangles without turns)."""
+    shipped, own = deeppack.load("10x10"), _no_cut_gate("10x10")
+    strips = [s for s in BENCHMARKS["strip-10x10"].sequences(40) if max(s[0]) > 5]
+    assert len(strips) >= 10
+    assert _actions(shipped, strips, 10) == _actions(own, strips, 10)
+    assert shipped.oversized and not shipped.looks_cut
+    from deeppack.evaluate import evaluate
+
+    for bench in ("poly-cut-10x10", "rot:strip-10x10"):
+        b = BENCHMARKS[bench]
+        seqs = b.sequences(6)
+        pa = [r.pe for r in evaluate(shipped, 10, 10, seqs, rotation=b.rotation)]
+        pb = [r.pe for r in evaluate(own, 10, 10, seqs, rotation=b.rotation)]
+        assert pa == pb, bench
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"after": -1}, "after must be an integer"),
+        ({"after": True}, "after must be an integer"),
+        ({"after": None}, "after must be an integer"),
+        ({"largest_item": [5]}, "largest_item must be"),
+        ({"fallback": "agent:10x10"}, "must be a heuristic or agent:NAME"),
+        ({"extra": 1}, "must be an object with 'fallback', 'largest_item', 'after'"),
+    ],
+)
+def test_cut_like_gate__a_malformed_entry_is_a_one_line_error(tmp_path, change, message):
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"10x10{suffix}", tmp_path / f"10x10{suffix}")
+    doc = json.loads((tmp_path / "10x10.json").read_text())
+    doc["meta"]["cut_like"].update(change)
+    (tmp_path / "10x10.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message):
+        deeppack.load(str(tmp_path / "10x10.json"))
+
+
+def test_cut_like_gate__both_gates_must_name_one_largest_item(tmp_path):
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"10x10{suffix}", tmp_path / f"10x10{suffix}")
+    doc = json.loads((tmp_path / "10x10.json").read_text())
+    doc["meta"]["oversized"] = {"fallback": "max-contact", "largest_item": [4, 4]}
+    (tmp_path / "10x10.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="name different items"):
+        deeppack.load(str(tmp_path / "10x10.json"))
+    twin = copy.copy(deeppack.load("10x10"))
+    assert twin.cut_fallback is not deeppack.load("10x10").cut_fallback

@@ -150,7 +150,10 @@ def _gated(policy: Any, path: Path) -> Any:
     - ``meta["oversized"]``: ``{"fallback": ..., "largest_item": [w, h]}``, the
       :attr:`~.afterstate.policy.AfterstatePolicy.oversized_fallback` once an item is wider
       than ``w`` or taller than ``h`` (:attr:`~.afterstate.policy.AfterstatePolicy.oversized`;
-      a model played turned, as ``agent:5x8`` plays the 8x5 model, turns it too).
+      a model played turned, as ``agent:5x8`` plays the 8x5 model, turns it too);
+    - ``meta["cut_like"]``: ``{"fallback": ..., "largest_item": [w, h], "after": k}``, the
+      :attr:`~.afterstate.policy.AfterstatePolicy.cut_fallback` from the ``k+1``-th item while
+      none was larger (:attr:`~.afterstate.policy.AfterstatePolicy.looks_cut`).
 
     Raises:
         ValueError: a malformed entry, naming the file and the field.
@@ -158,24 +161,38 @@ def _gated(policy: Any, path: Path) -> Any:
     spec = policy.meta.get("oversubscribed")
     if spec is not None:
         policy.fallback = _gate_fallback(policy, path, "oversubscribed", spec, ())
-    spec = policy.meta.get("oversized")
-    if spec is not None:
-        policy.oversized_fallback = _gate_fallback(
-            policy, path, "oversized", spec, ("largest_item",)
-        )
-        where = f"{path}: meta.oversized.largest_item"
-        largest = spec.get("largest_item")
-        if not (
-            isinstance(largest, list)
-            and len(largest) == 2
-            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in largest)
-        ):
-            raise ValueError(f"{where} must be [width, height], two positive integers")
-        w, h = largest
+    for key, fields in (("oversized", ("largest_item",)), ("cut_like", ("largest_item", "after"))):
+        spec = policy.meta.get(key)
+        if spec is None:
+            continue
+        fallback = _gate_fallback(policy, path, key, spec, fields)
+        largest = _largest_item(spec.get("largest_item"), f"{path}: meta.{key}.largest_item")
         if getattr(policy, "turned", False):  # the model's frame is this bin turned
-            w, h = h, w
-        policy.largest_item = (w, h)
+            largest = largest[::-1]
+        if policy.largest_item not in (None, largest):
+            raise ValueError(f"{path}: meta.oversized and meta.cut_like name different items")
+        policy.largest_item = largest
+        if key == "oversized":
+            policy.oversized_fallback = fallback
+            continue
+        after = spec.get("after")
+        if not (isinstance(after, int) and not isinstance(after, bool) and 0 <= after <= 10_000):
+            raise ValueError(f"{path}: meta.cut_like.after must be an integer 0..10000")
+        policy.cut_fallback, policy.cut_after = fallback, after
+        if hasattr(fallback, "play_bin"):  # the generalist counts this bin's items from the start
+            fallback.play_bin(*_bin_of(policy))
     return policy
+
+
+def _largest_item(value: object, where: str) -> tuple[int, int]:
+    """A gate's ``largest_item`` ``[width, height]`` as a pair, or a one-line error."""
+    if not (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)
+    ):
+        raise ValueError(f"{where} must be [width, height], two positive integers")
+    return (value[0], value[1])
 
 
 def _gate_fallback(policy: Any, path: Path, key: str, spec: object, fields: tuple) -> Any:

@@ -75,11 +75,18 @@ class AfterstatePolicy(Policy):
         self.fallback = None
         """The stream gate's policy (see :attr:`oversubscribed`), ``None`` for no gate."""
         self.largest_item: tuple[int, int] | None = None
-        """The widest and tallest item of the family the model was trained on (``meta
-        ["oversized"]["largest_item"]``), ``None`` for no such gate (see :attr:`oversized`)."""
+        """The widest and tallest piece of a guillotine cut of the bin (``largest_item`` of
+        ``meta["oversized"]`` or ``meta["cut_like"]``), ``None`` for neither gate (see
+        :attr:`oversized` and :attr:`looks_cut`)."""
         self.oversized_fallback = None
         """The policy that plays an episode once :attr:`oversized`, ``None`` for no gate."""
+        self.cut_fallback = None
+        """The policy that decides while the episode :attr:`looks_cut`, ``None`` for no gate."""
+        self.cut_after = 0
+        """Items the model decides itself before :attr:`looks_cut` can hold."""
         self._oversized = False
+        self._irregular = False  # an irregular item has come this episode
+        self._deciding = None  # the fallback deciding the current item, if any
 
     @property
     def oversubscribed(self) -> bool:
@@ -102,6 +109,23 @@ class AfterstatePolicy(Policy):
         family the gate never opens."""
         return self._oversized
 
+    @property
+    def looks_cut(self) -> bool:
+        """Whether the episode looks like a guillotine cut of the bin: more than
+        :attr:`cut_after` items have arrived, this one included, and none was larger than
+        :attr:`largest_item` (the largest piece a cut has). With a :attr:`cut_fallback`
+        (``meta["cut_like"]`` of a shipped model: the strip models name the generalist, which
+        packs cuts better) that policy decides while it holds; the first larger item ends it
+        for the rest of the episode (strips have such pieces, cuts never), and the model
+        decides again. The area gate (:attr:`oversubscribed`) comes first; an irregular item
+        ends it too, and in a bin with turns it is never asked (the generalist was trained on
+        rectangles without turns)."""
+        return (
+            self.largest_item is not None
+            and not (self._oversized or self._irregular)
+            and self._t >= self.cut_after
+        )
+
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
         :attr:`largest_item` (both ways when ``turns``)."""
@@ -122,6 +146,8 @@ class AfterstatePolicy(Policy):
             new.fallback = episode_copy(self.fallback)
         if self.oversized_fallback is not None:
             new.oversized_fallback = episode_copy(self.oversized_fallback)
+        if self.cut_fallback is not None:
+            new.cut_fallback = episode_copy(self.cut_fallback)
         return new
 
     @property
@@ -148,7 +174,7 @@ class AfterstatePolicy(Policy):
         self._new_episode()
         from ...policies import reset_policy
 
-        for fb in (self.fallback, self.oversized_fallback):
+        for fb in (self.fallback, self.oversized_fallback, self.cut_fallback):
             if fb is not None:
                 reset_policy(fb, seed)
 
@@ -216,6 +242,18 @@ class AfterstatePolicy(Policy):
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         """The best-scoring feasible action; skip only when skip scores best or nothing fits."""
         free, item = self.decode_item(observation)
+        return self.act_item(free, item, action_mask, observation)
+
+    def act_item(
+        self,
+        free: np.ndarray,
+        item,
+        action_mask: np.ndarray | None,
+        observation: np.ndarray | None = None,
+    ) -> int:
+        """:meth:`act` on an observation already decoded (:meth:`decode_item`): what a gate of
+        another strong model calls, so the observation is read once. ``observation`` is handed
+        to a fallback of this one that reads observations itself (``None``: rebuilt)."""
         w, h = item or (0, 0)
         H, W = free.shape
         cfg = self.config
@@ -238,10 +276,15 @@ class AfterstatePolicy(Policy):
         self._area += item.area
         self._see_shape(w, h)
         self._see_size(w, h, codec.orientations > 1)
+        self._irregular = self._irregular or not item.rectangular
+        plain = codec.orientations == 1  # the cut fallback decides in a bin without turns
         if self.fallback is not None and self.oversubscribed:
             return self._fallback_act(self.fallback, observation, action_mask, item, skip, free)
         if self.oversized_fallback is not None and self._oversized:
             fb = self.oversized_fallback
+            return self._fallback_act(fb, observation, action_mask, item, skip, free)
+        if self.cut_fallback is not None and self.looks_cut and plain:
+            fb = self.cut_fallback
             return self._fallback_act(fb, observation, action_mask, item, skip, free)
         mask = self.mask_for_item(free, item, action_mask)
         turns = []
@@ -274,13 +317,20 @@ class AfterstatePolicy(Policy):
         """Clear the episode's counters (an empty bin starts a new episode)."""
         self._t, self._discarded, self._area = 0, 0, 0
         self._shapes = (frozenset(), frozenset(), 0, 0)
-        self._oversized = False
+        self._oversized = self._irregular = False
+        if self.cut_fallback is not None and hasattr(self.cut_fallback, "_new_episode"):
+            self.cut_fallback._new_episode()  # its stream statistics start with the episode
 
     def _count(self, item, skipped: bool) -> None:
-        """Count a decided item: one more seen, its area discarded when ``skipped``."""
+        """Count a decided item: one more seen, its area discarded when ``skipped``. A strong
+        :attr:`cut_fallback` that did not decide it counts it too, so its own stream statistics
+        (the generalist's) hold every item of the episode when it is asked."""
         if skipped:
             self._discarded += item.area
         self._t += 1
+        fb = self.cut_fallback
+        if fb is not None and fb is not self._deciding and hasattr(fb, "_count"):
+            fb._count(item, skipped)
 
     def _fallback_act(self, fb, observation, action_mask, item, skip: int, free) -> int:
         """The decision of a gate's fallback ``fb``; a strong fallback is handed this episode's
@@ -288,11 +338,21 @@ class AfterstatePolicy(Policy):
         (``free``)."""
         if hasattr(fb, "_t") and hasattr(fb, "_discarded"):
             fb._t, fb._discarded, fb._area = self._t, self._discarded, 0
-        if hasattr(fb, "act_item"):
+        if isinstance(fb, AfterstatePolicy):
+            action = fb.act_item(free, item, action_mask, observation)
+        elif hasattr(fb, "act_item"):
             action = fb.act_item(free, item, action_mask)
         else:
+            if observation is None:  # decoded by a gate above: the env's encoding again
+                observation = np.stack([free, np.ones_like(free)])
+                m = item.mask
+                observation[1, : m.shape[0], : m.shape[1]] = 1 - m
             action = fb.act(observation, action_mask)
-        self._count(item, action == skip)
+        self._deciding = fb
+        try:
+            self._count(item, action == skip)
+        finally:
+            self._deciding = None
         return action
 
 

@@ -138,7 +138,14 @@ class GeneralistPolicy(AfterstatePolicy):
         self._cache: dict = {}
         self._cache_t: dict = {}
         self.bin_size = bin_size
-        super().__init__(_Bin(0, 0), name=name, meta=meta, symmetry=symmetry)
+        super().__init__(_Bin(*(bin_size or (0, 0))), name=name, meta=meta, symmetry=symmetry)
+
+    def play_bin(self, width: int, height: int) -> None:
+        """Play only the ``width x height`` bin from now on (as ``deeppack.load("WxH")`` names
+        it), so its stream statistics can count items before its first decision (a gate's
+        fallback, kept in step by the model it stands in for)."""
+        self.bin_size = (width, height)
+        self.config = _Bin(width, height)
 
     @property
     def symmetry(self) -> str:
@@ -178,20 +185,19 @@ class GeneralistPolicy(AfterstatePolicy):
         super().reset(seed)
         self._cache, self._cache_t = {}, {}
 
-    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+    def act_item(self, free, item, action_mask, observation=None) -> int:
         """The best-scoring feasible action (skip when skip scores best or nothing fits), in the
-        bin the observation shows."""
-        obs = np.asarray(observation)
-        if obs.ndim == 3:  # else decoding says what is wrong with it
-            H, W = obs.shape[-2:]
-            if self.bin_size is not None and self.bin_size != (W, H):
-                bw, bh = self.bin_size
-                raise ValueError(
-                    f"{self.name} is for a {bw} x {bh} bin, the observation is "
-                    f"{W} x {H} (agent:generalist plays any bin)"
-                )
-            self.config = _Bin(W, H)
-        return super().act(obs, action_mask)
+        bin the observation shows (decoded, as :meth:`act` and the gates of other models hand
+        it)."""
+        H, W = free.shape
+        if self.bin_size is not None and self.bin_size != (W, H):
+            bw, bh = self.bin_size
+            raise ValueError(
+                f"{self.name} is for a {bw} x {bh} bin, the observation is "
+                f"{W} x {H} (agent:generalist plays any bin)"
+            )
+        self.config = _Bin(W, H)
+        return super().act_item(free, item, action_mask, observation)
 
     def _new_episode(self) -> None:
         """Clear the counters and the stream statistics."""
