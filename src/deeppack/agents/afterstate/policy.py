@@ -324,12 +324,15 @@ class AfterstatePolicy(Policy):
     def _count(self, item, skipped: bool) -> None:
         """Count a decided item: one more seen, its area discarded when ``skipped``. A strong
         :attr:`cut_fallback` that did not decide it counts it too, so its own stream statistics
-        (the generalist's) hold every item of the episode when it is asked."""
+        (the generalist's) hold every item of the episode when it is asked; once the episode
+        can no longer look like a cut, it will not be asked again, and stops counting."""
         if skipped:
             self._discarded += item.area
         self._t += 1
         fb = self.cut_fallback
-        if fb is not None and fb is not self._deciding and hasattr(fb, "_count"):
+        if fb is None or fb is self._deciding or self._oversized or self._irregular:
+            return
+        if hasattr(fb, "_count"):
             fb._count(item, skipped)
 
     def _fallback_act(self, fb, observation, action_mask, item, skip: int, free) -> int:
