@@ -15,6 +15,18 @@ from deeppack.env import DeepPackEnv
 from deeppack.evaluate import run_episode
 
 
+def _edited(tmp_path, name: str, edit) -> str:
+    """The path of a copy of the shipped model ``name`` whose JSON meta ``edit(meta)`` changed."""
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    doc = json.loads((tmp_path / f"{name}.json").read_text())
+    edit(doc["meta"])
+    (tmp_path / f"{name}.json").write_text(json.dumps(doc))
+    return str(tmp_path / f"{name}.json")
+
+
 def test_gate__never_opens_on_perfectly_packable_streams():
     gated, plain = deeppack.load("5x5"), deeppack.load("5x5", gate=False)
     assert gated.fallback is not None and plain.fallback is None
@@ -152,15 +164,9 @@ def test_oversized_gate__turned_bins_and_turns():
     ],
 )
 def test_oversized_gate__a_malformed_entry_is_a_one_line_error(tmp_path, spec, message):
-    import deeppack.agents as agents
-
-    for suffix in (".json", ".safetensors"):
-        shutil.copy(agents.MODELS_DIR / f"5x5{suffix}", tmp_path / f"5x5{suffix}")
-    doc = json.loads((tmp_path / "5x5.json").read_text())
-    doc["meta"]["oversized"] = spec
-    (tmp_path / "5x5.json").write_text(json.dumps(doc))
+    path = _edited(tmp_path, "5x5", lambda meta: meta.update(oversized=spec))
     with pytest.raises(ValueError, match=message):
-        deeppack.load(str(tmp_path / "5x5.json"))
+        deeppack.load(path)
 
 
 def test_gate__copies_keep_their_own_fallback():
@@ -180,15 +186,9 @@ def test_gate__copies_keep_their_own_fallback():
     ],
 )
 def test_gate__a_model_file_names_a_heuristic_or_another_shipped_model(tmp_path, spec, message):
-    import deeppack.agents as agents
-
-    for suffix in (".json", ".safetensors"):
-        shutil.copy(agents.MODELS_DIR / f"5x5{suffix}", tmp_path / f"5x5{suffix}")
-    doc = json.loads((tmp_path / "5x5.json").read_text())
-    doc["meta"]["oversubscribed"] = spec
-    (tmp_path / "5x5.json").write_text(json.dumps(doc))
+    path = _edited(tmp_path, "5x5", lambda meta: meta.update(oversubscribed=spec))
     with pytest.raises(ValueError, match=message):
-        deeppack.load(str(tmp_path / "5x5.json"))
+        deeppack.load(path)
 
 
 def test_generalist_gate__max_contact_once_the_items_outweigh_the_bin():
@@ -408,26 +408,15 @@ def test_cut_like_gate__a_larger_item_hands_the_episode_back_to_the_model():
     ],
 )
 def test_cut_like_gate__a_malformed_entry_is_a_one_line_error(tmp_path, change, message):
-    import deeppack.agents as agents
-
-    for suffix in (".json", ".safetensors"):
-        shutil.copy(agents.MODELS_DIR / f"10x10{suffix}", tmp_path / f"10x10{suffix}")
-    doc = json.loads((tmp_path / "10x10.json").read_text())
-    doc["meta"]["cut_like"].update(change)
-    (tmp_path / "10x10.json").write_text(json.dumps(doc))
+    path = _edited(tmp_path, "10x10", lambda meta: meta["cut_like"].update(change))
     with pytest.raises(ValueError, match=message):
-        deeppack.load(str(tmp_path / "10x10.json"))
+        deeppack.load(path)
 
 
 def test_cut_like_gate__both_gates_must_name_one_largest_item(tmp_path):
-    import deeppack.agents as agents
-
-    for suffix in (".json", ".safetensors"):
-        shutil.copy(agents.MODELS_DIR / f"10x10{suffix}", tmp_path / f"10x10{suffix}")
-    doc = json.loads((tmp_path / "10x10.json").read_text())
-    doc["meta"]["oversized"] = {"fallback": "max-contact", "largest_item": [4, 4]}
-    (tmp_path / "10x10.json").write_text(json.dumps(doc))
+    oversized = {"fallback": "max-contact", "largest_item": [4, 4]}
+    path = _edited(tmp_path, "10x10", lambda meta: meta.update(oversized=oversized))
     with pytest.raises(ValueError, match="name different items"):
-        deeppack.load(str(tmp_path / "10x10.json"))
+        deeppack.load(path)
     twin = copy.copy(deeppack.load("10x10"))
     assert twin.cut_fallback is not deeppack.load("10x10").cut_fallback
