@@ -135,6 +135,21 @@ class AfterstatePolicy(Policy):
         fits = (w <= mw and h <= mh) or (turns and h <= mw and w <= mh)
         self._oversized = not fits
 
+    _GATES = ("fallback", "oversized_fallback", "cut_fallback")
+    """The attributes that hold a gate's policy, in the order the gates are asked (each is
+    copied with the model and reset with it)."""
+
+    def _gate_for(self, plain: bool):
+        """The policy of the first gate open for this item (area, oversized, cut; the cut gate
+        only when ``plain``: a bin without turns), ``None`` when none is."""
+        if self.fallback is not None and self.oversubscribed:
+            return self.fallback
+        if self.oversized_fallback is not None and self._oversized:
+            return self.oversized_fallback
+        if self.cut_fallback is not None and plain and self.looks_cut:
+            return self.cut_fallback
+        return None
+
     def __copy__(self) -> AfterstatePolicy:
         """A copy with its own episode state (the networks shared) and its own copy of the
         fallback."""
@@ -142,12 +157,10 @@ class AfterstatePolicy(Policy):
 
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
-        if self.fallback is not None:
-            new.fallback = episode_copy(self.fallback)
-        if self.oversized_fallback is not None:
-            new.oversized_fallback = episode_copy(self.oversized_fallback)
-        if self.cut_fallback is not None:
-            new.cut_fallback = episode_copy(self.cut_fallback)
+        for name in self._GATES:
+            fb = getattr(self, name)
+            if fb is not None:
+                setattr(new, name, episode_copy(fb))
         return new
 
     @property
@@ -174,7 +187,8 @@ class AfterstatePolicy(Policy):
         self._new_episode()
         from ...policies import reset_policy
 
-        for fb in (self.fallback, self.oversized_fallback, self.cut_fallback):
+        for name in self._GATES:
+            fb = getattr(self, name)
             if fb is not None:
                 reset_policy(fb, seed)
 
@@ -245,15 +259,11 @@ class AfterstatePolicy(Policy):
         return self.act_item(free, item, action_mask, observation)
 
     def act_item(
-        self,
-        free: np.ndarray,
-        item,
-        action_mask: np.ndarray | None,
-        observation: np.ndarray | None = None,
+        self, free: np.ndarray, item, action_mask: np.ndarray | None, observation: np.ndarray
     ) -> int:
-        """:meth:`act` on an observation already decoded (:meth:`decode_item`): what a gate of
-        another strong model calls, so the observation is read once. ``observation`` is handed
-        to a fallback of this one that reads observations itself (``None``: rebuilt)."""
+        """:meth:`act` on ``observation`` already decoded (:meth:`decode_item`): what a gate of
+        another strong model calls, so the observation is read once; a fallback of this one
+        that reads observations itself is handed ``observation``."""
         w, h = item or (0, 0)
         H, W = free.shape
         cfg = self.config
@@ -277,14 +287,8 @@ class AfterstatePolicy(Policy):
         self._see_shape(w, h)
         self._see_size(w, h, codec.orientations > 1)
         self._irregular = self._irregular or not item.rectangular
-        plain = codec.orientations == 1  # the cut fallback decides in a bin without turns
-        if self.fallback is not None and self.oversubscribed:
-            return self._fallback_act(self.fallback, observation, action_mask, item, skip, free)
-        if self.oversized_fallback is not None and self._oversized:
-            fb = self.oversized_fallback
-            return self._fallback_act(fb, observation, action_mask, item, skip, free)
-        if self.cut_fallback is not None and self.looks_cut and plain:
-            fb = self.cut_fallback
+        fb = self._gate_for(plain=codec.orientations == 1)
+        if fb is not None:
             return self._fallback_act(fb, observation, action_mask, item, skip, free)
         mask = self.mask_for_item(free, item, action_mask)
         turns = []
@@ -346,10 +350,6 @@ class AfterstatePolicy(Policy):
         elif hasattr(fb, "act_item"):
             action = fb.act_item(free, item, action_mask)
         else:
-            if observation is None:  # decoded by a gate above: the env's encoding again
-                observation = np.stack([free, np.ones_like(free)])
-                m = item.mask
-                observation[1, : m.shape[0], : m.shape[1]] = 1 - m
             action = fb.act(observation, action_mask)
         self._deciding = fb
         try:

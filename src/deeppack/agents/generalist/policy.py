@@ -185,7 +185,7 @@ class GeneralistPolicy(AfterstatePolicy):
         super().reset(seed)
         self._cache, self._cache_t = {}, {}
 
-    def act_item(self, free, item, action_mask, observation=None) -> int:
+    def act_item(self, free, item, action_mask, observation) -> int:
         """The best-scoring feasible action (skip when skip scores best or nothing fits), in the
         bin the observation shows (decoded, as :meth:`act` and the gates of other models hand
         it)."""
