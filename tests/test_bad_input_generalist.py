@@ -339,12 +339,20 @@ def _train(argv: list[str], capsys) -> tuple[int, str]:
         (["--time-budget-s", "-1"], "--time-budget-s must be a finite number"),
         (["--skip-margin", "nan"], "skip_margin must be a finite number"),
         (["--init", "nosuch.json"], "not found"),
+        (["--rollout-model", "nosuch.json"], "not found"),
     ],
 )
 def test_train_cli__bad_options_are_one_line_exit_2_before_any_work(tmp_path, capsys, flags, match):
     rc, err = _train(["--out", str(tmp_path / "m"), *flags], capsys)
     assert rc == 2 and match in err and "\n" not in err, err
     assert not any(tmp_path.iterdir())
+
+
+def test_train_cli__two_rollout_policies_are_refused(tmp_path, capsys):
+    js = _model(tmp_path)
+    argv = ["--out", str(tmp_path / "m"), "--rollout-model", str(js), "--prior-rollouts"]
+    rc, err = _train(argv, capsys)
+    assert rc == 2 and "name two rollout policies" in err and "\n" not in err
 
 
 def test_train_cli__init_of_another_shape_is_refused(tmp_path, capsys):

@@ -147,6 +147,36 @@ def test_branch_sample__options_share_one_future(prior_rollouts):
     assert 1 <= len(many) <= 4
 
 
+def test_branch_sample__rollout_net_plays_the_branches_out():
+    """With a frozen ``rollout_net`` the options are played out by it, not by the net being
+    trained: a net whose learned part is zero plays the prior, so branching with it as the
+    rollout net gives the returns of ``prior_rollouts`` exactly, and the trained net's own
+    rollouts give other returns somewhere."""
+    from deeppack.training.generalist import branch_sample
+
+    trained, prior = _random_net(seed=4), _prior_only()
+    gen = make_generator("cut")
+    differ, seen = False, 0
+    for seed in range(8):
+        items = gen(np.random.default_rng(seed), 8, 6).items
+
+        def sample(seed=seed, items=items, **kw):
+            rng = np.random.default_rng(100 + seed)  # the same branch point each time
+            return branch_sample(trained, items, 8, 6, 0.0, rng, points=2, **kw)
+
+        frozen, reference, own = sample(rollout_net=prior), sample(prior_rollouts=True), sample()
+        assert len(frozen) == len(reference) == len(own)
+        for (grids, g, y), (grids_r, g_r, y_r), (_, _, y_own) in zip(
+            frozen, reference, own, strict=True
+        ):
+            seen += 1
+            np.testing.assert_array_equal(grids, grids_r)  # the options: the trained net's
+            np.testing.assert_array_equal(g, g_r)
+            np.testing.assert_array_equal(y, y_r)
+            differ |= not np.array_equal(y, y_own)
+    assert seen >= 4 and differ
+
+
 def test_prior_only__is_the_net_with_its_learned_part_at_zero():
     net = _prior_only()
     rng = np.random.default_rng(8)

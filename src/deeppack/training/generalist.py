@@ -83,6 +83,9 @@ class GeneralistTrainConfig:
     prior_rollouts: bool = False
     """Play the branches out with the prior policy (fast, and a fixed target: ``V`` learns the
     prior's action values) instead of the current greedy one."""
+    rollout_model: str = ""
+    """Play the branches out greedily with this frozen generalist model instead (``V`` learns
+    its action values: with ``init`` the same model, a second step of policy iteration)."""
     eps_start: float = 0.05
     """Chance of a random placement among the scored ones, at the first round ..."""
     eps_end: float = 0.01
@@ -152,15 +155,17 @@ def branch_sample(
     rng: np.random.Generator,
     points: int = 1,
     prior_rollouts: bool = False,
+    rollout_net: ConvValueNet | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Every option of a decision played out on the same future (common random numbers), at
     ``points`` random decisions of one episode.
 
     Plays epsilon-greedily; at each chosen decision takes every scored placement and skip, and
-    plays the rest of the *same* sequence greedily from each afterstate (with the prior policy
-    when ``prior_rollouts``: then ``V`` learns the prior's action values, and acting on them is a
-    step of policy improvement over it). Returns one ``(bins (n, H, W), g (n, N_GLOBALS), area
-    placed after each over W*H (n,))`` per decision that had something to place.
+    plays the rest of the *same* sequence greedily from each afterstate: with the net itself, or
+    with the prior policy when ``prior_rollouts`` (then ``V`` learns the prior's action values,
+    and acting on them is a step of policy improvement over it), or with ``rollout_net``.
+    Returns one ``(bins (n, H, W), g (n, N_GLOBALS), area placed after each over W*H (n,))``
+    per decision that had something to place.
     """
     codec = ActionCodec(width, height)
     HW = width * height
@@ -181,10 +186,16 @@ def branch_sample(
         dec = score_item(net, state.free, w, h, feas, stats)
         actions = [codec.encode(r, c) for r, c in zip(dec.rows, dec.cols, strict=True)]
         grids, gs, future = [], [], []
+        player = net if rollout_net is None else rollout_net
         for action in [*actions, codec.skip]:
             after, seen = _step(state, stats, (w, h), action, codec)
             end, _ = play(
-                net, items[t + 1 :], width, height, start=(after, seen), prior_only=prior_rollouts
+                player,
+                items[t + 1 :],
+                width,
+                height,
+                start=(after, seen),
+                prior_only=prior_rollouts,
             )
             free = after.free
             per = np.array([free_perimeter(free) / HW], np.float32)
@@ -309,6 +320,7 @@ def train(cfg: GeneralistTrainConfig, out: str | Path, log: str | Path | None = 
     opt = torch.optim.Adam(module.parameters(), lr=cfg.lr)
     replay = GroupReplay(cfg.replay_per_size, cfg.net.top_k + 1 if cfg.net.top_k else 16)
     gens = {f: make_generator(f) for f in cfg.families}
+    rollout_net = load_generalist(cfg.rollout_model).net if cfg.rollout_model else None
     val = validation_set(cfg)
     t0 = time.time()
     best: dict = {"val_pe": -1.0}
@@ -348,7 +360,7 @@ def train(cfg: GeneralistTrainConfig, out: str | Path, log: str | Path | None = 
                 fam = cfg.families[int(rng.integers(len(cfg.families)))]
                 items = [tuple(it) for it in gens[fam](rng, W, H).items]
                 for sample in branch_sample(
-                    net, items, W, H, eps, rng, cfg.branch_points, cfg.prior_rollouts
+                    net, items, W, H, eps, rng, cfg.branch_points, cfg.prior_rollouts, rollout_net
                 ):
                     replay.add(*sample)
             losses = []
@@ -438,8 +450,16 @@ def check_args(a) -> GeneralistTrainConfig:
                 f"{list(init.hidden)}, coords {init.coords}; this run asks for channels "
                 f"{list(net.channels)}, hidden {list(net.hidden)}, coords {net.coords}"
             )
+    if a.rollout_model:
+        if a.prior_rollouts:
+            raise ValueError("--rollout-model and --prior-rollouts name two rollout policies")
+        load_generalist(a.rollout_model)  # a one-line error for a bad model file
     cfg = GeneralistTrainConfig(
-        net=net, families=families, init=a.init, prior_rollouts=a.prior_rollouts
+        net=net,
+        families=families,
+        init=a.init,
+        prior_rollouts=a.prior_rollouts,
+        rollout_model=a.rollout_model,
     )
     for k in ARG_RANGES:
         if getattr(a, k) is not None:
@@ -469,6 +489,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--" + f.replace("_", "-"), type=float, default=None)
     p.add_argument("--coords", action="store_true", help="add the coordinate input planes")
     p.add_argument("--prior-rollouts", action="store_true", help="play branches out with the prior")
+    p.add_argument(
+        "--rollout-model", default="", help="play branches out with this frozen generalist model"
+    )
     p.add_argument("--skip-margin", type=float, default=GeneralistConfig.skip_margin)
     a = p.parse_args(argv)
     try:
