@@ -271,6 +271,30 @@ def test_pooled_placements__the_local_update_equals_the_full_pass(channels, coor
         np.testing.assert_allclose(local, full, atol=1e-5)
 
 
+@pytest.mark.parametrize(
+    "shape, pad", [((1, 10, 10), True), ((3, 13, 11), False), ((2, 40, 40), True)]
+)
+def test_conv__one_product_of_the_windows_equals_nine_shifted_products(monkeypatch, shape, pad):
+    """A convolution computed as one product of the copied 3 x 3 windows (small inputs) and as
+    nine shifted products (past ``IM2COL_BYTES``) agree to float32 rounding, on both layers."""
+    import deeppack.agents.generalist.net as gnet
+
+    net = _random_net(GeneralistConfig(channels=(8, 16), coords=True), seed=5)
+    rng = np.random.default_rng(11)
+    for i, cin in enumerate((4, 8)):
+        x = rng.random((*shape, cin), dtype=np.float32)
+        one = net._conv(i, x, pad)
+        monkeypatch.setattr(gnet, "IM2COL_BYTES", 0)
+        nine = net._conv(i, x, pad)
+        monkeypatch.undo()
+        assert (
+            one.shape
+            == nine.shape
+            == (shape[0], *(s if pad else s - 2 for s in shape[1:]), (8, 16)[i])
+        )
+        np.testing.assert_allclose(one, nine, rtol=1e-5, atol=1e-5)
+
+
 def test_feature_cache__decides_as_the_full_pass_and_finds_the_next_bin():
     """The policy's cache of feature maps (patched from the placement windows) gives the same
     decisions as recomputing every bin, and after a placement the next bin is found in it."""

@@ -540,6 +540,34 @@ def test_the_rest_of_deeppack_never_imports_fastapi():
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.parametrize("size", [(10, 10), (5, 5), (8, 5), (7, 9)])
+def test_decide__hands_strong_agents_the_item_and_decides_as_act_does(size):
+    """The server hands a strong agent its item without reading it back from the observation
+    (``bins.act``): over random streams (cut-like, then oversized, so every gate opens) each
+    answer's action is the one ``policy.act(observation, mask)`` of an independent copy gives."""
+    from deeppack.serve.bins import fork
+
+    W, H = size
+    rng = np.random.default_rng(W * 100 + H)
+    cache = PolicyCache()
+    name = f"agent:{W}x{H}"
+    for episode in range(6):
+        b = Bin(f"b{episode}", W, H, name)
+        twin = fork(cache.get(name), b.seed)
+        for t in range(3 * W * H):
+            big = t >= 6 and episode % 2  # from the 7th item on, items up to the bin's size
+            w = int(rng.integers(1, (W if big else max(1, W // 2)) + 1))
+            h = int(rng.integers(1, (H if big else max(1, H // 2)) + 1))
+            item = check_item(w, h, W, H)
+            obs, mask = observe(b.state, item, b.codec)
+            want = int(twin.act(obs, mask))
+            ans, nxt = b.decide(cache, item)
+            assert ans["action"] == want, (size, episode, t)
+            b.commit(json.dumps(ans), nxt, None, None)
+            if nxt.full or b.state.pe >= 1.0:
+                break
+
+
 def test_replayed_policy__matches_an_uninterrupted_one():
     """After a restart a bin's policy is rebuilt by replaying its history: same next action."""
     items = ITEMS[:12]

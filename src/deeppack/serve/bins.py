@@ -202,6 +202,21 @@ def observe(state: PackState, item: Item, codec: ActionCodec) -> tuple[np.ndarra
     return obs, codec.mask(feasible, turned)
 
 
+def act(policy: Any, obs: np.ndarray, mask: np.ndarray, item: Item) -> int:
+    """``policy.act(obs, mask)`` for the observation :func:`observe` built from ``item``; a
+    strong agent whose ``act`` is the base one is handed the item as it is, without reading it
+    back from the observation (the same decision, about 30 µs sooner)."""
+    from ..agents.afterstate.policy import AfterstatePolicy
+
+    if (
+        item.rectangular
+        and isinstance(policy, AfterstatePolicy)
+        and type(policy).act is AfterstatePolicy.act
+    ):
+        return policy.act_item(obs[0], item, mask, obs)
+    return policy.act(obs, mask)
+
+
 def seen_state(state: PackState, free: np.ndarray) -> PackState:
     """``state`` with its grid replaced by one a camera read: cells seen occupied that no answer
     placed keep id 0 (drawn as "seen"), cells seen free lose their id."""
@@ -371,7 +386,7 @@ class Bin:
         codec = self.codec
         state = self.state if seen is None else seen_state(self.state, seen)
         obs, mask = observe(state, item, codec)
-        action = int(policy.act(obs, mask))
+        action = int(act(policy, obs, mask, item))
         nxt, placement, invalid = transition.step(state, item, action, codec)
         ans: dict[str, Any] = {
             "step": nxt.t,

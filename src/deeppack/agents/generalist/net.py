@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ... import limits
 from ...limits import kept
 
 GLOBALS = (
@@ -48,6 +49,9 @@ GLOBALS = (
 N_GLOBALS = len(GLOBALS)
 SIDE_SCALE = 40.0
 """Sides enter ``g`` over this (the largest shipped bin's side)."""
+IM2COL_BYTES = 128 * 1024
+"""Largest window copy (bytes) a convolution makes to compute as one product
+(:meth:`ConvValueNet._conv`); larger inputs take nine products instead."""
 
 
 @dataclass(frozen=True)
@@ -253,18 +257,32 @@ class ConvValueNet:
 
     def _conv(self, i: int, x: np.ndarray, pad: bool) -> np.ndarray:
         """Convolution ``i`` (ReLU after) of ``(B, h, w, C)`` planes: the same size with
-        ``pad`` (zeros around), else the ``(B, h-2, w-2, C')`` valid part."""
+        ``pad`` (zeros around), else the ``(B, h-2, w-2, C')`` valid part.
+
+        Up to :data:`IM2COL_BYTES` of input windows, one product of the ``(B*h*w, 9*C)``
+        windows with the kernel (2-3 times faster than nine on a bin up to 20 x 20, where each
+        of numpy's stacked products is a loop over rows); beyond, nine shifted products, one per
+        tap, summed (no 9-fold copy of a large input). The two differ in the last bits only."""
         taps, b = self.convs[i]
         if pad:
-            x = np.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
-        h, wd = x.shape[1] - 2, x.shape[2] - 2
-        # nine shifted products, one per tap, summed: no (B, h, w, C*9) window copy, which
-        # on a 40 x 40 bin cost about 8 times the products
-        y = x[:, :h, :wd] @ taps[0, 0]
-        for dy in range(3):
-            for dx in range(3):
-                if dy or dx:
-                    y += x[:, dy : dy + h, dx : dx + wd] @ taps[dy, dx]
+            B, h0, w0, C = x.shape
+            xp = np.zeros((B, h0 + 2, w0 + 2, C), np.float32)
+            xp[:, 1:-1, 1:-1] = x
+            x = xp
+        B, hp, wp, C = x.shape
+        h, wd = hp - 2, wp - 2
+        if 36 * B * h * wd * C <= IM2COL_BYTES:
+            cols = np.empty((B, h, wd, 3, 3, C), np.float32)
+            for dy in range(3):
+                for dx in range(3):
+                    cols[:, :, :, dy, dx] = x[:, dy : dy + h, dx : dx + wd]
+            y = (cols.reshape(-1, 9 * C) @ taps.reshape(9 * C, -1)).reshape(B, h, wd, -1)
+        else:
+            y = x[:, :h, :wd] @ taps[0, 0]
+            for dy in range(3):
+                for dx in range(3):
+                    if dy or dx:
+                        y += x[:, dy : dy + h, dx : dx + wd] @ taps[dy, dx]
         y += b
         np.maximum(y, 0, out=y)
         return y
@@ -273,16 +291,20 @@ class ConvValueNet:
         """Bytes of the largest arrays :meth:`pooled_placements` builds for ``K`` placements of a
         ``w x h`` item on an ``H x W`` bin: the stacked windows around the item, and each
         convolution's padded input, output and one tap's product, over the whole bin and over
-        the ``K`` windows."""
+        the ``K`` windows, plus its window copy (at most :data:`IM2COL_BYTES`)."""
         M = 2 * len(self.convs)
         cin, hh, ww = n_planes(self.config), h + 2 * M, w + 2 * M
         most = K * hh * ww * cin  # the stacked windows
+        copy = 0  # the largest window copy a convolution makes (bytes)
         for c in self.config.channels:
             full = (H + 2) * (W + 2) * cin + 2 * H * W * c
             hh, ww = hh - 2, ww - 2
             most = max(most, full, K * ((hh + 2) * (ww + 2) * cin + 2 * hh * ww * c))
+            for cells in (H * W, K * hh * ww):
+                if 36 * cells * cin <= IM2COL_BYTES:
+                    copy = max(copy, 36 * cells * cin)
             cin = c
-        return 4 * most
+        return 4 * most + copy
 
     def feature_maps(self, grids: np.ndarray) -> np.ndarray:
         """The last convolution's output: ``(B, H, W, C)`` for ``(B, H, W)`` 0/1 free maps."""
@@ -317,24 +339,23 @@ class ConvValueNet:
         bin itself for skip) to their feature maps, patched from the windows, so the next
         decision finds its bin there.
         """
-        from ...limits import MAX_DECISION_BYTES
-
         H, W = free.shape
         L = len(self.convs)
         M = 2 * L
         need = self.decision_bytes(H, W, rows.size, w, h)
-        if need > MAX_DECISION_BYTES:
+        if need > limits.MAX_DECISION_BYTES:
             raise ValueError(
                 f"this generalist (channels {list(self.config.channels)}, top_k "
                 f"{self.config.top_k}) needs {need / 2**30:.1f} GiB to score {rows.size} "
                 f"placements of a {w} x {h} item on a {W} x {H} bin; at most "
-                f"{MAX_DECISION_BYTES / 2**30:.0f} GiB (deeppack.limits.MAX_DECISION_BYTES)"
+                f"{limits.MAX_DECISION_BYTES / 2**30:.0f} GiB (deeppack.limits.MAX_DECISION_BYTES)"
             )
         key = (free.shape, free.tobytes())
         based = None if cache is None else cache.get(key)
         if based is None:
             base = self.feature_maps(free[None])[0]  # (H, W, C)
-            based = np.pad(base, ((L, L), (L, L), (0, 0)))
+            based = np.zeros((H + 2 * L, W + 2 * L, base.shape[2]), np.float32)
+            based[L : L + H, L : L + W] = base
         total = based.sum(axis=(0, 1))
         K = rows.size
         if K == 0:
@@ -360,7 +381,7 @@ class ConvValueNet:
             cache[key] = based
             # one patched map per placement; beyond the budget the next decision recomputes
             for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
-                if (k + 2) * based.nbytes > MAX_DECISION_BYTES:
+                if (k + 2) * based.nbytes > limits.MAX_DECISION_BYTES:
                     break
                 patched = based.copy()
                 patched[r : r + h + 2 * L, c : c + w + 2 * L] = x[k]
