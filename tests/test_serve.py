@@ -568,6 +568,28 @@ def test_decide__hands_strong_agents_the_item_and_decides_as_act_does(size):
                 break
 
 
+def test_answer_text__is_json_dumps_of_the_answer_exactly():
+    """The server's answer text, its grid rows kept from earlier answers, is byte for byte
+    ``json.dumps`` of the answer, for rectangle and polyomino bins of many sizes (rows seen
+    before and new ones), and parses back to the answer."""
+    from deeppack.serve.bins import answer_text
+
+    rng = np.random.default_rng(12)
+    cache = PolicyCache()
+    for W, H, policy, items in (
+        (10, 10, "agent:10x10", "rect"),
+        (3, 7, "max-contact", "rect"),
+        (12, 5, "first-fit", "polyomino"),
+    ):
+        b = Bin(f"t{W}x{H}", W, H, policy, items=items)
+        for _ in range(3 * W):
+            w, h = int(rng.integers(1, W // 2 + 1)), int(rng.integers(1, H // 2 + 1))
+            ans, nxt = b.decide(cache, check_item(w, h, W, H))
+            text = answer_text(ans, nxt.free)
+            assert text == json.dumps(ans) and json.loads(text) == ans
+            b.commit(text, nxt, None, None)
+
+
 def test_replayed_policy__matches_an_uninterrupted_one():
     """After a restart a bin's policy is rebuilt by replaying its history: same next action."""
     items = ITEMS[:12]

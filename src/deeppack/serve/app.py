@@ -43,6 +43,7 @@ from .bins import (
     Bin,
     BinError,
     PolicyCache,
+    answer_text,
     check_item,
     check_mask,
     check_policy_name,
@@ -382,7 +383,7 @@ class Service:
             if key is not None and key in b.keys:
                 return _first_answer(b, key, digest), True
             ans, nxt = b.decide(self.cache, item)
-            text = json.dumps(ans)
+            text = answer_text(ans, nxt.free)
             b.check_room()
             await self.write(
                 [self.step_row(b, ans, text, key, digest)],

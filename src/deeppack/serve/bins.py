@@ -217,6 +217,30 @@ def act(policy: Any, obs: np.ndarray, mask: np.ndarray, item: Item) -> int:
     return policy.act(obs, mask)
 
 
+_ROWS: dict[bytes, str] = {}
+"""JSON text of grid rows by their bytes (a few thousand distinct rows in use; emptied when
+full)."""
+MAX_ROWS = 65536
+
+
+def answer_text(ans: dict, free: np.ndarray) -> str:
+    """``json.dumps(ans)`` for an answer whose ``"grid"`` is ``free.tolist()``, the same text,
+    each row's JSON kept from the last time that row was seen (encoding the grid was about a
+    twentieth of the server's time per placement)."""
+    rows = []
+    for row in free:
+        key = row.tobytes()
+        text = _ROWS.get(key)
+        if text is None:
+            if len(_ROWS) >= MAX_ROWS:
+                _ROWS.clear()
+            text = _ROWS[key] = json.dumps(row.tolist())
+        rows.append(text)
+    head, found, tail = json.dumps({**ans, "grid": None}).partition('"grid": null')
+    assert found, "an answer has a grid"
+    return head + '"grid": [' + ", ".join(rows) + "]" + tail
+
+
 def seen_state(state: PackState, free: np.ndarray) -> PackState:
     """``state`` with its grid replaced by one a camera read: cells seen occupied that no answer
     placed keep id 0 (drawn as "seen"), cells seen free lose their id."""
