@@ -46,9 +46,18 @@ HEURISTICS = [
     "first-fit",
     "max-contact",
     "random",
+    "columns",
 ]
 # Rules that consider every feasible position, so they skip only when nothing fits.
-ALWAYS_PLACE = ["maxrects-bssf", "maxrects-bl", "maxrects-cp", "first-fit", "max-contact", "random"]
+ALWAYS_PLACE = [
+    "maxrects-bssf",
+    "maxrects-bl",
+    "maxrects-cp",
+    "first-fit",
+    "max-contact",
+    "random",
+    "columns",
+]
 
 RECTPACK = {
     "maxrects-bssf": MaxRectsBssf,

@@ -176,14 +176,15 @@ def test_cli_reproduce__episodes_20_writes_every_table(tmp_path, capsys):
     assert md == capsys.readouterr().out.rstrip("\n") + "\n"
     for heading in ("Table I:", "Table II:", "Table II(c)", "Fig. 6", "Distance to the limit"):
         assert heading in md
-    # the nine rectangle heuristics: not random, the stream options' or the polyomino baseline
+    # the ten rectangle heuristics (the nine cross-checked against rectpack, and columns): not
+    # random, the stream options' or the polyomino baseline
     stream = ("lookahead-", "buffer-", "bins-")
     names = [
         n
         for n in policies.available()
         if n not in ("random", "bottom-left-fill") and not n.startswith(stream)
     ]
-    assert len(names) == 9
+    assert len(names) == 10 and "columns" in names
     data = json.loads((out / "reproduce.json").read_text())
     assert data["policies"] == [n for n in data["policies"] if n in names]
     assert sorted(data["policies"]) == sorted(names)

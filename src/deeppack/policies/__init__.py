@@ -47,6 +47,7 @@ _REGISTRY: dict[str, str] = {
     "bins-first-fit": "deeppack.policies.stream:BinsFirstFit",
     "bins-best-fit": "deeppack.policies.stream:BinsBestFit",
     "bins-max-contact": "deeppack.policies.stream:BinsMaxContact",
+    "columns": "deeppack.policies.columns:Columns",
 }
 
 

@@ -1,0 +1,74 @@
+"""The columns rule (``deeppack.policies.columns``): strips rebuilt, either way round."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from deeppack import benchmarks, policies
+from deeppack import grid as G
+from deeppack.env import DeepPackEnv
+from deeppack.evaluate import run_episode
+
+
+def _strips(rng, W: int, H: int) -> list[tuple[int, int]]:
+    """A strip cut of a ``W x H`` bin whose strips all have different widths, shuffled."""
+    while True:
+        cuts = np.sort(rng.choice(np.arange(1, W), size=int(rng.integers(0, W)), replace=False))
+        widths = np.diff([0, *cuts, W])
+        if len(set(widths.tolist())) == len(widths):
+            break
+    items = []
+    for w in widths:
+        parts = int(rng.integers(1, H + 1))
+        rows = np.sort(rng.choice(np.arange(1, H), size=parts - 1, replace=False))
+        items += [(int(w), int(h)) for h in np.diff([0, *rows, H])]
+    rng.shuffle(items)
+    return items
+
+
+@pytest.mark.parametrize("W, H", [(10, 10), (7, 4), (1, 6), (20, 20), (12, 30)])
+def test_strips_of_distinct_widths__packed_whole_either_way_round(W, H):
+    """Each width's pieces stack into one column exactly as tall as the bin, and the columns
+    side by side fill it: PE 1 on every such strip cut; the same stream turned, with rows."""
+    rng = np.random.default_rng(W * 31 + H)
+    for _ in range(20):
+        items = _strips(rng, W, H)
+        rec, _ = run_episode(DeepPackEnv(W, H), policies.get("columns", orient="columns"), items)
+        assert rec.pe == 1.0 and rec.invalid == 0
+        turned = [(h, w) for w, h in items]
+        rec, _ = run_episode(DeepPackEnv(H, W), policies.get("columns", orient="rows"), turned)
+        assert rec.pe == 1.0 and rec.invalid == 0
+
+
+def test_strip_benchmark__stacks_far_denser_than_max_contact():
+    """On the first 200 strip-10x10 sequences the rule (orientation from the stream) packs
+    about 96 % (96.5 when this test was written), max contact about 87 %."""
+    b = benchmarks.get("strip-10x10")
+    seqs = b.sequences(200)
+    pe = {}
+    for name in ("columns", "max-contact"):
+        env = DeepPackEnv(10, 10)
+        pe[name] = np.mean([run_episode(env, policies.get(name), s)[0].pe for s in seqs])
+    assert pe["columns"] > 0.95 > 0.90 > pe["max-contact"]
+
+
+def test_orient_stream__turns_when_heights_repeat_more_than_widths():
+    """Two items of one height and two widths: rows, so the second goes beside the first; two
+    of one width: columns, so it goes under."""
+    env = DeepPackEnv(6, 6)
+    for items, second in (([(2, 3), (4, 3)], (0, 2)), ([(2, 3), (2, 1)], (3, 0))):
+        policy = policies.get("columns")
+        obs, info = env.reset(options={"items": items})
+        obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
+        obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
+        p = info["placement"]
+        assert (p["row"], p["col"]) == second
+
+
+def test_bad_orient_and_irregular_items_are_one_line_errors():
+    with pytest.raises(ValueError, match="orient must be one of stream, columns, rows"):
+        policies.get("columns", orient="sideways")
+    obs = np.stack([np.ones((4, 4), np.uint8), G.mask_image(np.array([[1, 0], [1, 1]]), 4, 4)])
+    with pytest.raises(ValueError, match="rectangles only"):
+        policies.get("columns").act(obs)
