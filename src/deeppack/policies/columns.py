@@ -2,9 +2,9 @@
 
 A strip cut splits the bin into full-height strips and each strip into pieces, so the pieces of
 one strip share its width and their heights add up to the bin's. Stacking every item under the
-last item of the same width rebuilds the strips; an item whose width has no column with room
-starts a new column at the top, in the leftmost place it fits. When neither is possible, max
-contact places it.
+fullest column of its width that holds it rebuilds the strips; an item whose width has no
+column with room starts a new column at the top, in the leftmost place it fits. When neither is
+possible, max contact places it.
 
 ``orient`` says which way the strips run: ``"columns"`` (vertical strips, the ``strip``
 generator's), ``"rows"`` (the same rule in the transposed bin: items of one height side by side,
@@ -38,8 +38,8 @@ class Columns(Policy):
 
     name = "columns"
     description = (
-        "stack each item under the last item of its width (strip cuts), else a new column at "
-        "the top, else max contact; orient from the stream"
+        "stack each item under the fullest column of its width (strip cuts), else a new column "
+        "at the top, else max contact; orient from the stream"
     )
 
     def __init__(self, orient: str = "stream") -> None:
@@ -78,7 +78,6 @@ class Columns(Policy):
                 "first-fit, max-contact, bottom-left-fill, random or a strong agent"
             )
         w, h = item
-        H, W = free.shape
         self._widths.add(w)
         self._heights.add(h)
         spot = self._spot(free, w, h, self._rows())
