@@ -72,3 +72,67 @@ def test_bad_orient_and_irregular_items_are_one_line_errors():
     obs = np.stack([np.ones((4, 4), np.uint8), G.mask_image(np.array([[1, 0], [1, 1]]), 4, 4)])
     with pytest.raises(ValueError, match="rectangles only"):
         policies.get("columns").act(obs)
+
+
+# ------------------------------------------------------------------ the strip gate (opt-in)
+def _acts(policy, items, W=10, H=10):
+    env = DeepPackEnv(W, H)
+    acts = []
+    run_episode(env, policy, items, on_step=lambda a, info: acts.append(int(a)))
+    return acts
+
+
+def test_strip_gate__columns_decides_every_item_of_a_strip_stream():
+    """``load(NAME, strips=True)``: on strip cuts (which never stop looking like strips) every
+    action is ``columns``', unless the first two items are squares (square tilings start so)."""
+    from deeppack.agents import load
+
+    seqs = benchmarks.get("strip-10x10").sequences(60)
+    same = 0
+    for items in seqs:
+        if items[0][0] == items[0][1] and items[1][0] == items[1][1]:
+            continue
+        assert _acts(load("10x10", strips=True), items) == _acts(policies.get("columns"), items)
+        same += 1
+    assert same >= 50
+
+
+def test_strip_gate__closes_at_the_first_item_no_strip_cut_has_and_on_squares():
+    from deeppack.agents import load
+
+    def flags(items):
+        policy, out = load("10x10", strips=True), []
+        env = DeepPackEnv(10, 10)
+        obs, info = env.reset(options={"items": items})
+        for _ in items:
+            obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
+            out.append(policy.looks_strip)
+        return out
+
+    # width 3: 15 cells tall, two columns (6 of 10 wide); then width 4, 20 tall: two more
+    # columns, 14 wide: no vertical strip cut; the heights 4, 6, 5, 10 add to 25 > 10 turned
+    assert flags([(3, 4), (3, 6), (3, 5), (4, 10), (4, 10)]) == [True] * 4 + [False]
+    assert flags([(2, 2), (3, 3), (1, 4)]) == [True, False, False]  # two squares: a tiling?
+    assert not load("10x10").looks_strip  # off unless asked
+
+
+def test_strip_gate__a_copy_keeps_its_own_book():
+    import copy
+
+    from deeppack.agents import load
+
+    policy = load("10x10", strips=True)
+    env = DeepPackEnv(10, 10)
+    obs, info = env.reset(options={"items": [(3, 4), (3, 6), (4, 10), (4, 10)]})
+    obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
+    twin = copy.copy(policy)
+    for _ in range(3):
+        obs, *_, info = env.step(twin.act(obs, info["action_mask"]))
+    assert policy.looks_strip and not twin.looks_strip
+
+
+def test_strips_option__a_bad_value_is_one_line_error():
+    from deeppack.agents import load
+
+    with pytest.raises(ValueError, match="strips must be True or False"):
+        load("10x10", strips="yes")

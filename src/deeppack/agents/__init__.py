@@ -336,7 +336,10 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
             :func:`shipped_models`), a model file (``.json``, ``.safetensors`` or their stem) or
             a Double-DQN training run directory.
         kwargs: ``gate=False``: a strong model without the stream gate its file names
-            (:func:`_gated`); for a strong model, ``symmetry`` (the frames ``V`` is averaged
+            (:func:`_gated`); ``strips=True``: a strong agent with the strip gate, ``columns``
+            deciding while the episode could be a strip cut
+            (:attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_strip`); for a
+            strong model, ``symmetry`` (the frames ``V`` is averaged
             over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
             ``meta["symmetry"]``, else ``"none"``), ``orient`` (``"none"`` or ``"stream"``, see
@@ -363,6 +366,23 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     gate = kwargs.pop("gate", True)
     if not isinstance(gate, bool):
         raise ValueError(f"gate must be True or False, got {gate!r:.30}")
+    strips = kwargs.pop("strips", False)
+    if not isinstance(strips, bool):
+        raise ValueError(f"strips must be True or False, got {strips!r:.30}")
+    policy = _load(name_or_path, kwargs, gate)
+    if strips:
+        from .afterstate.policy import AfterstatePolicy
+
+        if not isinstance(policy, AfterstatePolicy):
+            raise ValueError("strips=True is a strong agent's option (a Double-DQN model has none)")
+        from ..policies import get as get_policy
+
+        policy.strip_fallback = get_policy("columns")
+    return policy
+
+
+def _load(name_or_path: str | Path, kwargs: dict, gate: bool) -> Any:
+    """:func:`load` without its ``strips`` option."""
     embedded = _embedded(name_or_path, kwargs, gate)
     if embedded is not None:
         return embedded

@@ -12,6 +12,7 @@ an infeasible action.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 
 import numpy as np
@@ -84,6 +85,10 @@ class AfterstatePolicy(Policy):
         """The policy that decides while the episode :attr:`looks_cut`, ``None`` for no gate."""
         self.cut_after = 0
         """Items the model decides itself before :attr:`looks_cut` can hold."""
+        self.strip_fallback = None
+        """The policy that decides while the episode :attr:`looks_strip`, ``None`` for no gate
+        (``deeppack.load(NAME, strips=True)``: ``columns``)."""
+        self._strips = _StripBook()
         self._oversized = False
         self._irregular = False  # an irregular item has come this episode
         self._deciding = None  # the fallback deciding the current item, if any
@@ -126,6 +131,20 @@ class AfterstatePolicy(Policy):
             and self._t >= self.cut_after
         )
 
+    @property
+    def looks_strip(self) -> bool:
+        """Whether every item of the episode so far, this one included, could come from a strip
+        cut of the bin, either way round, and they have not all been squares (from the second
+        item on): the strip gate (``deeppack.load(NAME, strips=True)``) then has its
+        :attr:`strip_fallback` (``columns``) decide. The first item that makes it false ends it
+        for the rest of the episode. Vertical strips hold the items of each width ``w`` in
+        ``ceil(total height / H)`` columns at least, so their widths must add up to at most
+        ``W``; horizontal strips the same turned. Square tilings pass that test for long, and
+        ``columns`` packs them worse than the model, hence the squares. The area and oversized
+        gates come first; an irregular item ends it, and in a bin with turns it is never
+        asked."""
+        return self.strip_fallback is not None and self._strips.open and not self._irregular
+
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
         :attr:`largest_item` (both ways when ``turns``)."""
@@ -135,17 +154,19 @@ class AfterstatePolicy(Policy):
         fits = (w <= mw and h <= mh) or (turns and h <= mw and w <= mh)
         self._oversized = not fits
 
-    _GATES = ("fallback", "oversized_fallback", "cut_fallback")
+    _GATES = ("fallback", "oversized_fallback", "strip_fallback", "cut_fallback")
     """The attributes that hold a gate's policy, in the order the gates are asked (each is
     copied with the model and reset with it)."""
 
     def _gate_for(self, plain: bool):
-        """The policy of the first gate open for this item (area, oversized, cut; the cut gate
-        only when ``plain``: a bin without turns), ``None`` when none is."""
+        """The policy of the first gate open for this item (area, oversized, strip, cut; the
+        strip and cut gates only when ``plain``: a bin without turns), ``None`` when none is."""
         if self.fallback is not None and self.oversubscribed:
             return self.fallback
         if self.oversized_fallback is not None and self._oversized:
             return self.oversized_fallback
+        if plain and self.looks_strip:
+            return self.strip_fallback
         if self.cut_fallback is not None and plain and self.looks_cut:
             return self.cut_fallback
         return None
@@ -157,6 +178,7 @@ class AfterstatePolicy(Policy):
 
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
+        new._strips = copy.copy(self._strips)
         for name in self._GATES:
             fb = getattr(self, name)
             if fb is not None:
@@ -286,6 +308,8 @@ class AfterstatePolicy(Policy):
         self._area += item.area
         self._see_shape(w, h)
         self._see_size(w, h, codec.orientations > 1)
+        if self.strip_fallback is not None:
+            self._strips.see(w, h, W, H)
         self._irregular = self._irregular or not item.rectangular
         fb = self._gate_for(plain=codec.orientations == 1)
         if fb is not None:
@@ -322,6 +346,7 @@ class AfterstatePolicy(Policy):
         self._t, self._discarded, self._area = 0, 0, 0
         self._shapes = (frozenset(), frozenset(), 0, 0)
         self._oversized = self._irregular = False
+        self._strips = _StripBook()
         if self.cut_fallback is not None and hasattr(self.cut_fallback, "_new_episode"):
             self.cut_fallback._new_episode()  # its stream statistics start with the episode
 
@@ -357,6 +382,35 @@ class AfterstatePolicy(Policy):
         finally:
             self._deciding = None
         return action
+
+
+class _StripBook:
+    """What the strip gate (:attr:`AfterstatePolicy.looks_strip`) keeps of an episode: the total
+    height of the items of each width, the total width of the items of each height, how many
+    items and how many squares; ``open`` until the items could not come from a strip cut."""
+
+    def __init__(self) -> None:
+        self.by_width: dict[int, int] = {}
+        self.by_height: dict[int, int] = {}
+        self.n = self.squares = 0
+        self.open = True
+
+    def see(self, w: int, h: int, W: int, H: int) -> None:
+        if not self.open:
+            return
+        self.by_width[w] = self.by_width.get(w, 0) + h
+        self.by_height[h] = self.by_height.get(h, 0) + w
+        self.n += 1
+        self.squares += w == h
+        vertical = sum(x * -(-s // H) for x, s in self.by_width.items()) <= W
+        horizontal = sum(y * -(-s // W) for y, s in self.by_height.items()) <= H
+        self.open = (vertical or horizontal) and not (self.n >= 2 and self.squares == self.n)
+
+    def __copy__(self) -> _StripBook:
+        new = _StripBook()
+        new.by_width, new.by_height = dict(self.by_width), dict(self.by_height)
+        new.n, new.squares, new.open = self.n, self.squares, self.open
+        return new
 
 
 class StrongPolicy(AfterstatePolicy):
