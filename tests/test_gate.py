@@ -225,14 +225,10 @@ def test_skip_margin__the_20x20_model_places_unit_items_it_would_skip():
     (items,) = BENCHMARKS["unit-20x20"].sequences(1)
     assert deeppack.load("20x20").skip_margin == 0.01
 
-    def model(**kwargs):  # the model itself: unit items look like a cut to its cut gate
-        policy = deeppack.load("20x20", **kwargs)
-        policy.cut_fallback = None
-        return policy
-
-    plain = run_episode(DeepPackEnv(20, 20), model(skip_margin=0), items)[0]
-    shipped = run_episode(DeepPackEnv(20, 20), model(), items)[0]
-    placed = run_episode(DeepPackEnv(20, 20), model(skip_margin=0.02), items)[0]
+    # the model itself: unit items look like a cut to its cut gate
+    plain = run_episode(DeepPackEnv(20, 20), _no_cut_gate("20x20", skip_margin=0), items)[0]
+    shipped = run_episode(DeepPackEnv(20, 20), _no_cut_gate("20x20"), items)[0]
+    placed = run_episode(DeepPackEnv(20, 20), _no_cut_gate("20x20", skip_margin=0.02), items)[0]
     assert plain.pe < 0.5 and shipped.pe == 1.0 and placed.pe == 1.0
     for bad in ("x", -0.1, 2.0, float("nan"), True):
         with pytest.raises(ValueError, match="skip_margin"):
@@ -341,8 +337,9 @@ def test_generalist_orient__one_line_errors_for_what_does_not_combine():
         deeppack.load("generalist", skip_margin=0.1)
 
 
-def _no_cut_gate(name: str):
-    policy = deeppack.load(name)
+def _no_cut_gate(name: str, **kwargs):
+    """The shipped model ``name`` (loaded with ``kwargs``) without its cut gate."""
+    policy = deeppack.load(name, **kwargs)
     policy.cut_fallback = None
     return policy
 

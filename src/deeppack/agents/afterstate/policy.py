@@ -178,7 +178,7 @@ class AfterstatePolicy(Policy):
 
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
-        new._strips = copy.copy(self._strips)
+        new._strips = copy.deepcopy(self._strips)
         for name in self._GATES:
             fb = getattr(self, name)
             if fb is not None:
@@ -405,12 +405,6 @@ class _StripBook:
         vertical = sum(x * -(-s // H) for x, s in self.by_width.items()) <= W
         horizontal = sum(y * -(-s // W) for y, s in self.by_height.items()) <= H
         self.open = (vertical or horizontal) and not (self.n >= 2 and self.squares == self.n)
-
-    def __copy__(self) -> _StripBook:
-        new = _StripBook()
-        new.by_width, new.by_height = dict(self.by_width), dict(self.by_height)
-        new.n, new.squares, new.open = self.n, self.squares, self.open
-        return new
 
 
 class StrongPolicy(AfterstatePolicy):
