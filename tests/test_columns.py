@@ -82,38 +82,68 @@ def _acts(policy, items, W=10, H=10):
     return acts
 
 
-def test_strip_gate__columns_decides_every_item_of_a_strip_stream():
-    """``load(NAME, strips=True)``: on strip cuts (which never stop looking like strips) every
-    action is ``columns``', unless the first two items are squares (square tilings start so)."""
+def _flags(policy, items, W: int = 10, H: int = 10) -> list[tuple[bool, bool]]:
+    """``(looks_strip, looks_square)`` of ``policy`` after each item of an episode."""
+    env = DeepPackEnv(W, H)
+    obs, info = env.reset(options={"items": items})
+    out = []
+    for _ in items:
+        obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
+        out.append((policy.looks_strip, policy.looks_square))
+    return out
+
+
+def test_strip_gate__on_by_default_columns_decides_every_item_of_a_strip_stream():
+    """``load("10x10")``: on strip cuts whose episode never stops looking like one (no three
+    squares first, not eight small items that fit strips both ways round), every action is
+    ``columns``'."""
     from deeppack.agents import load
 
     seqs = benchmarks.get("strip-10x10").sequences(60)
     same = 0
     for items in seqs:
-        if items[0][0] == items[0][1] and items[1][0] == items[1][1]:
+        if not all(strip for strip, _ in _flags(load("10x10"), items)):
             continue
-        assert _acts(load("10x10", strips=True), items) == _acts(policies.get("columns"), items)
+        assert _acts(load("10x10"), items) == _acts(policies.get("columns"), items)
         same += 1
     assert same >= 50
 
 
-def test_strip_gate__closes_at_the_first_item_no_strip_cut_has_and_on_squares():
+def test_shape_gates__strips_close_at_the_first_item_no_strip_cut_has_squares_from_the_third():
     from deeppack.agents import load
 
     def flags(items):
-        policy, out = load("10x10", strips=True), []
-        env = DeepPackEnv(10, 10)
-        obs, info = env.reset(options={"items": items})
-        for _ in items:
-            obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
-            out.append(policy.looks_strip)
-        return out
+        return _flags(load("10x10"), items)
 
     # width 3: 15 cells tall, two columns (6 of 10 wide); then width 4, 20 tall: two more
     # columns, 14 wide: no vertical strip cut; the heights 4, 6, 5, 10 add to 25 > 10 turned
-    assert flags([(3, 4), (3, 6), (3, 5), (4, 10), (4, 10)]) == [True] * 4 + [False]
-    assert flags([(2, 2), (3, 3), (1, 4)]) == [True, False, False]  # two squares: a tiling?
-    assert not load("10x10").looks_strip  # off unless asked
+    strip = [s for s, _ in flags([(3, 4), (3, 6), (3, 5), (4, 10), (4, 10)])]
+    assert strip == [True] * 4 + [False]
+    # squares: the third one opens the squares gate (and closes the strip gate); a
+    # rectangle closes the squares gate for the rest of the episode
+    got = flags([(2, 2), (3, 3), (1, 1), (1, 4), (2, 2)])
+    assert got == [(True, False), (True, False), (False, True), (False, False), (False, False)]
+    # small items that fit strips either way round: the eighth closes the strip gate
+    small = [(1, 1), (2, 1), (1, 2), (3, 1), (1, 3), (2, 3), (3, 2), (2, 1)]
+    assert [s for s, _ in flags(small)] == [True] * 7 + [False]
+    # one side longer than a third of the bin: still open at the eighth
+    assert [s for s, _ in flags([*small[:7], (4, 1)])] == [True] * 8
+    off = load("10x10", strips=False, squares=False)
+    assert _flags(off, [(2, 2), (3, 3), (1, 1)]) == [(False, False)] * 3
+
+
+def test_shape_gates__off_by_default_in_bins_with_a_side_under_ten_on_when_asked():
+    """In small bins most guillotine cuts pass for strips, and the models pack them better
+    than ``columns``: the default leaves both gates out there; ``strips=True`` and
+    ``squares=True`` ask for them in any bin."""
+    from deeppack.agents import load
+
+    items = [(2, 2), (1, 1), (2, 2), (1, 3)]
+    assert _flags(load("5x5"), items, 5, 5) == [(False, False)] * 4
+    asked = _flags(load("5x5", strips=True, squares=True), items, 5, 5)
+    assert asked == [(True, False), (True, False), (False, True), (False, False)]
+    assert _flags(load("generalist"), items, 8, 12) == [(False, False)] * 4
+    assert _flags(load("generalist"), items, 12, 12)[2] == (False, True)
 
 
 def test_strip_gate__a_copy_keeps_its_own_book():
@@ -121,7 +151,7 @@ def test_strip_gate__a_copy_keeps_its_own_book():
 
     from deeppack.agents import load
 
-    policy = load("10x10", strips=True)
+    policy = load("10x10")
     env = DeepPackEnv(10, 10)
     obs, info = env.reset(options={"items": [(3, 4), (3, 6), (4, 10), (4, 10)]})
     obs, *_, info = env.step(policy.act(obs, info["action_mask"]))
@@ -131,8 +161,31 @@ def test_strip_gate__a_copy_keeps_its_own_book():
     assert policy.looks_strip and not twin.looks_strip
 
 
-def test_strips_option__a_bad_value_is_one_line_error():
+@pytest.mark.parametrize("option", ["strips", "squares"])
+def test_shape_options__a_bad_value_is_one_line_error(option):
     from deeppack.agents import load
 
-    with pytest.raises(ValueError, match="strips must be True or False"):
-        load("10x10", strips="yes")
+    with pytest.raises(ValueError, match=f"{option} must be True or False"):
+        load("10x10", **{option: "yes"})
+    with pytest.raises(ValueError, match="strong agent's options"):
+        load("paper-5x5", **{option: True})
+
+
+def test_squares_gate__max_contact_decides_a_square_tiling_from_the_third_item():
+    """``load("10x10")`` on square tilings: from the third item on every decision is max
+    contact's on the same observation."""
+    from deeppack.agents import load
+
+    mc = policies.get("max-contact")
+    decided = 0
+    for items in benchmarks.get("squares-10x10").sequences(10):
+        policy, env = load("10x10"), DeepPackEnv(10, 10)
+        obs, info = env.reset(options={"items": items})
+        for t in range(len(items)):
+            action = policy.act(obs, info["action_mask"])
+            assert policy.looks_square == (t >= 2)
+            if t >= 2:
+                assert action == mc.act(obs, info["action_mask"])
+                decided += 1
+            obs, *_, info = env.step(action)
+    assert decided >= 100

@@ -14,6 +14,9 @@ from deeppack.benchmarks import BENCHMARKS
 from deeppack.env import DeepPackEnv
 from deeppack.evaluate import run_episode
 
+NO_SHAPES = {"strips": False, "squares": False}
+"""``deeppack.load`` options that leave out the shape gates, for tests of the models' own rules."""
+
 
 def _edited(tmp_path, name: str, edit) -> str:
     """The path of a copy of the shipped model ``name`` whose JSON meta ``edit(meta)`` changed."""
@@ -252,7 +255,8 @@ def test_orient_stream__turns_only_streams_that_look_turned_and_gains_on_horizon
     more than without it (the first 60 hstrip-10x10 sequences)."""
     from deeppack.evaluate import evaluate
 
-    shipped, plain = deeppack.load("10x10"), deeppack.load("10x10", orient="none")
+    shipped = deeppack.load("10x10", **NO_SHAPES)
+    plain = deeppack.load("10x10", orient="none", **NO_SHAPES)
     assert shipped.orient == "stream" and plain.orient == "none"
     strips = [s for s in BENCHMARKS["strip-10x10"].sequences(40) if not _turned_by_rule(s, 10)]
     assert len(strips) >= 10
@@ -315,8 +319,8 @@ def test_generalist_orient_stream__decides_as_none_unless_the_stream_looks_turne
     """The generalist takes orient='stream' as the strong models do: on the strip sequences whose
     items never look turned it decides exactly as with orient='none'; on horizontal strips the
     rule turns decisions, and the play changes."""
-    plain = deeppack.load("generalist", orient="none")
-    stream = deeppack.load("generalist", orient="stream")
+    plain = deeppack.load("generalist", orient="none", **NO_SHAPES)
+    stream = deeppack.load("generalist", orient="stream", **NO_SHAPES)
     assert plain.orient == "none" and stream.orient == "stream"
     strips = [s for s in BENCHMARKS["strip-10x10"].sequences(30) if not _turned_by_rule(s, 10)]
     assert len(strips) >= 8
@@ -338,8 +342,9 @@ def test_generalist_orient__one_line_errors_for_what_does_not_combine():
 
 
 def _no_cut_gate(name: str, **kwargs):
-    """The shipped model ``name`` (loaded with ``kwargs``) without its cut gate."""
-    policy = deeppack.load(name, **kwargs)
+    """The shipped model ``name`` (loaded with ``kwargs``) without its cut gate and the shape
+    gates: the model's own decisions."""
+    policy = deeppack.load(name, **NO_SHAPES, **kwargs)
     policy.cut_fallback = None
     return policy
 
@@ -351,13 +356,13 @@ def test_cut_like_gate__on_a_cut_the_generalist_decides_from_the_fourth_item():
     statistics have counted every item of the episode, the three it did not decide included."""
     from deeppack.agents.generalist.net import StreamStats
 
-    shipped, own = deeppack.load("10x10"), _no_cut_gate("10x10")
+    shipped, own = deeppack.load("10x10", **NO_SHAPES), _no_cut_gate("10x10")
     assert shipped.cut_after == 3 and shipped.largest_item == (5, 5)
     seqs = [s for s in BENCHMARKS["cut-10x10"].sequences(12) if len(s) > 4]
     assert len(seqs) >= 8
-    only_generalist = deeppack.load("10x10")
+    only_generalist = deeppack.load("10x10", **NO_SHAPES)
     only_generalist.cut_after = 0  # the generalist from the first item
-    reference = deeppack.load("generalist")
+    reference = deeppack.load("generalist", **NO_SHAPES)
     for items in seqs:
         a = _actions(shipped, [items], 10)[0]
         b = _actions(own, [items], 10)[0]
@@ -378,7 +383,7 @@ def test_cut_like_gate__a_larger_item_hands_the_episode_back_to_the_model():
     """On strips a piece larger than 5 x 5 soon comes: from it on the model decides alone, so an
     episode whose first item is larger is the model's alone; polyominoes and a bin with turns
     are never handed to the generalist (it packs rectangles without turns)."""
-    shipped, own = deeppack.load("10x10"), _no_cut_gate("10x10")
+    shipped, own = deeppack.load("10x10", **NO_SHAPES), _no_cut_gate("10x10")
     strips = [s for s in BENCHMARKS["strip-10x10"].sequences(40) if max(s[0]) > 5]
     assert len(strips) >= 10
     assert _actions(shipped, strips, 10) == _actions(own, strips, 10)

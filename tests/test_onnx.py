@@ -85,7 +85,7 @@ def _turns(policy, obs, mask):
     ids=["ensemble-10x10-strip", "ensemble-10x10-rotation", "single-5x5-paper"],
 )
 def test_onnx_strong__decisions_and_values_equal_native_on_1000_states(exported, key, benchmark):
-    native = load(key, gate=False)  # the export is the model's own V (no Python gate)
+    native = load(key, gate=False, strips=False, squares=False)  # the model's own V: no gate
     onnx_policy = policies.get(f"onnx:{exported[key]}")
     assert isinstance(onnx_policy, OnnxStrongPolicy)
     cfg = native.config
@@ -119,7 +119,7 @@ def test_onnx_strong__decisions_and_values_equal_native_on_1000_states(exported,
 def test_onnx_strong__symmetry_frames_differ_only_between_tied_placements(exported):
     # Averaging over frames makes mirrored placements score the same up to rounding, and which
     # of two exact ties wins is then rounding noise: a decision may differ only there.
-    native = load("10x10", symmetry="flips", gate=False)
+    native = load("10x10", symmetry="flips", gate=False, strips=False, squares=False)
     onnx_policy = load_onnx(exported["10x10-flips"])
     assert onnx_policy.symmetry == "flips"
     worst, ties = 0.0, []

@@ -218,7 +218,10 @@ def _gate_fallback(policy: Any, path: Path, key: str, spec: object, fields: tupl
             f"{where}.fallback must be a heuristic or agent:NAME of another shipped model, "
             f"got {fallback!r:.60}"
         )
-    other = load(model, gate=False) if fallback.startswith("agent:") else get_policy(fallback)
+    if fallback.startswith("agent:"):  # a gate's model plays without gates of its own
+        other = load(model, gate=False, strips=False, squares=False)
+    else:
+        other = get_policy(fallback)
     if _bin_of(other) not in (None, _bin_of(policy)):
         mine = _bin_of(policy)
         raise ValueError(
@@ -336,9 +339,13 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
             :func:`shipped_models`), a model file (``.json``, ``.safetensors`` or their stem) or
             a Double-DQN training run directory.
         kwargs: ``gate=False``: a strong model without the stream gate its file names
-            (:func:`_gated`); ``strips=True``: a strong agent with the strip gate, ``columns``
-            deciding while the episode could be a strip cut
-            (:attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_strip`); for a
+            (:func:`_gated`); ``strips``: the strip gate (``columns`` decides while the episode
+            could be a strip cut,
+            :attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_strip`) and
+            ``squares``: the squares gate (``max-contact`` decides while every item has been a
+            square, :attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_square`),
+            each ``True`` (on), ``False`` (off) or left out (on in bins whose sides are all at
+            least :data:`~deeppack.agents.afterstate.policy.SHAPES_MIN_SIDE`); for a
             strong model, ``symmetry`` (the frames ``V`` is averaged
             over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
@@ -366,23 +373,33 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     gate = kwargs.pop("gate", True)
     if not isinstance(gate, bool):
         raise ValueError(f"gate must be True or False, got {gate!r:.30}")
-    strips = kwargs.pop("strips", False)
-    if not isinstance(strips, bool):
-        raise ValueError(f"strips must be True or False, got {strips!r:.30}")
+    shapes = {}  # None: on for a strong agent
+    for option in ("strips", "squares"):
+        shapes[option] = kwargs.pop(option, None)
+        if shapes[option] not in (None, True, False):
+            raise ValueError(f"{option} must be True or False, got {shapes[option]!r:.30}")
     policy = _load(name_or_path, kwargs, gate)
-    if strips:
-        from .afterstate.policy import AfterstatePolicy
+    from .afterstate.policy import AfterstatePolicy
 
-        if not isinstance(policy, AfterstatePolicy):
-            raise ValueError("strips=True is a strong agent's option (a Double-DQN model has none)")
+    if isinstance(policy, AfterstatePolicy):
         from ..policies import get as get_policy
+        from .afterstate.policy import SHAPES_MIN_SIDE
 
-        policy.strip_fallback = get_policy("columns")
+        if shapes["strips"] is not False:
+            policy.strip_fallback = get_policy("columns")
+            policy.strip_min_side = 0 if shapes["strips"] else SHAPES_MIN_SIDE
+        if shapes["squares"] is not False:
+            policy.square_fallback = get_policy("max-contact")
+            policy.square_min_side = 0 if shapes["squares"] else SHAPES_MIN_SIDE
+    elif True in shapes.values():
+        raise ValueError(
+            "strips and squares are a strong agent's options (a Double-DQN model has neither)"
+        )
     return policy
 
 
 def _load(name_or_path: str | Path, kwargs: dict, gate: bool) -> Any:
-    """:func:`load` without its ``strips`` option."""
+    """:func:`load` without its ``strips`` and ``squares`` options."""
     embedded = _embedded(name_or_path, kwargs, gate)
     if embedded is not None:
         return embedded

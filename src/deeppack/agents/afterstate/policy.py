@@ -87,7 +87,14 @@ class AfterstatePolicy(Policy):
         """Items the model decides itself before :attr:`looks_cut` can hold."""
         self.strip_fallback = None
         """The policy that decides while the episode :attr:`looks_strip`, ``None`` for no gate
-        (``deeppack.load(NAME, strips=True)``: ``columns``)."""
+        (``deeppack.load`` sets ``columns``)."""
+        self.square_fallback = None
+        """The policy that decides while the episode :attr:`looks_square`, ``None`` for no gate
+        (``deeppack.load`` sets ``max-contact``)."""
+        self.strip_min_side = self.square_min_side = 0
+        """The shortest bin side for which the strip and squares gates are asked (``deeppack.load``
+        sets :data:`SHAPES_MIN_SIDE` for a gate it turns on by default)."""
+        self._side = 0  # the shorter side of the bin of the current episode
         self._strips = _StripBook()
         self._oversized = False
         self._irregular = False  # an irregular item has come this episode
@@ -134,16 +141,42 @@ class AfterstatePolicy(Policy):
     @property
     def looks_strip(self) -> bool:
         """Whether every item of the episode so far, this one included, could come from a strip
-        cut of the bin, either way round, and they have not all been squares (from the second
-        item on): the strip gate (``deeppack.load(NAME, strips=True)``) then has its
-        :attr:`strip_fallback` (``columns``) decide. The first item that makes it false ends it
-        for the rest of the episode. Vertical strips hold the items of each width ``w`` in
-        ``ceil(total height / H)`` columns at least, so their widths must add up to at most
-        ``W``; horizontal strips the same turned. Square tilings pass that test for long, and
-        ``columns`` packs them worse than the model, hence the squares. The area and oversized
-        gates come first; an irregular item ends it, and in a bin with turns it is never
-        asked."""
-        return self.strip_fallback is not None and self._strips.open and not self._irregular
+        cut of the bin, either way round: the strip gate (on by default, ``deeppack.load(NAME,
+        strips=False)`` turns it off) then has its :attr:`strip_fallback` (``columns``) decide.
+        The first item that makes it false ends it for the rest of the episode. Vertical strips
+        hold the items of each width ``w`` in ``ceil(total height / H)`` columns at least, so
+        their widths must add up to at most ``W``; horizontal strips the same turned. Two kinds
+        of stream pass that test for long and are packed worse by ``columns`` than by the model,
+        so they end it too (:class:`_StripBook`): square tilings (every item a square, from the
+        :data:`SQUARES_AFTER`-th on) and small items (from the :data:`SMALL_AFTER`-th item,
+        while the items still fit strips both ways round and no side has exceeded a third of
+        the bin's longer side). The area and oversized gates come first; an irregular item
+        ends it, and in a bin with turns, or with a side shorter than :attr:`strip_min_side`,
+        it is never asked."""
+        return (
+            self.strip_fallback is not None
+            and self._side >= self.strip_min_side
+            and self._strips.open
+            and not self._irregular
+        )
+
+    @property
+    def looks_square(self) -> bool:
+        """Whether every item of the episode so far, this one included, has been a square, and
+        at least :data:`SQUARES_AFTER` have come: the squares gate (on by default,
+        ``deeppack.load(NAME, squares=False)`` turns it off) then has its
+        :attr:`square_fallback` (``max-contact``) decide; the first item that is not a square
+        ends it for the rest of the episode. It is asked before the strip gate, after the area
+        and oversized gates, never in a bin with turns or with a side shorter than
+        :attr:`square_min_side`."""
+        book = self._strips
+        return (
+            self.square_fallback is not None
+            and self._side >= self.square_min_side
+            and book.n >= SQUARES_AFTER
+            and book.squares == book.n
+            and not self._irregular
+        )
 
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
@@ -154,17 +187,19 @@ class AfterstatePolicy(Policy):
         fits = (w <= mw and h <= mh) or (turns and h <= mw and w <= mh)
         self._oversized = not fits
 
-    _GATES = ("fallback", "oversized_fallback", "strip_fallback", "cut_fallback")
+    _GATES = ("fallback", "oversized_fallback", "square_fallback", "strip_fallback", "cut_fallback")
     """The attributes that hold a gate's policy, in the order the gates are asked (each is
     copied with the model and reset with it)."""
 
     def _gate_for(self, plain: bool):
-        """The policy of the first gate open for this item (area, oversized, strip, cut; the
-        strip and cut gates only when ``plain``: a bin without turns), ``None`` when none is."""
+        """The policy of the first gate open for this item (area, oversized, squares, strip,
+        cut; the last three only when ``plain``: a bin without turns), ``None`` when none is."""
         if self.fallback is not None and self.oversubscribed:
             return self.fallback
         if self.oversized_fallback is not None and self._oversized:
             return self.oversized_fallback
+        if plain and self.looks_square:
+            return self.square_fallback
         if plain and self.looks_strip:
             return self.strip_fallback
         if self.cut_fallback is not None and plain and self.looks_cut:
@@ -308,7 +343,8 @@ class AfterstatePolicy(Policy):
         self._area += item.area
         self._see_shape(w, h)
         self._see_size(w, h, codec.orientations > 1)
-        if self.strip_fallback is not None:
+        self._side = min(W, H)
+        if self.strip_fallback is not None or self.square_fallback is not None:
             self._strips.see(w, h, W, H)
         self._irregular = self._irregular or not item.rectangular
         fb = self._gate_for(plain=codec.orientations == 1)
@@ -384,27 +420,48 @@ class AfterstatePolicy(Policy):
         return action
 
 
+SHAPES_MIN_SIDE = 10
+"""The shortest bin side for which ``deeppack.load`` turns the strip and squares gates on by
+default: in smaller bins most guillotine cuts also pass for strip cuts, and ``columns`` packs
+them worse than the models (on 500 held-out guillotine cuts of 5 x 5 by 3.1 pp, of 8 x 5 by
+5.7 pp; ``docs/strong/shape-gates-2026-12-22.md``)."""
+
+SQUARES_AFTER = 3
+"""The item from which a stream of squares only counts as a square tiling (the squares gate
+opens, the strip gate closes): strip cuts often begin with a square or two, square tilings
+always do."""
+
+SMALL_AFTER = 8
+"""The item from which small items that still fit strips both ways round close the strip gate
+(:attr:`AfterstatePolicy.looks_strip`)."""
+
+
 class _StripBook:
-    """What the strip gate (:attr:`AfterstatePolicy.looks_strip`) keeps of an episode: the total
-    height of the items of each width, the total width of the items of each height, how many
-    items and how many squares; ``open`` until the items could not come from a strip cut."""
+    """What the squares and strip gates (:attr:`AfterstatePolicy.looks_square`,
+    :attr:`AfterstatePolicy.looks_strip`) keep of an episode: how many items, how many squares
+    and the longest side; while ``open``, the total height of the items of each width and the
+    total width of the items of each height. ``open`` until the items could not come from a
+    strip cut, or look like a square tiling or small items instead."""
 
     def __init__(self) -> None:
         self.by_width: dict[int, int] = {}
         self.by_height: dict[int, int] = {}
-        self.n = self.squares = 0
+        self.n = self.squares = self.side = 0
         self.open = True
 
     def see(self, w: int, h: int, W: int, H: int) -> None:
+        self.n += 1
+        self.squares += w == h
+        self.side = max(self.side, w, h)
         if not self.open:
             return
         self.by_width[w] = self.by_width.get(w, 0) + h
         self.by_height[h] = self.by_height.get(h, 0) + w
-        self.n += 1
-        self.squares += w == h
         vertical = sum(x * -(-s // H) for x, s in self.by_width.items()) <= W
         horizontal = sum(y * -(-s // W) for y, s in self.by_height.items()) <= H
-        self.open = (vertical or horizontal) and not (self.n >= 2 and self.squares == self.n)
+        squares = self.n >= SQUARES_AFTER and self.squares == self.n
+        small = self.n >= SMALL_AFTER and vertical and horizontal and self.side <= max(W, H) // 3
+        self.open = (vertical or horizontal) and not (squares or small)
 
 
 class StrongPolicy(AfterstatePolicy):
