@@ -34,10 +34,13 @@ FAMILIES = {
     "random-5x5": ("random-5x5", 300),
 }
 """benchmark -> (shipped strong model, episodes)."""
-LOOKAHEAD = {"ks": range(0, 6), "heuristics": ["lookahead-max-contact", "lookahead-maxrects-bssf"]}
+LOOKAHEAD = {
+    "ks": range(0, 6),
+    "heuristics": ["lookahead-max-contact", "lookahead-maxrects-bssf", "lookahead-columns"],
+}
 BUFFER = {
     "ks": range(1, 6),
-    "heuristics": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact"],
+    "heuristics": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact", "buffer-columns"],
 }
 MULTIBIN = {
     "bins-strip-10x10": "10x10",

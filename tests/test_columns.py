@@ -189,3 +189,32 @@ def test_squares_gate__max_contact_decides_a_square_tiling_from_the_third_item()
                 decided += 1
             obs, *_, info = env.step(action)
     assert decided >= 100
+
+
+@pytest.mark.parametrize("k", [2, 3])
+@pytest.mark.parametrize("W, H", [(10, 10), (7, 4), (20, 20)])
+def test_buffer_columns__strips_of_distinct_widths_packed_whole_from_a_buffer(W, H, k):
+    """``buffer-columns`` places the held item that stacks deepest: every strip cut whose strips
+    differ in width still packs to PE 1, the same stream turned with rows."""
+    rng = np.random.default_rng(W * 37 + H + k)
+    for _ in range(10):
+        items = _strips(rng, W, H)
+        policy = policies.get("buffer-columns", orient="columns")
+        rec, _ = run_episode(DeepPackEnv(W, H, buffer=k), policy, items)
+        assert rec.pe == 1.0 and rec.invalid == 0
+        turned = [(h, w) for w, h in items]
+        policy = policies.get("buffer-columns", orient="rows")
+        rec, _ = run_episode(DeepPackEnv(H, W, buffer=k), policy, turned)
+        assert rec.pe == 1.0 and rec.invalid == 0
+
+
+def test_buffer_columns__a_larger_buffer_packs_strips_denser():
+    """On the first 60 strip-10x10 sequences (orientation from the stream) a buffer of 3 packs
+    denser than a buffer of 1, and both far denser than best short side fit over the buffer."""
+    seqs = benchmarks.get("strip-10x10").sequences(60)
+
+    def pe(name, k):
+        env = DeepPackEnv(10, 10, buffer=k)
+        return np.mean([run_episode(env, policies.get(name), s)[0].pe for s in seqs])
+
+    assert pe("buffer-columns", 3) > pe("buffer-columns", 1) > pe("buffer-bssf", 3) + 0.02

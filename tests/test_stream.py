@@ -20,13 +20,15 @@ from deeppack.types import ActionCodec, BinsCodec, BufferCodec, PackState
 ITEMS = [(2, 3), (3, 2), (1, 1), (4, 4), (2, 2), (5, 1), (1, 5), (3, 3)]
 
 
-def play(env, policy, items, seed=0):
+def play(env, policy, items, seed=0, on_step=None):
     obs, info = env.reset(seed=seed, options={"items": items})
     policy.reset(seed)
     done, total = info["episode_over"], 0.0
     while not done:
         a = policy.act(obs, info["action_mask"])
         assert info["action_mask"][a], (policy.name, a)
+        if on_step is not None:
+            on_step(a, info)
         obs, r, done, _, info = env.step(a)
         total += r
     return info, total
@@ -322,6 +324,8 @@ def test_bins_heuristics__use_the_bins_rectpack_online_uses(name, algo, m):
         ("buffer-largest-area", {"buffer": 3}),
         ("buffer-bssf", {"buffer": 2, "rotation": True}),
         ("buffer-max-contact", {"buffer": 2, "lookahead": 1}),
+        ("buffer-columns", {"buffer": 3}),
+        ("buffer-columns", {"buffer": 2, "rotation": True, "lookahead": 1}),
         ("bins-best-fit", {"bins": 2, "lookahead": 1}),
         ("bins-max-contact", {"bins": 3}),
         ("bins-max-contact", {"bins": 2, "rotation": True, "lookahead": 1}),
@@ -447,9 +451,9 @@ def test_stream_agents__keep_the_models_skip_margin():
 
     (items,) = bench("unit-20x20").sequences(1)
     for kind, options in (("lookahead", {"lookahead": 1}), ("buffer", {"buffer": 2})):
-        shipped = stream_agent(kind, "20x20")
+        shipped = stream_agent(kind, "20x20", strips=False)  # the model's own margin at work
         assert shipped.skip_margin == 0.01
-        plain = stream_agent(kind, "20x20", skip_margin=0)
+        plain = stream_agent(kind, "20x20", skip_margin=0, strips=False)
         assert evaluate(shipped, 20, 20, [items], options=options)[0].pe == 1.0
         assert evaluate(plain, 20, 20, [items], options=options)[0].pe < 0.7
 
@@ -477,7 +481,7 @@ def test_dead_items__the_lazy_best_is_the_best_of_every_corrected_option(
     from deeppack.agents.afterstate import stream as S
     from deeppack.benchmarks import get as bench
 
-    agent = S.stream_agent(kind, "10x10", dead=True)
+    agent = S.stream_agent(kind, "10x10", dead=True, strips=False)  # the model searches
     calls = []
     if kind == "buffer":
         real = S.StrongBuffer._less_dead
@@ -608,3 +612,40 @@ def test_bins_max_contact__fills_the_fullest_bin_it_fits_at_max_contact():
     assert obs[0].sum() == 5 and obs[1].sum() == 21  # 5x4 in bin 0; 2x2 did not fit, bin 1
     a = get("bins-max-contact").act(obs, info["action_mask"])
     assert a // 25 == 0  # the 1x1 goes to the fullest bin it fits: bin 0
+
+
+@pytest.mark.parametrize(
+    "kind, k, heuristic",
+    [("lookahead", 2, "lookahead-columns"), ("buffer", 3, "buffer-columns")],
+)
+def test_stream_agents__strip_gate_hands_strip_streams_to_columns_over_what_they_see(
+    kind, k, heuristic
+):
+    """In a 10 x 10 bin the lookahead and buffer agents hand a stream that still looks like a
+    strip cut to ``columns`` over what they see: on strip-10x10 sequences whose book stays open
+    every action is the heuristic's; ``strips=False`` plays the model alone."""
+    from deeppack.agents.afterstate.stream import stream_agent
+    from deeppack.benchmarks import BENCHMARKS
+
+    env = DeepPackEnv(10, 10, **{kind: k})
+
+    def actions(policy, items, seed):
+        out = []
+        play(env, policy, items, seed, on_step=lambda a, info: out.append(int(a)))
+        return out
+
+    same = 0
+    for seed, items in enumerate(BENCHMARKS["strip-10x10"].sequences(12)):
+        agent = stream_agent(kind, "10x10")
+        acts = actions(agent, items, seed)
+        if not agent._strips.open:
+            continue
+        assert acts == actions(get(heuristic), items, seed)
+        same += 1
+    assert same >= 8
+    off = stream_agent(kind, "10x10", strips=False)
+    assert off.strip_fallback is None
+    with pytest.raises(ValueError, match="bins-agent has no strip gate"):
+        stream_agent("bins", "10x10", strips=True)
+    with pytest.raises(ValueError, match=f"{kind}-agent has no squares gate"):
+        stream_agent(kind, "10x10", squares=True)

@@ -15,8 +15,8 @@ DEFAULT_BENCHMARK = "paper-5x5"
 
 
 STREAM_BASELINES = {
-    "lookahead": ["lookahead-max-contact", "lookahead-maxrects-bssf"],
-    "buffer": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact"],
+    "lookahead": ["lookahead-max-contact", "lookahead-maxrects-bssf", "lookahead-columns"],
+    "buffer": ["buffer-largest-area", "buffer-bssf", "buffer-max-contact", "buffer-columns"],
     "bins": ["bins-next-fit", "bins-first-fit", "bins-best-fit", "bins-max-contact"],
 }
 """Without ``--policy``, the heuristics of each stream option (``--lookahead``, ``--buffer``,

@@ -40,9 +40,11 @@ _REGISTRY: dict[str, str] = {
     # the env's stream options (lookahead=k, buffer=k, bins=m): deeppack.policies.stream
     "lookahead-max-contact": "deeppack.policies.stream:LookaheadMaxContact",
     "lookahead-maxrects-bssf": "deeppack.policies.stream:LookaheadBSSF",
+    "lookahead-columns": "deeppack.policies.stream:LookaheadColumns",
     "buffer-largest-area": "deeppack.policies.stream:BufferLargestArea",
     "buffer-bssf": "deeppack.policies.stream:BufferBSSF",
     "buffer-max-contact": "deeppack.policies.stream:BufferMaxContact",
+    "buffer-columns": "deeppack.policies.stream:BufferColumns",
     "bins-next-fit": "deeppack.policies.stream:BinsNextFit",
     "bins-first-fit": "deeppack.policies.stream:BinsFirstFit",
     "bins-best-fit": "deeppack.policies.stream:BinsBestFit",

@@ -63,13 +63,7 @@ class Columns(Policy):
         free, item = self.decode_item(observation)
         mask = self.mask_for_item(free, item, action_mask)  # a given mask checked
         codec = self.codec(free, mask)
-        if free.all():
-            self.reset()  # an empty bin starts a new episode
-        # a placement whose cells are free again was never made (an act without its step) or
-        # is not what the grid shows: stacks are found on the grid's occupied cells only
-        self._placed = [
-            p for p in self._placed if not free[p[0] : p[0] + p[3], p[1] : p[1] + p[2]].any()
-        ]
+        self.sync(free)
         if item is None:
             return codec.skip
         if not item.rectangular:
@@ -78,19 +72,45 @@ class Columns(Policy):
                 "first-fit, max-contact, bottom-left-fill, random or a strong agent"
             )
         w, h = item
-        self._widths.add(w)
-        self._heights.add(h)
-        spot = self._spot(free, w, h, self._rows())
+        self.see(w, h)
+        spot = self.spot(free, w, h)
         if spot is None:
             action = int(self._fallback.act_item(free, item, mask))
             at = codec.decode(action)
             if at is not None:  # max contact may turn it, where the env allows turns
                 turned = codec.orientation(action) % 2
-                self._placed.append((*at, *((h, w) if turned else (w, h))))
+                self.record(*at, *((h, w) if turned else (w, h)))
             return action
-        r, c = spot
-        self._placed.append((r, c, w, h))
-        return codec.encode(r, c)
+        self.record(*spot, w, h)
+        return codec.encode(*spot)
+
+    def sync(self, free: np.ndarray) -> None:
+        """Start a new episode on an empty bin after a placement; forget the placements whose
+        cells are free again: such a placement was never made (an act without its step) or is
+        not what the grid shows, so stacks are found on the grid's occupied cells only."""
+        if free.all() and self._placed:
+            self.reset()
+        self._placed = [
+            p for p in self._placed if not free[p[0] : p[0] + p[3], p[1] : p[1] + p[2]].any()
+        ]
+
+    def see(self, w: int, h: int) -> None:
+        """Count a ``w x h`` item as seen this episode (for ``orient="stream"``)."""
+        self._widths.add(w)
+        self._heights.add(h)
+
+    def record(self, row: int, col: int, w: int, h: int) -> None:
+        """Note a ``w x h`` placement at ``(row, col)`` made this episode."""
+        self._placed.append((row, col, w, h))
+
+    def spot(self, free: np.ndarray, w: int, h: int) -> tuple[int, int] | None:
+        """Where the rule puts a ``w x h`` item in the bin ``free``, ``None`` when it neither
+        stacks nor starts a column (max contact's turn)."""
+        return self._spot(free, w, h, self._rows())
+
+    def depth(self, spot: tuple[int, int]) -> int:
+        """How far down its column a :meth:`spot` lies (0: a new column at the top)."""
+        return spot[1] if self._rows() else spot[0]
 
     def _spot(self, free: np.ndarray, w: int, h: int, rows: bool) -> tuple[int, int] | None:
         """Where the rule puts a ``w x h`` item (in the bin), or ``None``."""

@@ -226,6 +226,29 @@ class LookaheadBSSF(LookaheadPolicy):
 
 
 # ---------------------------------------------------------------------------- buffer
+class LookaheadColumns(Policy):
+    """``columns`` on the current item, the strips' orientation read from the items seen this
+    episode and those the lookahead shows (``orient`` as ``columns``')."""
+
+    name = "lookahead-columns"
+    description = "columns, orientation from the items seen and shown (lookahead env option)"
+
+    def __init__(self, orient: str = "stream") -> None:
+        from .columns import Columns
+
+        self._columns = Columns(orient)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._columns.reset()
+
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
+        view = read_view(observation, action_mask, "lookahead")
+        self._columns.sync(view.bins[0])
+        for w, h in view.upcoming:
+            self._columns.see(w, h)
+        return self._columns.act(np.asarray(observation)[:2], action_mask)
+
+
 class BufferPolicy(Policy):
     """Base of the buffer heuristics: ``_pick`` returns ``(slot, row, col, orientation)``."""
 
@@ -310,6 +333,49 @@ class BufferBSSF(BufferPolicy):
                     if best is None or key > best[0]:
                         best = (key, (i, y, x, o))
         return None if best is None else best[1]
+
+
+class BufferColumns(BufferPolicy):
+    """``columns`` over the buffer: of the held items, the one that stacks deepest under an
+    item of its own width (:class:`~deeppack.policies.columns.Columns`; ties: the larger item,
+    then the lowest slot), else one that starts a column (the largest), else the best max
+    contact placement over every held item (most contact, then the larger item). ``orient`` as
+    ``columns``' (``"stream"``, the default, reads it from every item held this episode)."""
+
+    name = "buffer-columns"
+    description = "columns over all buffer items: the deepest stack first (buffer env option)"
+
+    def __init__(self, orient: str = "stream") -> None:
+        from .columns import Columns
+
+        self._columns = Columns(orient)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._columns.reset()
+
+    def _pick(self, view, codec):
+        free, rule = view.bins[0], self._columns
+        rule.sync(free)
+        held = [(i, it) for i, it in enumerate(view.items) if it is not None]
+        for _, (w, h) in held:
+            rule.see(w, h)
+        best = None
+        for i, (w, h) in held:
+            spot = rule.spot(free, w, h)
+            if spot is not None:
+                depth = rule.depth(spot)
+                key = (depth > 0, depth, w * h, -i)
+                if best is None or key > best[0]:
+                    best = (key, (i, *spot, 0), (*spot, w, h))
+        if best is None:
+            choice = self._best_contact(view, codec, lambda area, contact: (contact, area))
+            if choice is not None:
+                i, r, c, o = choice
+                w, h = view.items[i][::-1] if o else view.items[i]
+                rule.record(r, c, w, h)
+            return choice
+        rule.record(*best[2])
+        return best[1]
 
 
 # ---------------------------------------------------------------------------- bins

@@ -43,7 +43,7 @@ from ... import grid as G
 from ...policies.stream import read_view
 from ...types import ActionCodec, BinsCodec, BufferCodec
 from .net import Ensemble
-from .policy import StrongPolicy
+from .policy import StrongPolicy, _StripBook
 from .scoring import score_symmetric
 
 
@@ -64,6 +64,16 @@ def lost_share(free: np.ndarray, items: list[tuple[int, int]], rotation: bool) -
 
 class _StreamStrong(StrongPolicy):
     """The shared scoring of one item on one bin."""
+
+    def _strip_gate(self, view, W: int, H: int) -> bool:
+        """Whether the strip gate (:attr:`strip_fallback`: ``lookahead-columns`` or
+        ``buffer-columns``, ``columns`` over what the agent sees) is asked in this bin: not
+        with turns, nor with a side under :attr:`strip_min_side`."""
+        return (
+            self.strip_fallback is not None
+            and not view.rotation
+            and min(W, H) >= self.strip_min_side
+        )
 
     def _check(self, free: np.ndarray) -> None:
         cfg = self.config
@@ -133,11 +143,19 @@ class StrongLookahead(_StreamStrong):
         if item is None:
             return cell.skip
         if free.all():
-            self._t, self._discarded = 0, 0
+            self._t, self._discarded, self._strips = 0, 0, _StripBook()
+        w, h = item
+        H, W = free.shape
+        if self._strip_gate(view, W, H):
+            self._strips.see(w, h, W, H)
+            if self._strips.open:  # the strip gate: lookahead-columns decides
+                action = int(self.strip_fallback.act(observation, action_mask))
+                self._discarded += w * h if action == cell.skip else 0
+                self._t += 1
+                return action
         items = [item, *view.upcoming][: self.depth]
         self._rest = view.upcoming[self.depth - 1 :] if self.dead else []
         _, choice = self._search(free, self._t, self._discarded, items, cell, view.mask)
-        w, h = item
         if choice is None:
             self._discarded += w * h
             action = cell.skip
@@ -217,6 +235,7 @@ class StrongBuffer(_StreamStrong):
         if not isinstance(dead, bool):
             raise ValueError(f"dead must be True or False, got {dead!r}")
         self.depth, self.beam, self.dead = depth, int(beam), dead
+        self._consumed: list[tuple[int, int, bool]] = []  # (w, h, placed) this episode
 
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> int:
         view = read_view(observation, action_mask, "buffer")
@@ -226,9 +245,15 @@ class StrongBuffer(_StreamStrong):
         codec = BufferCodec(W, H, len(view.items), view.rotation)
         if free.all():
             self._t, self._discarded = 0, 0
+            if any(placed for *_, placed in self._consumed):  # an empty bin again: a new episode
+                self._consumed, self._strips = [], _StripBook()
         held = [i for i, it in enumerate(view.items) if it is not None]
         if not held:
             return codec.discard(0)
+        if self._looks_strip(view, W, H):
+            return self._consume(
+                view, codec, int(self.strip_fallback.act(observation, action_mask))
+            )
         depth = self.depth or (2 if len(view.items) >= 3 else 1)
         blocks = {}
         for i in held:
@@ -238,6 +263,7 @@ class StrongBuffer(_StreamStrong):
             if not blocks[i].any():  # fits nowhere, and never will: discard it first
                 self._discarded += it[0] * it[1]
                 self._t += 1
+                self._consumed.append((*it, False))
                 return codec.discard(i)
         discards, moves = self._options(free, view, held, self._t, self._discarded, depth, blocks)
         best, action, area = -np.inf, None, 0
@@ -250,6 +276,41 @@ class StrongBuffer(_StreamStrong):
         assert action is not None
         self._discarded += area
         self._t += 1
+        discard = action >= codec.discard(0)
+        slot = action - codec.discard(0) if discard else action // codec.block
+        self._consumed.append((*view.items[slot], not discard))
+        return action
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)  # the episode counters, the strip book and the gate's policy
+        self._consumed = []
+
+    def _looks_strip(self, view, W: int, H: int) -> bool:
+        """The strip gate with a buffer (:attr:`strip_fallback`, ``buffer-columns``): open
+        while every item that has entered the buffer this episode (placed, discarded or held)
+        could come from a strip cut, as
+        :attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_strip` judges one
+        item at a time; never with turns or in a bin with a side under
+        :attr:`strip_min_side`."""
+        if not self._strip_gate(view, W, H):
+            return False
+        if self._strips.open:  # the same items in the order they left, then those held
+            book = _StripBook()
+            for w, h, *_ in self._consumed + [it for it in view.items if it is not None]:
+                book.see(w, h, W, H)
+            self._strips = book
+        return self._strips.open
+
+    def _consume(self, view, codec: BufferCodec, action: int) -> int:
+        """Count the item ``action`` (the gate's) places or discards, as the agent's own
+        decisions are counted, and return it."""
+        discard = action >= codec.discard(0)
+        slot = action - codec.discard(0) if discard else action // codec.block
+        item = view.items[slot]
+        if item is not None:
+            self._t += 1
+            self._discarded += item[0] * item[1] if discard else 0
+            self._consumed.append((*item, not discard))
         return action
 
     def _options(
@@ -440,12 +501,25 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     extra = {k: kwargs.pop(k) for k in keys if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
-    base = load(name, gate=False, **kwargs)
+    strips = kwargs.pop("strips", None)
+    if strips not in (None, True, False):
+        raise ValueError(f"strips must be True or False, got {strips!r:.30}")
+    if "squares" in kwargs or (kind == "bins" and strips is not None):
+        raise ValueError(
+            f"{kind}-agent has no {'squares' if 'squares' in kwargs else 'strip'} gate"
+        )
+    base = load(name, gate=False, strips=False, squares=False, **kwargs)
     if not isinstance(base, StrongPolicy):
         raise ValueError(f"{name} is not a strong (afterstate) model: {kind}-agent needs one")
     policy = classes[kind](
         base.nets, name=f"{kind}-agent:{name}", meta=base.meta, symmetry=base.symmetry, **extra
     )
     policy.skip_margin = base.skip_margin  # the model's (or the caller's), as load gives it
+    if strips is not False and kind != "bins":  # the strip gate: columns over what is seen
+        from ...policies import get as get_policy
+        from .policy import SHAPES_MIN_SIDE
+
+        policy.strip_fallback = get_policy(f"{kind}-columns")
+        policy.strip_min_side = 0 if strips else SHAPES_MIN_SIDE
     policy.reset()
     return policy
