@@ -93,7 +93,12 @@ def main() -> None:
     except ValueError as exc:
         parser.error(str(exc))
     specs = args.agent or ["agent:{bin}"]
-    heuristics = [n for n in policies.available() if n != "random"]
+    # the plain rules first: a tie (lookahead-columns and buffer-columns play columns in the
+    # plain env) names the plain rule
+    heuristics = sorted(
+        (n for n in policies.available() if n != "random"),
+        key=lambda n: n.startswith(("lookahead-", "buffer-", "bins-")),
+    )
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}; {args.episodes} episodes per benchmark, "

@@ -148,9 +148,9 @@ class AfterstatePolicy(Policy):
         their widths must add up to at most ``W``; horizontal strips the same turned. Two kinds
         of stream pass that test for long and are packed worse by ``columns`` than by the model,
         so they end it too (:class:`_StripBook`): square tilings (every item a square, from the
-        :data:`SQUARES_AFTER`-th on) and small items (from the :data:`SMALL_AFTER`-th item,
-        while the items still fit strips both ways round and no side has exceeded a third of
-        the bin's longer side). The area and oversized gates come first; an irregular item
+        :data:`SQUARES_AFTER`-th on) and small items (from the :data:`SMALL_AFTER`-th item at
+        10 x 10, while the items still fit strips both ways round and no side has exceeded a
+        third of the bin's longer side). The area and oversized gates come first; an irregular item
         ends it, and in a bin with turns, or with a side shorter than :attr:`strip_min_side`,
         it is never asked."""
         return (
@@ -433,7 +433,8 @@ always do."""
 
 SMALL_AFTER = 8
 """The item from which small items that still fit strips both ways round close the strip gate
-(:attr:`AfterstatePolicy.looks_strip`)."""
+(:attr:`AfterstatePolicy.looks_strip`) in a bin whose longer side is 10; in proportion to the
+longer side in other bins (32 items at 40 x 40, more than most of its strip cuts have)."""
 
 
 class _StripBook:
@@ -460,7 +461,13 @@ class _StripBook:
         vertical = sum(x * -(-s // H) for x, s in self.by_width.items()) <= W
         horizontal = sum(y * -(-s // W) for y, s in self.by_height.items()) <= H
         squares = self.n >= SQUARES_AFTER and self.squares == self.n
-        small = self.n >= SMALL_AFTER and vertical and horizontal and self.side <= max(W, H) // 3
+        longer = max(W, H)
+        small = (
+            10 * self.n >= SMALL_AFTER * longer
+            and vertical
+            and horizontal
+            and self.side <= longer // 3
+        )
         self.open = (vertical or horizontal) and not (squares or small)
 
 
