@@ -261,25 +261,17 @@ class StrongBuffer(_StreamStrong):
             it = view.items[i]
             assert it is not None
             if not blocks[i].any():  # fits nowhere, and never will: discard it first
-                self._discarded += it[0] * it[1]
-                self._t += 1
-                self._consumed.append((*it, False))
-                return codec.discard(i)
+                return self._consume(view, codec, codec.discard(i))
         discards, moves = self._options(free, view, held, self._t, self._discarded, depth, blocks)
-        best, action, area = -np.inf, None, 0
-        for value, i, discarded in discards:
+        best, action = -np.inf, None
+        for value, i, _ in discards:
             if value > best:
-                best, action, area = value, codec.discard(i), discarded
+                best, action = value, codec.discard(i)
         for s, i, r, c, o in moves:
             if s >= best:
-                best, action, area = s, codec.encode(i, r, c, o), 0
+                best, action = s, codec.encode(i, r, c, o)
         assert action is not None
-        self._discarded += area
-        self._t += 1
-        discard = action >= codec.discard(0)
-        slot = action - codec.discard(0) if discard else action // codec.block
-        self._consumed.append((*view.items[slot], not discard))
-        return action
+        return self._consume(view, codec, action)
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)  # the episode counters, the strip book and the gate's policy
@@ -302,8 +294,8 @@ class StrongBuffer(_StreamStrong):
         return self._strips.open
 
     def _consume(self, view, codec: BufferCodec, action: int) -> int:
-        """Count the item ``action`` (the gate's) places or discards, as the agent's own
-        decisions are counted, and return it."""
+        """Count the item ``action`` places or discards (one more seen; its area discarded, or
+        not), whoever decided it, and return it."""
         discard = action >= codec.discard(0)
         slot = action - codec.discard(0) if discard else action // codec.block
         item = view.items[slot]
