@@ -277,6 +277,11 @@ class StrongBuffer(_StreamStrong):
         super().reset(seed)  # the episode counters, the strip book and the gate's policy
         self._consumed = []
 
+    def __copy__(self) -> StrongBuffer:
+        new = super().__copy__()
+        new._consumed = list(self._consumed)  # its own record of this episode's items
+        return new
+
     def _looks_strip(self, view, W: int, H: int) -> bool:
         """The strip gate with a buffer (:attr:`strip_fallback`, ``buffer-columns``): open
         while every item that has entered the buffer this episode (placed, discarded or held)
