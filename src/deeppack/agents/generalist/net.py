@@ -54,6 +54,14 @@ IM2COL_BYTES = 128 * 1024
 (:meth:`ConvValueNet._conv`); larger inputs take nine products instead."""
 
 
+def window_copy_bytes(cells: int, channels: int) -> int | None:
+    """Bytes of the window copy a convolution makes over ``cells`` output cells of a
+    ``channels``-plane input (nine float32 taps per cell), ``None`` when that exceeds
+    :data:`IM2COL_BYTES` and it takes nine products instead."""
+    size = 36 * cells * channels
+    return size if size <= IM2COL_BYTES else None
+
+
 @dataclass(frozen=True)
 class GeneralistConfig:
     """The shape of the size-generic value and the lookahead's settings."""
@@ -271,7 +279,7 @@ class ConvValueNet:
             x = xp
         B, hp, wp, C = x.shape
         h, wd = hp - 2, wp - 2
-        if 36 * B * h * wd * C <= IM2COL_BYTES:
+        if window_copy_bytes(B * h * wd, C) is not None:
             cols = np.empty((B, h, wd, 3, 3, C), np.float32)
             for dy in range(3):
                 for dx in range(3):
@@ -301,8 +309,7 @@ class ConvValueNet:
             hh, ww = hh - 2, ww - 2
             most = max(most, full, K * ((hh + 2) * (ww + 2) * cin + 2 * hh * ww * c))
             for cells in (H * W, K * hh * ww):
-                if 36 * cells * cin <= IM2COL_BYTES:
-                    copy = max(copy, 36 * cells * cin)
+                copy = max(copy, window_copy_bytes(cells, cin) or 0)
             cin = c
         return 4 * most + copy
 
