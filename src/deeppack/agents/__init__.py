@@ -373,25 +373,14 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     gate = kwargs.pop("gate", True)
     if not isinstance(gate, bool):
         raise ValueError(f"gate must be True or False, got {gate!r:.30}")
-    shapes = {}  # None: on for a strong agent
-    for option in ("strips", "squares"):
-        shapes[option] = kwargs.pop(option, None)
-        if shapes[option] not in (None, True, False):
-            raise ValueError(f"{option} must be True or False, got {shapes[option]!r:.30}")
+    from .afterstate.policy import AfterstatePolicy, pop_shape_option
+
+    strips, squares = pop_shape_option(kwargs, "strips"), pop_shape_option(kwargs, "squares")
     policy = _load(name_or_path, kwargs, gate)
-    from .afterstate.policy import AfterstatePolicy
-
     if isinstance(policy, AfterstatePolicy):
-        from ..policies import get as get_policy
-        from .afterstate.policy import SHAPES_MIN_SIDE
-
-        if shapes["strips"] is not False:
-            policy.strip_fallback = get_policy("columns")
-            policy.strip_min_side = 0 if shapes["strips"] else SHAPES_MIN_SIDE
-        if shapes["squares"] is not False:
-            policy.square_fallback = get_policy("max-contact")
-            policy.square_min_side = 0 if shapes["squares"] else SHAPES_MIN_SIDE
-    elif True in shapes.values():
+        policy.set_shape_gate("strip", "columns", strips)
+        policy.set_shape_gate("square", "max-contact", squares)
+    elif True in (strips, squares):
         raise ValueError(
             "strips and squares are a strong agent's options (a Double-DQN model has neither)"
         )

@@ -178,6 +178,21 @@ class AfterstatePolicy(Policy):
             and not self._irregular
         )
 
+    def set_shape_gate(self, gate: str, fallback: str, option: bool | None) -> None:
+        """Turn on the strip (``gate="strip"``) or squares (``"square"``) gate with the policy
+        named ``fallback`` deciding: in every bin for ``option=True``, in bins whose sides are
+        at least :data:`SHAPES_MIN_SIDE` for ``None`` (a load option left out); ``False``
+        leaves it off."""
+        if option is False:
+            return
+        from ...policies import get as get_policy
+
+        side = 0 if option else SHAPES_MIN_SIDE
+        if gate == "strip":
+            self.strip_fallback, self.strip_min_side = get_policy(fallback), side
+        else:
+            self.square_fallback, self.square_min_side = get_policy(fallback), side
+
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
         :attr:`largest_item` (both ways when ``turns``)."""
@@ -425,6 +440,17 @@ SHAPES_MIN_SIDE = 10
 default: in smaller bins most guillotine cuts also pass for strip cuts, and ``columns`` packs
 them worse than the models (on 500 held-out guillotine cuts of 5 x 5 by 3.1 pp, of 8 x 5 by
 5.7 pp; ``docs/strong/shape-gates-2026-12-22.md``)."""
+
+
+def pop_shape_option(kwargs: dict, name: str) -> bool | None:
+    """Pop the load option ``name`` (``"strips"`` or ``"squares"``) from ``kwargs``: ``True``,
+    ``False`` or ``None`` when left out (see :meth:`AfterstatePolicy.set_shape_gate`); any
+    other value is a one-line error."""
+    value = kwargs.pop(name, None)
+    if value not in (None, True, False):
+        raise ValueError(f"{name} must be True or False, got {value!r:.30}")
+    return value
+
 
 SQUARES_AFTER = 3
 """The item from which a stream of squares only counts as a square tiling (the squares gate

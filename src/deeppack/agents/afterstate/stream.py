@@ -43,7 +43,7 @@ from ... import grid as G
 from ...policies.stream import read_view
 from ...types import ActionCodec, BinsCodec, BufferCodec
 from .net import Ensemble
-from .policy import StrongPolicy, _StripBook
+from .policy import StrongPolicy, _StripBook, pop_shape_option
 from .scoring import score_symmetric
 
 
@@ -498,9 +498,7 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
     extra = {k: kwargs.pop(k) for k in keys if k in kwargs}
     if any(k not in own for k in extra):
         raise ValueError(f"{kind}-agent takes {', '.join(own) or 'no options'}, not {extra}")
-    strips = kwargs.pop("strips", None)
-    if strips not in (None, True, False):
-        raise ValueError(f"strips must be True or False, got {strips!r:.30}")
+    strips = pop_shape_option(kwargs, "strips")
     if "squares" in kwargs or (kind == "bins" and strips is not None):
         raise ValueError(
             f"{kind}-agent has no {'squares' if 'squares' in kwargs else 'strip'} gate"
@@ -512,11 +510,7 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
         base.nets, name=f"{kind}-agent:{name}", meta=base.meta, symmetry=base.symmetry, **extra
     )
     policy.skip_margin = base.skip_margin  # the model's (or the caller's), as load gives it
-    if strips is not False and kind != "bins":  # the strip gate: columns over what is seen
-        from ...policies import get as get_policy
-        from .policy import SHAPES_MIN_SIDE
-
-        policy.strip_fallback = get_policy(f"{kind}-columns")
-        policy.strip_min_side = 0 if strips else SHAPES_MIN_SIDE
+    if kind != "bins":  # the strip gate: columns over what is seen
+        policy.set_shape_gate("strip", f"{kind}-columns", strips)
     policy.reset()
     return policy
