@@ -219,7 +219,7 @@ def _gate_fallback(policy: Any, path: Path, key: str, spec: object, fields: tupl
             f"got {fallback!r:.60}"
         )
     if fallback.startswith("agent:"):  # a gate's model plays without gates of its own
-        other = load(model, gate=False, strips=False, squares=False)
+        other = load(model, gate=False, strips=False, squares=False, endgame=0)
     else:
         other = get_policy(fallback)
     if _bin_of(other) not in (None, _bin_of(policy)):
@@ -373,16 +373,19 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
     gate = kwargs.pop("gate", True)
     if not isinstance(gate, bool):
         raise ValueError(f"gate must be True or False, got {gate!r:.30}")
-    from .afterstate.policy import AfterstatePolicy, pop_shape_option
+    from .afterstate.policy import AfterstatePolicy, pop_endgame_option, pop_shape_option
 
     strips, squares = pop_shape_option(kwargs, "strips"), pop_shape_option(kwargs, "squares")
+    endgame = pop_endgame_option(kwargs)
     policy = _load(name_or_path, kwargs, gate)
     if isinstance(policy, AfterstatePolicy):
         policy.set_shape_gate("strip", "columns", strips)
         policy.set_shape_gate("square", "max-contact", squares)
-    elif True in (strips, squares):
+        policy.set_endgame(endgame)
+    elif True in (strips, squares) or endgame:
         raise ValueError(
-            "strips and squares are a strong agent's options (a Double-DQN model has neither)"
+            "strips, squares and endgame are a strong agent's options "
+            "(a Double-DQN model has none of them)"
         )
     return policy
 

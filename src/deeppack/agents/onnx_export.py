@@ -203,7 +203,7 @@ def export_onnx(
             "deeppack export --onnx needs onnxruntime: pip install 'deeppack[onnx]'",
             name="onnxruntime",
         ) from None
-    policy = load(model, gate=False)  # the model's own V (a Python gate is not exported)
+    policy = load(model, gate=False, endgame=0)  # the model's own V (a Python gate is not exported)
     from .generalist import GeneralistPolicy
 
     if isinstance(policy, GeneralistPolicy):

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...policies.base import Policy
+from ...solvers import endgame
 from .config import StrongNetConfig
 from .net import Ensemble, ValueNet, check_members
 from .scoring import SYMMETRIES, Decision, score_symmetric
@@ -99,6 +100,7 @@ class AfterstatePolicy(Policy):
         self._oversized = False
         self._irregular = False  # an irregular item has come this episode
         self._deciding = None  # the fallback deciding the current item, if any
+        self._endgame_seen: tuple | None = ()  # the episode's item counts (): none yet
 
     @property
     def oversubscribed(self) -> bool:
@@ -192,6 +194,43 @@ class AfterstatePolicy(Policy):
             self.strip_fallback, self.strip_min_side = get_policy(fallback), side
         else:
             self.square_fallback, self.square_min_side = get_policy(fallback), side
+
+    def set_endgame(self, depth: int | None) -> None:
+        """Turn on the exact endgame (:mod:`deeppack.solvers.endgame`) deciding once at most
+        ``depth`` items can be left, in bins of at most
+        :data:`~deeppack.solvers.endgame.MAX_CELLS` cells: ``None`` (a load option left out)
+        means :data:`~deeppack.solvers.endgame.DEFAULT_DEPTH`, 0 leaves it off. A depth for a
+        model of a larger bin is a one-line error (a size-generic model asks it only in small
+        bins)."""
+        cfg = self.config
+        if depth is None:
+            depth = endgame.DEFAULT_DEPTH
+        elif depth and cfg.width * cfg.height > endgame.MAX_CELLS:
+            raise ValueError(
+                f"endgame: the exact endgame is built for bins of at most {endgame.MAX_CELLS} "
+                "cells, "
+                f"this model's is {cfg.width} x {cfg.height} (use endgame=0)"
+            )
+        self.endgame_depth = depth
+
+    endgame_depth = 0
+    """Items left (at most) from which the exact endgame decides; 0: off (see
+    :meth:`set_endgame`)."""
+
+    def _endgame_act(self, free: np.ndarray, item, plain: bool) -> int | None:
+        """Count ``item`` for the endgame and its decision, ``None`` when it leaves the item to
+        the gates and the model (no endgame, a bin over its size, turns allowed, a stream none
+        of its prior's, or more items left than its depth)."""
+        if not self.endgame_depth or free.size > endgame.MAX_CELLS:
+            return None
+        eg = endgame.shared(free.shape[1], free.shape[0], self.endgame_depth)
+        seen = self._endgame_seen
+        if seen == ():
+            seen = eg.start()
+        if not plain or not item.rectangular:
+            seen = None
+        seen = self._endgame_seen = eg.see(seen, item)
+        return None if seen is None else eg.act(free, item, seen)
 
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
@@ -362,6 +401,10 @@ class AfterstatePolicy(Policy):
         if self.strip_fallback is not None or self.square_fallback is not None:
             self._strips.see(w, h, W, H)
         self._irregular = self._irregular or not item.rectangular
+        action = self._endgame_act(free, item, plain=codec.orientations == 1)
+        if action is not None:
+            self._count(item, action == skip)
+            return action
         fb = self._gate_for(plain=codec.orientations == 1)
         if fb is not None:
             return self._fallback_act(fb, observation, action_mask, item, skip, free)
@@ -398,6 +441,7 @@ class AfterstatePolicy(Policy):
         self._shapes = (frozenset(), frozenset(), 0, 0)
         self._oversized = self._irregular = False
         self._strips = _StripBook()
+        self._endgame_seen = ()
         if self.cut_fallback is not None and hasattr(self.cut_fallback, "_new_episode"):
             self.cut_fallback._new_episode()  # its stream statistics start with the episode
 
@@ -449,6 +493,18 @@ def pop_shape_option(kwargs: dict, name: str) -> bool | None:
     value = kwargs.pop(name, None)
     if value not in (None, True, False):
         raise ValueError(f"{name} must be True or False, got {value!r:.30}")
+    return value
+
+
+def pop_endgame_option(kwargs: dict) -> int | None:
+    """Pop the load option ``endgame`` (items left from which the exact endgame decides; 0:
+    off; ``None`` when left out, see :meth:`AfterstatePolicy.set_endgame`); anything but an
+    integer in 0 .. 9 is a one-line error."""
+    value = kwargs.pop("endgame", None)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 9:
+        raise ValueError(f"endgame must be an integer in 0 .. 9 (0: off), got {value!r:.30}")
     return value
 
 

@@ -503,7 +503,7 @@ def stream_agent(kind: str, name: str, **kwargs) -> _StreamStrong:
         raise ValueError(
             f"{kind}-agent has no {'squares' if 'squares' in kwargs else 'strip'} gate"
         )
-    base = load(name, gate=False, strips=False, squares=False, **kwargs)
+    base = load(name, gate=False, strips=False, squares=False, endgame=0, **kwargs)
     if not isinstance(base, StrongPolicy):
         raise ValueError(f"{name} is not a strong (afterstate) model: {kind}-agent needs one")
     policy = classes[kind](

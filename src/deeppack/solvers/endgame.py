@@ -1,0 +1,347 @@
+"""The exact Bayes endgame of a small bin: the last few decisions of a perfectly packable stream.
+
+The guillotine-cut generator (:class:`~deeppack.generators.GuillotineCut`, the paper's test
+protocol), the square tiling (:class:`~deeppack.generators.Squares`) and the unit items each
+draw a *multiset* of items and then shuffle it. On a small bin these multisets are few (123
+cuts, 9 tilings and 1 unit stream on 5 x 5) and their probabilities are exact sums over the
+generators' random choices (:func:`cut_multisets`, :func:`tiling_multisets`). Given the items
+seen so far this episode, Bayes' rule weighs each multiset that holds them (its prior times the
+chance of seeing those items first in a uniform shuffle), and so gives the exact distribution
+of the next item, and of the episode ending.
+
+:class:`Endgame` decides an item when every multiset still possible has at most ``depth``
+items left: by expectimax over the rest of the episode (each next item drawn from the
+posterior, each placement chosen to maximise the expected area placed), so the decision is the
+optimal online one for streams from that mixture of generators. Placements are searched in the
+positions where the item touches a wall or an occupied cell both across and along (any
+placement can slide into one, so no item that fits is lost). Values are memoised over the bin's
+turns and mirrors, in one table shared by every copy of a policy (cleared past
+``memo_limit`` entries: values are exact, so clearing costs time, never a different decision).
+A stream that is none of these (an item no multiset holds) leaves every decision of its episode
+to the caller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from functools import cache
+
+import numpy as np
+
+FAMILIES = ("cut", "squares", "unit")
+"""The generators the prior mixes, each with weight one third."""
+
+MAX_CELLS = 25
+"""The largest bin (in cells) an endgame is built for (5 x 5: 123 cut multisets; 6 x 6 has
+2,546 and a slower search)."""
+
+DEFAULT_DEPTH = 4
+"""Items left (at most, over the multisets still possible) from which the endgame decides.
+Chosen for its cost on held-out 5 x 5 cuts (``docs/strong/endgame-2026-12-25.md``): depth 4
+built 0.32 M values in 300 episodes with a slowest first decision of about 0.2 s; depth 5
+built 2.2 M (2.7 s), depth 6 9.8 M (26 s, 2.6 GB)."""
+
+Multiset = tuple[tuple[int, int], ...]
+
+
+def cut_multisets(
+    width: int, height: int, max_width: int | None = None, max_height: int | None = None
+) -> dict[Multiset, float]:
+    """The exact distribution of :class:`~deeppack.generators.GuillotineCut`'s item multisets
+    (sorted tuples of ``(w, h)``) on a ``width x height`` bin, with its default stop rule when
+    ``max_width`` / ``max_height`` are ``None``."""
+    mw = max_width or math.ceil(width / 2)
+    mh = max_height or math.ceil(height / 2)
+
+    @cache
+    def dist(w: int, h: int) -> dict[Multiset, float]:
+        axes = [ax for ax, too_long in (("v", w > mw), ("h", h > mh)) if too_long]
+        if not axes:
+            return {((w, h),): 1.0}
+        out: Counter = Counter()
+        for ax in axes:  # the generator: an axis uniform among the too-long ones, a cut uniform
+            side = w if ax == "v" else h
+            for k in range(1, side):
+                a, b = ((k, h), (w - k, h)) if ax == "v" else ((w, k), (w, h - k))
+                p = 1.0 / len(axes) / (side - 1)
+                for ma, pa in dist(*a).items():
+                    for mb, pb in dist(*b).items():
+                        out[tuple(sorted(ma + mb))] += p * pa * pb
+        return dict(out)
+
+    return dist(width, height)
+
+
+def tiling_multisets(width: int, height: int, max_side: int | None = None) -> dict[Multiset, float]:
+    """The exact distribution of :class:`~deeppack.generators.Squares` (``tiling=True``) item
+    multisets: the first free cell in row-major order takes a square whose side is uniform among
+    those that fit (at most ``max_side``, default ``ceil(min(W, H) / 2)``)."""
+    cap = max_side or math.ceil(min(width, height) / 2)
+    full = (1 << (width * height)) - 1
+
+    def square(r: int, c: int, s: int) -> int:
+        return sum(1 << (rr * width + cc) for rr in range(r, r + s) for cc in range(c, c + s))
+
+    @cache
+    def go(occ: int) -> dict[Multiset, float]:
+        if occ == full:
+            return {(): 1.0}
+        i = (~occ & (occ + 1)).bit_length() - 1  # the first free cell
+        r, c = divmod(i, width)
+        largest = 1
+        while (
+            largest < cap
+            and r + largest < height
+            and c + largest < width
+            and not occ & square(r, c, largest + 1)
+        ):
+            largest += 1
+        out: Counter = Counter()
+        for s in range(1, largest + 1):
+            for m, p in go(occ | square(r, c, s)).items():
+                out[tuple(sorted(m + ((s, s),)))] += p / largest
+        return dict(out)
+
+    return go(0)
+
+
+def prior(width: int, height: int, families: tuple[str, ...] = FAMILIES) -> dict[Multiset, float]:
+    """The mixture of ``families`` (equal weights) as one distribution over multisets."""
+    unknown = sorted(set(families) - set(FAMILIES))
+    if unknown or not families:
+        raise ValueError(f"endgame families are some of {', '.join(FAMILIES)}, got {families}")
+    out: Counter = Counter()
+    for fam in families:
+        if fam == "cut":
+            dist = cut_multisets(width, height)
+        elif fam == "squares":
+            dist = tiling_multisets(width, height)
+        else:
+            dist = {((1, 1),) * (width * height): 1.0}
+        for m, p in dist.items():
+            out[m] += p / len(families)
+    return dict(out)
+
+
+class Endgame:
+    """The exact Bayes endgame for a ``width x height`` bin (module docstring).
+
+    Args:
+        width, height: the bin (at most :data:`MAX_CELLS` cells).
+        depth: decide once every possible multiset has at most this many items left (>= 1).
+        families: the prior's generators (:data:`FAMILIES`).
+        memo_limit: values kept before the table is cleared.
+
+    Use :meth:`see` on every arriving item (it returns the episode's counts, ``None`` once the
+    stream can be none of the prior's), then :meth:`act`.
+    """
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        depth: int = DEFAULT_DEPTH,
+        families: tuple[str, ...] = FAMILIES,
+        memo_limit: int = 2_000_000,
+    ) -> None:
+        if width * height > MAX_CELLS:
+            raise ValueError(
+                f"the endgame is built for bins of at most {MAX_CELLS} cells, "
+                f"got {width} x {height}"
+            )
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+            raise ValueError(f"endgame depth must be a positive integer, got {depth!r:.30}")
+        self.width, self.height, self.depth = width, height, depth
+        self.memo_limit = memo_limit
+        dist = prior(width, height, families)
+        self.types: list[tuple[int, int]] = sorted({t for m in dist for t in m})
+        self._index = {t: i for i, t in enumerate(self.types)}
+        nt = len(self.types)
+        self._area = [w * h for w, h in self.types]
+        self._swap = [self._index.get((h, w), -1) for w, h in self.types]
+        self._multisets = []  # (counts per type, probability, size)
+        for m, p in dist.items():
+            counts = [0] * nt
+            for t in m:
+                counts[self._index[t]] += 1
+            self._multisets.append((tuple(counts), p, len(m)))
+        self._placements = [self._placements_of(w, h) for w, h in self.types]
+        n = width * height
+        self._weights = np.array([1 << i for i in range(n)], dtype=np.int64)
+        self._cells = n
+        self._frames = self._frame_tables()
+        self._post: dict[tuple, list | None] = {}
+        self._left: dict[tuple, int | None] = {}
+        self._memo: dict[tuple, float] = {}
+
+    # ------------------------------------------------------------------ the episode's counts
+    def start(self) -> tuple:
+        """The counts of an episode that has seen nothing."""
+        return (0,) * len(self.types)
+
+    def see(self, seen: tuple | None, item) -> tuple | None:
+        """``seen`` with ``item`` counted; ``None`` once no multiset of the prior can hold the
+        items (or ``seen`` is already ``None``)."""
+        if seen is None:
+            return None
+        i = self._index.get((item[0], item[1]))
+        if i is None or not getattr(item, "rectangular", True):
+            return None
+        seen = seen[:i] + (seen[i] + 1,) + seen[i + 1 :]
+        return seen if self._most_left(seen) is not None else None
+
+    # ------------------------------------------------------------------ deciding
+    def act(self, free: np.ndarray, item, seen: tuple) -> int | None:
+        """The optimal action (``r * W + c``, or ``W * H`` to skip) for ``item`` on the grid
+        ``free`` (1 = free), ``seen`` including it; ``None`` while more than ``depth`` items
+        may be left (the caller decides)."""
+        left = self._most_left(seen)
+        if left is None or left > self.depth:
+            return None
+        occ = int(self._weights[np.asarray(free).ravel() == 0].sum())
+        i = self._index[(item[0], item[1])]
+        best, action = -1.0, None
+        for pm, a, across, along in self._placements[i]:
+            if not occ & pm and self._corner(occ, across, along):
+                v = self._area[i] + self._value(occ | pm, seen)
+                if v > best + 1e-9:
+                    best, action = v, a
+        if action is None or self._value(occ, seen) > best + 1e-9:  # skip only when it is better
+            return self._cells
+        return action
+
+    @staticmethod
+    def _corner(occ: int, across: tuple, along: tuple) -> bool:
+        return (across[0] or bool(occ & across[1])) and (along[0] or bool(occ & along[1]))
+
+    def _value(self, occ: int, seen: tuple) -> float:
+        """The expected area still to be placed from ``occ`` with ``seen`` counted."""
+        if len(self._memo) > self.memo_limit:
+            self._memo.clear()
+        key = self._canonical(occ, seen)
+        v = self._memo.get(key)
+        if v is not None:
+            return v
+        total = 0.0
+        for i, q in self._next(seen):
+            nxt = seen[:i] + (seen[i] + 1,) + seen[i + 1 :]
+            best = self._value(occ, nxt)  # skip it
+            area = self._area[i]
+            for pm, _, across, along in self._placements[i]:
+                if not occ & pm and self._corner(occ, across, along):
+                    v = area + self._value(occ | pm, nxt)
+                    if v > best:
+                        best = v
+            total += q * best
+        self._memo[key] = total
+        return total
+
+    # ------------------------------------------------------------------ the posterior
+    def _weights_of(self, seen: tuple):
+        k = sum(seen)
+        for counts, p, n in self._multisets:
+            if all(c >= s for c, s in zip(counts, seen, strict=True)):
+                w = p
+                for c, s in zip(counts, seen, strict=True):
+                    if s:
+                        w *= math.perm(c, s)
+                yield counts, w / math.perm(n, k), n - k
+
+    def _most_left(self, seen: tuple) -> int | None:
+        if seen not in self._left:
+            self._left[seen] = max((left for _, _, left in self._weights_of(seen)), default=None)
+        return self._left[seen]
+
+    def _next(self, seen: tuple) -> list:
+        """``[(type index, probability)]`` of the next item given ``seen`` (the rest of the
+        probability: the episode ends)."""
+        got = self._post.get(seen)
+        if got is None:
+            nxt = [0.0] * len(self.types)
+            total = 0.0
+            for counts, w, left in self._weights_of(seen):
+                total += w
+                for i, (c, s) in enumerate(zip(counts, seen, strict=True)):
+                    if c > s:
+                        nxt[i] += w * (c - s) / left
+            got = [(i, q / total) for i, q in enumerate(nxt) if q > 0] if total > 0 else []
+            self._post[seen] = got
+        return got
+
+    # ------------------------------------------------------------------ geometry
+    def _placements_of(self, w: int, h: int) -> list:
+        """``[(cells, action, across, along)]`` for every top-left of a ``w x h`` item:
+        ``across`` / ``along`` are ``(at a wall, the cells beside it)`` left and right / above
+        and below."""
+        W, H = self.width, self.height
+
+        def cells(rows, cols) -> int:
+            return sum(1 << (r * W + c) for r in rows for c in cols if 0 <= r < H and 0 <= c < W)
+
+        out = []
+        for r in range(H - h + 1):
+            for c in range(W - w + 1):
+                rows, cols = range(r, r + h), range(c, c + w)
+                across = (c == 0 or c + w == W, cells(rows, (c - 1, c + w)))
+                along = (r == 0 or r + h == H, cells((r - 1, r + h), cols))
+                out.append((cells(rows, cols), r * W + c, across, along))
+        return out
+
+    def _frame_tables(self) -> list:
+        """Per symmetry of the bin (mirrors; turns too when square): the row-by-row tables that
+        map a grid's bits to the transformed grid's, and whether it transposes."""
+        W, H = self.width, self.height
+        frames = []
+        for k in range(8 if W == H else 4):
+            tabs = []
+            for row in range(H):
+                tab = []
+                for bits in range(1 << W):
+                    out = 0
+                    for c in range(W):
+                        if bits >> c & 1:
+                            r2, c2 = row, c
+                            if k & 1:
+                                c2 = W - 1 - c2
+                            if k & 2:
+                                r2 = H - 1 - r2
+                            if k & 4:
+                                r2, c2 = c2, r2
+                            out |= 1 << (r2 * W + c2)
+                    tab.append(out)
+                tabs.append(tab)
+            frames.append((tabs, bool(k & 4)))
+        return frames
+
+    def _canonical(self, occ: int, seen: tuple) -> tuple:
+        W = self.width
+        mask = (1 << W) - 1
+        rows = [(occ >> (W * r)) & mask for r in range(self.height)]
+        swapped = None
+        best = None
+        for tabs, transposes in self._frames:
+            o = 0
+            for tab, bits in zip(tabs, rows, strict=True):
+                o |= tab[bits]
+            if transposes:
+                if swapped is None:
+                    swapped = tuple(seen[j] for j in self._swap)
+                key = (o, swapped)
+            else:
+                key = (o, seen)
+            if best is None or key < best:
+                best = key
+        return best
+
+
+_SHARED: dict[tuple, Endgame] = {}
+
+
+def shared(width: int, height: int, depth: int = DEFAULT_DEPTH) -> Endgame:
+    """One :class:`Endgame` per bin and depth in this process (its memo shared by every policy
+    that uses it)."""
+    key = (width, height, depth)
+    if key not in _SHARED:
+        _SHARED[key] = Endgame(width, height, depth)
+    return _SHARED[key]
