@@ -85,7 +85,7 @@ def _turns(policy, obs, mask):
     ids=["ensemble-10x10-strip", "ensemble-10x10-rotation", "single-5x5-paper"],
 )
 def test_onnx_strong__decisions_and_values_equal_native_on_1000_states(exported, key, benchmark):
-    native = load(key, gate=False, strips=False, squares=False)  # the model's own V: no gate
+    native = load(key, gate=False, strips=False, squares=False, endgame=0)  # its own V: no gate
     onnx_policy = policies.get(f"onnx:{exported[key]}")
     assert isinstance(onnx_policy, OnnxStrongPolicy)
     cfg = native.config
@@ -170,7 +170,8 @@ def test_onnx_policy__follows_the_protocol_and_evaluates_as_native(exported):
     policy.reset(seed=3)
     seqs = B.get("paper-5x5").sequences(30)
     got = evaluate(f"onnx:{exported['5x5']}", 5, 5, seqs)
-    want = evaluate("agent:5x5", 5, 5, seqs)
+    # the graph is the model's V: the Python gates and endgame are not exported
+    want = evaluate("agent:5x5#endgame=0", 5, 5, seqs)
     assert [r.pe for r in got] == [r.pe for r in want]
 
 
