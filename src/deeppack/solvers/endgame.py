@@ -173,7 +173,10 @@ class Endgame:
         self._frames = self._frame_tables()
         self._post: dict[tuple, list | None] = {}
         self._left: dict[tuple, int | None] = {}
-        self._memo: dict[tuple, float] = {}
+        self._branch: dict[tuple, list] = {}
+        self._ids: dict[tuple, int] = {}  # the counts seen, numbered for the memo's keys
+        self._codes: dict[tuple, tuple[int, int]] = {}
+        self._memo: dict[int, float] = {}
 
     # ------------------------------------------------------------------ the episode's counts
     def start(self) -> tuple:
@@ -217,25 +220,40 @@ class Endgame:
 
     def _value(self, occ: int, seen: tuple) -> float:
         """The expected area still to be placed from ``occ`` with ``seen`` counted."""
-        if len(self._memo) > self.memo_limit:
-            self._memo.clear()
-        key = self._canonical(occ, seen)
-        v = self._memo.get(key)
+        memo = self._memo
+        if len(memo) > self.memo_limit:
+            memo.clear()
+        key = self._canonical(occ, *self._code(seen))
+        v = memo.get(key)
         if v is not None:
             return v
         total = 0.0
-        for i, q in self._next(seen):
-            nxt = seen[:i] + (seen[i] + 1,) + seen[i + 1 :]
-            best = self._value(occ, nxt)  # skip it
-            area = self._area[i]
-            for pm, _, across, along in self._placements[i]:
-                if not occ & pm and self._corner(occ, across, along):
-                    v = area + self._value(occ | pm, nxt)
+        value = self._value
+        for q, nxt, area, spots in self._branches(seen):
+            best = value(occ, nxt)  # skip it
+            for pm, wall_x, beside_x, wall_y, beside_y in spots:  # corner placements only
+                if not occ & pm and (wall_x or occ & beside_x) and (wall_y or occ & beside_y):
+                    v = area + value(occ | pm, nxt)
                     if v > best:
                         best = v
             total += q * best
-        self._memo[key] = total
+        memo[key] = total
         return total
+
+    def _branches(self, seen: tuple) -> list:
+        """``[(probability, seen with it, area, placements)]`` per possible next item type."""
+        got = self._branch.get(seen)
+        if got is None:
+            got = self._branch[seen] = [
+                (
+                    q,
+                    seen[:i] + (seen[i] + 1,) + seen[i + 1 :],
+                    self._area[i],
+                    [(pm, ax[0], ax[1], al[0], al[1]) for pm, _, ax, al in self._placements[i]],
+                )
+                for i, q in self._next(seen)
+            ]
+        return got
 
     # ------------------------------------------------------------------ the posterior
     def _weights_of(self, seen: tuple):
@@ -289,48 +307,54 @@ class Endgame:
         return out
 
     def _frame_tables(self) -> list:
-        """Per symmetry of the bin (mirrors; turns too when square): the row-by-row tables that
-        map a grid's bits to the transformed grid's, and whether it transposes."""
+        """Per symmetry of the bin (mirrors; turns too when square): two tables that map the
+        low and the high half of a grid's bits to the transformed grid's, and whether it
+        transposes."""
         W, H = self.width, self.height
+        n = W * H
+        low = n // 2
+
+        def moved(k: int, i: int) -> int:
+            r, c = divmod(i, W)
+            if k & 1:
+                c = W - 1 - c
+            if k & 2:
+                r = H - 1 - r
+            if k & 4:
+                r, c = c, r
+            return 1 << (r * W + c)
+
         frames = []
         for k in range(8 if W == H else 4):
-            tabs = []
-            for row in range(H):
-                tab = []
-                for bits in range(1 << W):
-                    out = 0
-                    for c in range(W):
-                        if bits >> c & 1:
-                            r2, c2 = row, c
-                            if k & 1:
-                                c2 = W - 1 - c2
-                            if k & 2:
-                                r2 = H - 1 - r2
-                            if k & 4:
-                                r2, c2 = c2, r2
-                            out |= 1 << (r2 * W + c2)
-                    tab.append(out)
-                tabs.append(tab)
-            frames.append((tabs, bool(k & 4)))
+            halves = []
+            for first, size in ((0, low), (low, n - low)):
+                table = [0] * (1 << size)
+                for bits in range(1, 1 << size):  # the lowest bit moved, the rest looked up
+                    lowest = bits & -bits
+                    table[bits] = table[bits ^ lowest] | moved(k, first + lowest.bit_length() - 1)
+                halves.append(table)
+            frames.append((halves[0], halves[1], bool(k & 4)))
+        self._low, self._low_mask = low, (1 << low) - 1
         return frames
 
-    def _canonical(self, occ: int, seen: tuple) -> tuple:
-        W = self.width
-        mask = (1 << W) - 1
-        rows = [(occ >> (W * r)) & mask for r in range(self.height)]
-        swapped = None
-        best = None
-        for tabs, transposes in self._frames:
-            o = 0
-            for tab, bits in zip(tabs, rows, strict=True):
-                o |= tab[bits]
-            if transposes:
-                if swapped is None:
-                    swapped = tuple(seen[j] for j in self._swap)
-                key = (o, swapped)
-            else:
-                key = (o, seen)
-            if best is None or key < best:
+    def _code(self, seen: tuple) -> tuple[int, int]:
+        """Small integers naming ``seen`` and ``seen`` transposed (the types' sides swapped)."""
+        got = self._codes.get(seen)
+        if got is None:
+            swapped = tuple(seen[j] for j in self._swap) if self._frames[-1][2] else seen
+            a = self._ids.setdefault(seen, len(self._ids))
+            b = self._ids.setdefault(swapped, len(self._ids))
+            got = self._codes[seen] = (a << self._cells, b << self._cells)
+        return got
+
+    def _canonical(self, occ: int, plain: int, swapped: int) -> int:
+        """One integer for a grid ``occ`` and the counts coded ``plain`` (``swapped`` when
+        transposed, :meth:`_code`) and all their turns and mirrors: the smallest."""
+        lo_bits, hi_bits = occ & self._low_mask, occ >> self._low
+        best = -1
+        for lo, hi, transposes in self._frames:
+            key = (lo[lo_bits] | hi[hi_bits]) | (swapped if transposes else plain)
+            if best < 0 or key < best:
                 best = key
         return best
 
