@@ -345,7 +345,10 @@ def load(name_or_path: str | Path, **kwargs: Any) -> Any:
             ``squares``: the squares gate (``max-contact`` decides while every item has been a
             square, :attr:`~deeppack.agents.afterstate.policy.AfterstatePolicy.looks_square`),
             each ``True`` (on), ``False`` (off) or left out (on in bins whose sides are all at
-            least :data:`~deeppack.agents.afterstate.policy.SHAPES_MIN_SIDE`); for a
+            least :data:`~deeppack.agents.afterstate.policy.SHAPES_MIN_SIDE`); ``endgame``:
+            the exact endgame (:mod:`deeppack.solvers.endgame`) decides once at most this many
+            items can be left, in bins of at most 25 cells (default 4, ``0``: off; see
+            :meth:`~deeppack.agents.afterstate.policy.AfterstatePolicy.set_endgame`); for a
             strong model, ``symmetry`` (the frames ``V`` is averaged
             over, see
             :data:`~deeppack.agents.afterstate.scoring.SYMMETRIES`; default: the model's
