@@ -2,6 +2,7 @@
 distributions, the posterior, the expectimax value against a plain recursion, and the agent that
 uses it (deeppack.load's endgame option)."""
 
+import copy
 import itertools
 import math
 from collections import Counter
@@ -165,7 +166,9 @@ def test_agent__endgame_on_by_default_in_small_bins_and_off_when_asked():
     assert deeppack.policies.get("agent:5x5#endgame=0").endgame_depth == 0
     ten = deeppack.load("10x10")
     assert ten.endgame_depth == E.DEFAULT_DEPTH  # asked only in bins of at most 25 cells
-    assert ten._endgame_act(np.ones((10, 10), np.uint8), deeppack.types.Item(1, 1), True) is None
+    assert (
+        ten._endgame_act(np.ones((10, 10), np.uint8), deeppack.types.Item(1, 1), True, None) is None
+    )
 
 
 @pytest.mark.parametrize(
@@ -226,3 +229,31 @@ def test_agent__a_copy_keeps_its_own_episode_counts():
     assert q._endgame_seen != p._endgame_seen
     again, _ = run_episode(env, p, items)
     assert again.pe == first.pe
+
+
+def test_agent__never_takes_an_action_the_callers_mask_forbids():
+    """Where the endgame would decide, a mask that forbids its action hands the item to the
+    model, which keeps to the mask."""
+    from deeppack.types import Item
+
+    items = _cuts(1, 8_400_200)[0]
+    p = deeppack.load("5x5")
+    env = DeepPackEnv(5, 5)
+    obs, info = env.reset(options={"items": list(items)})
+    p.reset()
+    for it in items:
+        mask = info["action_mask"]
+        probe = copy.copy(p)  # what the endgame alone says, from the same counts
+        free = obs[0].astype(np.uint8)
+        chosen = probe._endgame_act(free, Item(*it), True, None)
+        if chosen is not None and chosen != 25:
+            forbid = mask.copy()
+            forbid[chosen] = False
+            q = copy.copy(p)
+            assert q._endgame_act(free, Item(*it), True, forbid) is None
+            assert forbid[q.act(obs, forbid)]
+            return
+        obs, _, done, _, info = env.step(p.act(obs, mask))
+        if done:
+            break
+    pytest.fail("the endgame decided no item of this cut")

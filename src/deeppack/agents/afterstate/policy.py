@@ -217,10 +217,11 @@ class AfterstatePolicy(Policy):
     """Items left (at most) from which the exact endgame decides; 0: off (see
     :meth:`set_endgame`)."""
 
-    def _endgame_act(self, free: np.ndarray, item, plain: bool) -> int | None:
+    def _endgame_act(self, free: np.ndarray, item, plain: bool, action_mask) -> int | None:
         """Count ``item`` for the endgame and its decision, ``None`` when it leaves the item to
         the gates and the model (no endgame, a bin over its size, turns allowed, a stream none
-        of its prior's, or more items left than its depth)."""
+        of its prior's, more items left than its depth, or an action the caller's
+        ``action_mask`` forbids)."""
         if not self.endgame_depth or free.size > endgame.MAX_CELLS:
             return None
         eg = endgame.shared(free.shape[1], free.shape[0], self.endgame_depth)
@@ -230,7 +231,10 @@ class AfterstatePolicy(Policy):
         if not plain or not item.rectangular:
             seen = None
         seen = self._endgame_seen = eg.see(seen, item)
-        return None if seen is None else eg.act(free, item, seen)
+        action = None if seen is None else eg.act(free, item, seen)
+        if action is not None and action_mask is not None and not action_mask[action]:
+            return None
+        return action
 
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
@@ -401,7 +405,7 @@ class AfterstatePolicy(Policy):
         if self.strip_fallback is not None or self.square_fallback is not None:
             self._strips.see(w, h, W, H)
         self._irregular = self._irregular or not item.rectangular
-        action = self._endgame_act(free, item, plain=codec.orientations == 1)
+        action = self._endgame_act(free, item, codec.orientations == 1, action_mask)
         if action is not None:
             self._count(item, action == skip)
             return action
