@@ -48,6 +48,7 @@ from .bins import (
     check_mask,
     check_policy_name,
     default_policy,
+    item_hash,
     known_policies,
     probe,
     request_hash,
@@ -369,7 +370,7 @@ class Service:
         b = self.get(bin_id)
         if mask is None:
             item = check_item(width, height, b.width, b.height)
-            digest = request_hash({"width": item.width, "height": item.height})
+            digest = item_hash(item.width, item.height)
         else:
             if not b.polyomino:
                 raise BinError(
@@ -382,7 +383,7 @@ class Service:
             b = self.get(bin_id)
             if key is not None and key in b.keys:
                 return _first_answer(b, key, digest), True
-            ans, nxt = b.decide(self.cache, item)
+            ans, nxt = b.decide(self.cache, item, grid=False)
             text = answer_text(ans, nxt.free)
             b.check_room()
             await self.write(

@@ -14,6 +14,7 @@ No web framework here: :mod:`deeppack.serve.app` wraps these in HTTP.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import threading
@@ -288,6 +289,13 @@ def request_hash(obj: object) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
 
 
+@functools.lru_cache(maxsize=4096)
+def item_hash(width: int, height: int) -> str:
+    """:func:`request_hash` of a ``width x height`` item request, kept (a few thousand sizes
+    at most, and hashing was about a twentieth of the server's time per placement)."""
+    return request_hash({"width": width, "height": height})
+
+
 # ---------------------------------------------------------------------- the bin
 @dataclass
 class Bin:
@@ -403,9 +411,13 @@ class Bin:
         frame = ans.get("frame")
         return state if frame is None else seen_state(state, np.asarray(frame["grid"]))
 
-    def decide(self, cache: PolicyCache, item: Item, seen: np.ndarray | None = None) -> tuple:
+    def decide(
+        self, cache: PolicyCache, item: Item, seen: np.ndarray | None = None, grid: bool = True
+    ) -> tuple:
         """``(answer, next_state)`` for ``item`` (on the camera's grid ``seen`` when given);
-        nothing is changed: :meth:`commit` applies it once it is stored."""
+        nothing is changed: :meth:`commit` applies it once it is stored. ``grid=False`` leaves
+        the answer's ``"grid"`` ``None`` for :func:`answer_text` to write from
+        ``next_state.free``."""
         policy = self.policy_for(cache)
         codec = self.codec
         state = self.state if seen is None else seen_state(self.state, seen)
@@ -424,7 +436,7 @@ class Bin:
             "rotated": bool(placement is not None and placement.rotated),
             "action": action,
             "pe": nxt.pe,
-            "grid": nxt.free.tolist(),
+            "grid": nxt.free.tolist() if grid else None,
         }
         if self.polyomino:  # quarter turns from how it arrived, the cells as placed, the mask
             ans["orientation"] = None if placement is None else placement.orientation
