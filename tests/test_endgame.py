@@ -257,3 +257,60 @@ def test_agent__never_takes_an_action_the_callers_mask_forbids():
         if done:
             break
     pytest.fail("the endgame decided no item of this cut")
+
+
+def test_tiling_gate__max_contact_decides_square_tilings_until_the_endgame():
+    """The 5x5 model's meta.tiling: while the posterior puts more than 0.8 on a tiling (and
+    the endgame is not deciding), every decision is max contact's."""
+    p = deeppack.load("5x5")
+    assert p.tiling_share == 0.8 and p.tiling_fallback.name == "max-contact"
+    mc = deeppack.policies.get("max-contact")
+    env = DeepPackEnv(5, 5)
+    gated = 0
+    for seed in range(5):
+        items = Gn.Squares().generate(np.random.default_rng(9_300_000 + seed), 5, 5).items
+        obs, info = env.reset(options={"items": list(items)})
+        p.reset()
+        done = False
+        while not done:
+            want = int(mc.act(obs, info["action_mask"]))
+            a = int(p.act(obs, info["action_mask"]))
+            if p.looks_tiled and p._endgame_seen is not None:
+                eg = E.shared(5, 5, p.endgame_depth)
+                if eg._most_left(p._endgame_seen) > p.endgame_depth:
+                    assert a == want
+                    gated += 1
+            obs, _, done, _, info = env.step(a)
+    assert gated >= 10
+
+
+def test_tiling_gate__stays_shut_on_a_cut_and_without_the_endgame():
+    p = deeppack.load("5x5")
+    env = DeepPackEnv(5, 5)
+    items = [(2, 3), (3, 2)] + [(1, 1)] * 3  # a 2x3 first: no tiling has one
+    obs, info = env.reset(options={"items": items})
+    p.reset()
+    p.act(obs, info["action_mask"])
+    assert not p.looks_tiled
+    off = deeppack.load("5x5", endgame=0)
+    obs, info = env.reset(options={"items": [(1, 1)] * 25})
+    off.reset()
+    off.act(obs, info["action_mask"])
+    assert not off.looks_tiled
+    assert deeppack.load("4x4").tiling_fallback is None  # the 4x4 model packs tilings itself
+
+
+@pytest.mark.parametrize("share", [0, 1, 1.5, True, "0.8", None])
+def test_tiling_gate__a_bad_share_in_the_model_file_is_one_line(tmp_path, share):
+    import json
+    import shutil
+
+    import deeppack.agents as agents
+
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(agents.MODELS_DIR / f"5x5{suffix}", tmp_path / f"m{suffix}")
+    doc = json.loads((tmp_path / "m.json").read_text())
+    doc["meta"]["tiling"]["share"] = share
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="meta.tiling.share must be a number between 0 and 1"):
+        deeppack.load(str(tmp_path / "m.json"))

@@ -33,6 +33,7 @@ def _edited(tmp_path, name: str, edit) -> str:
 def test_gate__never_opens_on_perfectly_packable_streams():
     gated, plain = deeppack.load("5x5"), deeppack.load("5x5", gate=False)
     assert gated.fallback is not None and plain.fallback is None
+    gated.tiling_fallback = None  # the area gate only: the tiling gate is test_endgame.py's
     for bench in ("paper-5x5", "paper-squares-5x5", "table1-5x5-r2"):
         for items in BENCHMARKS[bench].sequences(40):
             a, env_a = run_episode(DeepPackEnv(5, 5), gated, items)

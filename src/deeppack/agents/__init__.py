@@ -151,6 +151,10 @@ def _gated(policy: Any, path: Path) -> Any:
       :attr:`~.afterstate.policy.AfterstatePolicy.oversized_fallback` once an item is wider
       than ``w`` or taller than ``h`` (:attr:`~.afterstate.policy.AfterstatePolicy.oversized`;
       a model played turned, as ``agent:5x8`` plays the 8x5 model, turns it too);
+    - ``meta["tiling"]``: ``{"fallback": ..., "share": s}``, the
+      :attr:`~.afterstate.policy.AfterstatePolicy.tiling_fallback` while the exact endgame's
+      posterior puts more than ``s`` on a square tiling or the unit items
+      (:attr:`~.afterstate.policy.AfterstatePolicy.looks_tiled`);
     - ``meta["cut_like"]``: ``{"fallback": ..., "largest_item": [w, h], "after": k}``, the
       :attr:`~.afterstate.policy.AfterstatePolicy.cut_fallback` from the ``k+1``-th item while
       none was larger (:attr:`~.afterstate.policy.AfterstatePolicy.looks_cut`).
@@ -161,6 +165,13 @@ def _gated(policy: Any, path: Path) -> Any:
     spec = policy.meta.get("oversubscribed")
     if spec is not None:
         policy.fallback = _gate_fallback(policy, path, "oversubscribed", spec, ())
+    spec = policy.meta.get("tiling")
+    if spec is not None:
+        policy.tiling_fallback = _gate_fallback(policy, path, "tiling", spec, ("share",))
+        share = spec["share"]
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 < share < 1:
+            raise ValueError(f"{path}: meta.tiling.share must be a number between 0 and 1")
+        policy.tiling_share = float(share)
     for key, fields in (("oversized", ("largest_item",)), ("cut_like", ("largest_item", "after"))):
         spec = policy.meta.get(key)
         if spec is None:

@@ -160,12 +160,18 @@ class Endgame:
         nt = len(self.types)
         self._area = [w * h for w, h in self.types]
         self._swap = [self._index.get((h, w), -1) for w, h in self.types]
+        others = tuple(f for f in families if f != "cut")  # the tilings and unit items
+        tiled = prior(width, height, others) if others and "cut" in families else {}
         self._multisets = []  # (counts per type, probability, size)
+        self._tiled: dict[tuple, float] = {}  # each multiset's share of its prior from tilings
         for m, p in dist.items():
             counts = [0] * nt
             for t in m:
                 counts[self._index[t]] += 1
             self._multisets.append((tuple(counts), p, len(m)))
+            if tiled:
+                share = tiled.get(m, 0.0) * len(others) / len(families) / p
+                self._tiled[tuple(counts)] = min(1.0, share)
         self._placements = [self._placements_of(w, h) for w, h in self.types]
         n = width * height
         self._weights = np.array([1 << i for i in range(n)], dtype=np.int64)
@@ -265,6 +271,16 @@ class Endgame:
                     if s:
                         w *= math.perm(c, s)
                 yield counts, w / math.perm(n, k), n - k
+
+    def tiling_share(self, seen: tuple) -> float:
+        """The posterior probability that the stream is one of the prior's families other than
+        the cut (the square tiling, the unit items), given ``seen``; 0 for a prior of one
+        kind."""
+        total = tiled = 0.0
+        for counts, w, _ in self._weights_of(seen):
+            total += w
+            tiled += w * self._tiled.get(counts, 0.0)
+        return tiled / total if total > 0 else 0.0
 
     def _most_left(self, seen: tuple) -> int | None:
         if seen not in self._left:

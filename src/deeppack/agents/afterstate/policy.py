@@ -101,6 +101,11 @@ class AfterstatePolicy(Policy):
         self._irregular = False  # an irregular item has come this episode
         self._deciding = None  # the fallback deciding the current item, if any
         self._endgame_seen: tuple | None = ()  # the episode's item counts (): none yet
+        self.tiling_fallback = None
+        """The policy that decides while the endgame's posterior puts more than
+        :attr:`tiling_share` on a square tiling or the unit items (``meta["tiling"]`` of a
+        shipped model, see :attr:`looks_tiled`), ``None`` for no gate."""
+        self.tiling_share = 1.0
 
     @property
     def oversubscribed(self) -> bool:
@@ -214,6 +219,7 @@ class AfterstatePolicy(Policy):
         self.endgame_depth = depth
 
     endgame_depth = 0
+    _endgame_bin: tuple[int, int] | None = None  # (W, H) of the bin the endgame last counted for
     """Items left (at most) from which the exact endgame decides; 0: off (see
     :meth:`set_endgame`)."""
 
@@ -224,6 +230,7 @@ class AfterstatePolicy(Policy):
         ``action_mask`` forbids)."""
         if not self.endgame_depth or free.size > endgame.MAX_CELLS:
             return None
+        self._endgame_bin = (free.shape[1], free.shape[0])
         eg = endgame.shared(free.shape[1], free.shape[0], self.endgame_depth)
         seen = self._endgame_seen
         if seen == ():
@@ -236,6 +243,23 @@ class AfterstatePolicy(Policy):
             return None
         return action
 
+    @property
+    def looks_tiled(self) -> bool:
+        """Whether the exact endgame's posterior (:meth:`~deeppack.solvers.endgame.Endgame.
+        tiling_share`) puts more than :attr:`tiling_share` on the episode being a square tiling
+        or the unit items rather than a cut: the tiling gate (``meta["tiling"]``, the 5x5
+        model's) then has its :attr:`tiling_fallback` decide, until the endgame takes the last
+        items. Never asked without the endgame, in a bin with turns, or once the stream can be
+        none of the endgame's families."""
+        seen = self._endgame_seen
+        if self.tiling_fallback is None or not self.endgame_depth or not seen:
+            return False
+        side = self._endgame_bin
+        if side is None or side[0] * side[1] > endgame.MAX_CELLS:
+            return False
+        eg = endgame.shared(side[0], side[1], self.endgame_depth)
+        return eg.tiling_share(seen) > self.tiling_share
+
     def _see_size(self, w: int, h: int, turns: bool) -> None:
         """Open the :attr:`oversized` gate for the episode when the item ``w x h`` exceeds
         :attr:`largest_item` (both ways when ``turns``)."""
@@ -245,7 +269,14 @@ class AfterstatePolicy(Policy):
         fits = (w <= mw and h <= mh) or (turns and h <= mw and w <= mh)
         self._oversized = not fits
 
-    _GATES = ("fallback", "oversized_fallback", "square_fallback", "strip_fallback", "cut_fallback")
+    _GATES = (
+        "fallback",
+        "oversized_fallback",
+        "tiling_fallback",
+        "square_fallback",
+        "strip_fallback",
+        "cut_fallback",
+    )
     """The attributes that hold a gate's policy, in the order the gates are asked (each is
     copied with the model and reset with it)."""
 
@@ -409,6 +440,10 @@ class AfterstatePolicy(Policy):
         if action is not None:
             self._count(item, action == skip)
             return action
+        if codec.orientations == 1 and self.looks_tiled:
+            return self._fallback_act(
+                self.tiling_fallback, observation, action_mask, item, skip, free
+            )
         fb = self._gate_for(plain=codec.orientations == 1)
         if fb is not None:
             return self._fallback_act(fb, observation, action_mask, item, skip, free)
