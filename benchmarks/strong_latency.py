@@ -7,7 +7,10 @@ symmetry, e.g. ``agent:generalist#transpose@strip-10x10``, and ``NAME#KEY=VALUE@
 with that load option, e.g. ``agent:10x10#orient=none@hstrip-10x10``; a ``rot:`` benchmark is
 played with turns allowed, e.g. ``agent:rot-10x10#d4@rot:strip-10x10``). Timed is
 ``policy.act(observation, action_mask)`` alone, on observations recorded from the model's own
-benchmark episodes (so the bins are as full as they are in use), one thread.
+benchmark episodes (so the bins are as full as they are in use), one thread. The last two
+columns time the decisions of the first pass that records them, in a fresh process: there a
+policy's caches are still filling (the exact endgame's table in bins of at most 25 cells), so
+they show what the first episodes of a process cost.
 """
 
 from __future__ import annotations
@@ -38,12 +41,14 @@ MODELS = {
 }
 
 
-def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
-    """``(observation, mask, new_episode)`` triples played by ``policy`` on ``bench``."""
+def record(policy, bench: str, n: int) -> tuple[list[tuple[np.ndarray, np.ndarray, bool]], list]:
+    """``(observation, mask, new_episode)`` triples played by ``policy`` on ``bench``, and the
+    seconds of each decision in this first pass (where a policy's caches, such as the
+    endgame's table, are still filling)."""
     b = B.get(bench)
     items = "polyomino" if "polyomino" in b.tags else "rect"  # a polyomino family's masks
     env = DeepPackEnv(b.width, b.height, rotation=b.rotation, items=items)  # rot:*: turns on
-    out = []
+    out, spent = [], []
     for items in b.sequences(2000):
         obs, info = env.reset(options={"items": items})
         policy.reset()
@@ -51,10 +56,13 @@ def record(policy, bench: str, n: int) -> list[tuple[np.ndarray, np.ndarray, boo
         while not done:
             out.append((obs, info["action_mask"], first))
             first = False
-            obs, _, done, _, info = env.step(policy.act(obs, info["action_mask"]))
+            t0 = time.perf_counter()
+            action = policy.act(obs, info["action_mask"])
+            spent.append(time.perf_counter() - t0)
+            obs, _, done, _, info = env.step(action)
         if len(out) >= n:
             break
-    return out[:n]
+    return out[:n], spent[:n]
 
 
 def main() -> None:
@@ -72,8 +80,11 @@ def main() -> None:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"python {platform.python_version()}, numpy {np.__version__}"
     )
-    print("| model | benchmark | decisions | median µs | p90 µs | p99 µs |")
-    print("| --- | --- | ---: | ---: | ---: | ---: |")
+    print(
+        "| model | benchmark | decisions | median µs | p90 µs | p99 µs "
+        "| first pass: mean µs | first pass: slowest ms |"
+    )
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     runs = []
     for spec in a.policy:
         name, _, bench = spec.rpartition("@")
@@ -92,7 +103,7 @@ def main() -> None:
         policy = load_model(path)
         runs.append((f"{name} ({policy.config.width}x{policy.config.height})", policy, bench))
     for label, policy, bench in runs:
-        steps = record(policy, bench, a.decisions)
+        steps, cold = record(policy, bench, a.decisions)
         times = []
         for obs, mask, first in steps:
             if first:
@@ -103,7 +114,8 @@ def main() -> None:
         us = 1e6 * np.array(times)
         print(
             f"| {label} | {bench} | {len(us)} | {np.median(us):.0f} "
-            f"| {np.percentile(us, 90):.0f} | {np.percentile(us, 99):.0f} |"
+            f"| {np.percentile(us, 90):.0f} | {np.percentile(us, 99):.0f} "
+            f"| {1e6 * np.mean(cold):.0f} | {1e3 * np.max(cold):.1f} |"
         )
 
 

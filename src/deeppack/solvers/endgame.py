@@ -179,6 +179,7 @@ class Endgame:
         self._frames = self._frame_tables()
         self._post: dict[tuple, list | None] = {}
         self._left: dict[tuple, int | None] = {}
+        self._tiling: dict[tuple, float] = {}
         self._branch: dict[tuple, list] = {}
         self._ids: dict[tuple, int] = {}  # the counts seen, numbered for the memo's keys
         self._codes: dict[tuple, tuple[int, int]] = {}
@@ -276,11 +277,14 @@ class Endgame:
         """The posterior probability that the stream is one of the prior's families other than
         the cut (the square tiling, the unit items), given ``seen``; 0 for a prior of one
         kind."""
-        total = tiled = 0.0
-        for counts, w, _ in self._weights_of(seen):
-            total += w
-            tiled += w * self._tiled.get(counts, 0.0)
-        return tiled / total if total > 0 else 0.0
+        got = self._tiling.get(seen)
+        if got is None:
+            total = tiled = 0.0
+            for counts, w, _ in self._weights_of(seen):
+                total += w
+                tiled += w * self._tiled.get(counts, 0.0)
+            got = self._tiling[seen] = tiled / total if total > 0 else 0.0
+        return got
 
     def _most_left(self, seen: tuple) -> int | None:
         if seen not in self._left:
