@@ -162,7 +162,7 @@ def test_agent__endgame_on_by_default_in_small_bins_and_off_when_asked():
     assert deeppack.load("5x5").endgame_depth == E.DEFAULT_DEPTH
     assert deeppack.load("4x4").endgame_depth == E.DEFAULT_DEPTH
     assert deeppack.load("5x5", endgame=0).endgame_depth == 0
-    assert deeppack.load("5x5", endgame=6).endgame_depth == 6
+    assert deeppack.load("5x5", endgame=5).endgame_depth == 5
     assert deeppack.policies.get("agent:5x5#endgame=0").endgame_depth == 0
     ten = deeppack.load("10x10")
     assert ten.endgame_depth == E.DEFAULT_DEPTH  # asked only in bins of at most 25 cells
@@ -174,10 +174,11 @@ def test_agent__endgame_on_by_default_in_small_bins_and_off_when_asked():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"endgame": -1}, "endgame must be an integer in 0 .. 9"),
-        ({"endgame": True}, "endgame must be an integer in 0 .. 9"),
-        ({"endgame": "deep"}, "endgame must be an integer in 0 .. 9"),
-        ({"endgame": 10}, "endgame must be an integer in 0 .. 9"),
+        ({"endgame": -1}, "endgame must be an integer in 0 .. 5"),
+        ({"endgame": True}, "endgame must be an integer in 0 .. 5"),
+        ({"endgame": "deep"}, "endgame must be an integer in 0 .. 5"),
+        ({"endgame": 6}, "endgame must be an integer in 0 .. 5"),
+        ({"endgame": 10**9}, "endgame must be an integer in 0 .. 5"),
     ],
 )
 def test_agent__bad_endgame_option_is_one_line(kwargs, message):

@@ -16,7 +16,8 @@ optimal online one for streams from that mixture of generators. Placements are s
 positions where the item touches a wall or an occupied cell both across and along (any
 placement can slide into one, so no item that fits is lost). Values are memoised over the bin's
 turns and mirrors, in one table shared by every copy of a policy (cleared past
-``memo_limit`` entries: values are exact, so clearing costs time, never a different decision).
+``memo_limit`` entries, 4 M by default, about 400 MB: values are exact, so clearing costs
+time, never a different decision).
 A stream that is none of these (an item no multiset holds) leaves every decision of its episode
 to the caller.
 """
@@ -41,6 +42,11 @@ DEFAULT_DEPTH = 4
 Chosen for its cost on held-out 5 x 5 cuts (``docs/strong/endgame-2026-12-25.md``): depth 4
 built 0.32 M values in 300 episodes with a slowest first decision of about 0.2 s; depth 5
 built 2.2 M (2.7 s), depth 6 9.8 M (26 s, 2.6 GB)."""
+
+MAX_DEPTH = 5
+"""The deepest search ``deeppack.load`` accepts: depth 5 built 2.2 M values in 300 held-out 5 x 5
+episodes (275 MB) with a slowest first decision of 2.7 s; depth 6 needed 9.8 M (2.6 GB) and
+26 s, and each further item multiplies that again."""
 
 Multiset = tuple[tuple[int, int], ...]
 
@@ -143,7 +149,7 @@ class Endgame:
         height: int,
         depth: int = DEFAULT_DEPTH,
         families: tuple[str, ...] = FAMILIES,
-        memo_limit: int = 2_000_000,
+        memo_limit: int = 4_000_000,
     ) -> None:
         if width * height > MAX_CELLS:
             raise ValueError(

@@ -538,12 +538,17 @@ def pop_shape_option(kwargs: dict, name: str) -> bool | None:
 def pop_endgame_option(kwargs: dict) -> int | None:
     """Pop the load option ``endgame`` (items left from which the exact endgame decides; 0:
     off; ``None`` when left out, see :meth:`AfterstatePolicy.set_endgame`); anything but an
-    integer in 0 .. 9 is a one-line error."""
+    integer in 0 .. :data:`~deeppack.solvers.endgame.MAX_DEPTH` is a one-line error (a deeper
+    search would grow without bound in time)."""
     value = kwargs.pop("endgame", None)
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 9:
-        raise ValueError(f"endgame must be an integer in 0 .. 9 (0: off), got {value!r:.30}")
+    top = endgame.MAX_DEPTH
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= top:
+        raise ValueError(
+            f"endgame must be an integer in 0 .. {top} (0: off; items left from which the "
+            f"exact search decides), got {value!r:.30}"
+        )
     return value
 
 
