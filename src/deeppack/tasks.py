@@ -49,6 +49,19 @@ def init_worker() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
+def pool_context() -> Any:
+    """The start method of a local pool: the platform's default (fork on Linux, so workers
+    see what this process imported), but ``forkserver`` while Ray runs in this process.
+    Forking Ray's gRPC threads left a child that crashed with SIGSEGV as it exited (seen in
+    ``tests/test_ray_training.py`` on 2026-12-25, a local pool started after ``ray.init``)."""
+    ray = sys.modules.get("ray")
+    if ray is not None and getattr(ray, "is_initialized", lambda: False)():
+        import multiprocessing
+
+        return multiprocessing.get_context("forkserver")
+    return None
+
+
 def _on_worker(fn: Callable, args: tuple) -> Any:
     init_worker()
     return fn(*args)
@@ -79,7 +92,9 @@ class TaskPool:
             self._ray_started = start_ray(self.workers, self.address)
             self._remote = ray.remote(num_cpus=1)(_on_worker)
         elif self.workers > 1:
-            self._executor = ProcessPoolExecutor(max_workers=self.workers, initializer=init_worker)
+            self._executor = ProcessPoolExecutor(
+                max_workers=self.workers, initializer=init_worker, mp_context=pool_context()
+            )
         return self
 
     def __exit__(self, *exc: object) -> None:
