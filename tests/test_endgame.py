@@ -86,8 +86,8 @@ def _plain_value(eg, occ, seen):
     for i, q in eg._next(seen):
         nxt = seen[:i] + (seen[i] + 1,) + seen[i + 1 :]
         best = _plain_value(eg, occ, nxt)
-        for pm, _, across, along in eg._placements[i]:
-            if not occ & pm and eg._corner(occ, across, along):
+        for pm, _, wall_x, beside_x, wall_y, beside_y in eg._placements[i]:
+            if not occ & pm and (wall_x or occ & beside_x) and (wall_y or occ & beside_y):
                 best = max(best, eg._area[i] + _plain_value(eg, occ | pm, nxt))
         total += q * best
     return total

@@ -182,10 +182,9 @@ class Endgame:
         n = width * height
         self._weights = np.array([1 << i for i in range(n)], dtype=np.int64)
         self._cells = n
+        self._low, self._low_mask = n // 2, (1 << (n // 2)) - 1
         self._frames = self._frame_tables()
-        self._post: dict[tuple, list | None] = {}
-        self._left: dict[tuple, int | None] = {}
-        self._tiling: dict[tuple, float] = {}
+        self._post: dict[tuple, tuple] = {}  # counts -> (most items left, next items, tiled)
         self._branch: dict[tuple, list] = {}
         self._ids: dict[tuple, int] = {}  # the counts seen, numbered for the memo's keys
         self._codes: dict[tuple, tuple[int, int]] = {}
@@ -218,18 +217,14 @@ class Endgame:
         occ = int(self._weights[np.asarray(free).ravel() == 0].sum())
         i = self._index[(item[0], item[1])]
         best, action = -1.0, None
-        for pm, a, across, along in self._placements[i]:
-            if not occ & pm and self._corner(occ, across, along):
+        for pm, a, wall_x, beside_x, wall_y, beside_y in self._placements[i]:
+            if not occ & pm and (wall_x or occ & beside_x) and (wall_y or occ & beside_y):
                 v = self._area[i] + self._value(occ | pm, seen)
                 if v > best + 1e-9:
                     best, action = v, a
         if action is None or self._value(occ, seen) > best + 1e-9:  # skip only when it is better
             return self._cells
         return action
-
-    @staticmethod
-    def _corner(occ: int, across: tuple, along: tuple) -> bool:
-        return (across[0] or bool(occ & across[1])) and (along[0] or bool(occ & along[1]))
 
     def _value(self, occ: int, seen: tuple) -> float:
         """The expected area still to be placed from ``occ`` with ``seen`` counted."""
@@ -244,7 +239,7 @@ class Endgame:
         value = self._value
         for q, nxt, area, spots in self._branches(seen):
             best = value(occ, nxt)  # skip it
-            for pm, wall_x, beside_x, wall_y, beside_y in spots:  # corner placements only
+            for pm, _, wall_x, beside_x, wall_y, beside_y in spots:  # corner placements only
                 if not occ & pm and (wall_x or occ & beside_x) and (wall_y or occ & beside_y):
                     v = area + value(occ | pm, nxt)
                     if v > best:
@@ -262,7 +257,7 @@ class Endgame:
                     q,
                     seen[:i] + (seen[i] + 1,) + seen[i + 1 :],
                     self._area[i],
-                    [(pm, ax[0], ax[1], al[0], al[1]) for pm, _, ax, al in self._placements[i]],
+                    self._placements[i],
                 )
                 for i, q in self._next(seen)
             ]
@@ -283,41 +278,45 @@ class Endgame:
         """The posterior probability that the stream is one of the prior's families other than
         the cut (the square tiling, the unit items), given ``seen``; 0 for a prior of one
         kind."""
-        got = self._tiling.get(seen)
-        if got is None:
-            total = tiled = 0.0
-            for counts, w, _ in self._weights_of(seen):
-                total += w
-                tiled += w * self._tiled.get(counts, 0.0)
-            got = self._tiling[seen] = tiled / total if total > 0 else 0.0
-        return got
+        return self._posterior(seen)[2]
 
     def _most_left(self, seen: tuple) -> int | None:
-        if seen not in self._left:
-            self._left[seen] = max((left for _, _, left in self._weights_of(seen)), default=None)
-        return self._left[seen]
+        """The most items any multiset still possible has left, ``None`` for none possible."""
+        return self._posterior(seen)[0]
 
     def _next(self, seen: tuple) -> list:
         """``[(type index, probability)]`` of the next item given ``seen`` (the rest of the
         probability: the episode ends)."""
+        return self._posterior(seen)[1]
+
+    def _posterior(self, seen: tuple) -> tuple:
+        """``(most items left, next items, tiling share)`` given ``seen``, from one pass over
+        the multisets that hold it (kept per counts)."""
         got = self._post.get(seen)
         if got is None:
             nxt = [0.0] * len(self.types)
-            total = 0.0
+            total = tiled = 0.0
+            most = None
             for counts, w, left in self._weights_of(seen):
                 total += w
+                tiled += w * self._tiled.get(counts, 0.0)
+                most = left if most is None else max(most, left)
                 for i, (c, s) in enumerate(zip(counts, seen, strict=True)):
                     if c > s:
                         nxt[i] += w * (c - s) / left
-            got = [(i, q / total) for i, q in enumerate(nxt) if q > 0] if total > 0 else []
-            self._post[seen] = got
+            if total > 0:
+                share = tiled / total
+                probs = [(i, q / total) for i, q in enumerate(nxt) if q > 0]
+            else:
+                share, probs = 0.0, []
+            got = self._post[seen] = (most, probs, share)
         return got
 
     # ------------------------------------------------------------------ geometry
     def _placements_of(self, w: int, h: int) -> list:
-        """``[(cells, action, across, along)]`` for every top-left of a ``w x h`` item:
-        ``across`` / ``along`` are ``(at a wall, the cells beside it)`` left and right / above
-        and below."""
+        """``[(cells, action, wall_x, beside_x, wall_y, beside_y)]`` for every top-left of a
+        ``w x h`` item: whether it touches the bin's left or right wall and the cells beside it
+        there, the same above and below (a corner placement touches something both ways)."""
         W, H = self.width, self.height
 
         def cells(rows, cols) -> int:
@@ -327,9 +326,16 @@ class Endgame:
         for r in range(H - h + 1):
             for c in range(W - w + 1):
                 rows, cols = range(r, r + h), range(c, c + w)
-                across = (c == 0 or c + w == W, cells(rows, (c - 1, c + w)))
-                along = (r == 0 or r + h == H, cells((r - 1, r + h), cols))
-                out.append((cells(rows, cols), r * W + c, across, along))
+                out.append(
+                    (
+                        cells(rows, cols),
+                        r * W + c,
+                        c == 0 or c + w == W,
+                        cells(rows, (c - 1, c + w)),
+                        r == 0 or r + h == H,
+                        cells((r - 1, r + h), cols),
+                    )
+                )
         return out
 
     def _frame_tables(self) -> list:
@@ -337,8 +343,7 @@ class Endgame:
         low and the high half of a grid's bits to the transformed grid's, and whether it
         transposes."""
         W, H = self.width, self.height
-        n = W * H
-        low = n // 2
+        n, low = W * H, self._low
 
         def moved(k: int, i: int) -> int:
             r, c = divmod(i, W)
@@ -360,7 +365,6 @@ class Endgame:
                     table[bits] = table[bits ^ lowest] | moved(k, first + lowest.bit_length() - 1)
                 halves.append(table)
             frames.append((halves[0], halves[1], bool(k & 4)))
-        self._low, self._low_mask = low, (1 << low) - 1
         return frames
 
     def _code(self, seen: tuple) -> tuple[int, int]:
