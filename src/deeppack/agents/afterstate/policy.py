@@ -213,25 +213,25 @@ class AfterstatePolicy(Policy):
         elif depth and cfg.width * cfg.height > endgame.MAX_CELLS:
             raise ValueError(
                 f"endgame: the exact endgame is built for bins of at most {endgame.MAX_CELLS} "
-                "cells, "
-                f"this model's is {cfg.width} x {cfg.height} (use endgame=0)"
+                f"cells, this model's is {cfg.width} x {cfg.height} (use endgame=0)"
             )
         self.endgame_depth = depth
 
     endgame_depth = 0
-    _endgame_bin: tuple[int, int] | None = None  # (W, H) of the bin the endgame last counted for
     """Items left (at most) from which the exact endgame decides; 0: off (see
     :meth:`set_endgame`)."""
+
+    _endgame: endgame.Endgame | None = None  # the endgame of the current item's bin, if asked
 
     def _endgame_act(self, free: np.ndarray, item, plain: bool, action_mask) -> int | None:
         """Count ``item`` for the endgame and its decision, ``None`` when it leaves the item to
         the gates and the model (no endgame, a bin over its size, turns allowed, a stream none
         of its prior's, more items left than its depth, or an action the caller's
         ``action_mask`` forbids)."""
+        self._endgame = None
         if not self.endgame_depth or free.size > endgame.MAX_CELLS:
             return None
-        self._endgame_bin = (free.shape[1], free.shape[0])
-        eg = endgame.shared(free.shape[1], free.shape[0], self.endgame_depth)
+        eg = self._endgame = endgame.shared(free.shape[1], free.shape[0], self.endgame_depth)
         seen = self._endgame_seen
         if seen == ():
             seen = eg.start()
@@ -251,13 +251,9 @@ class AfterstatePolicy(Policy):
         model's) then has its :attr:`tiling_fallback` decide, until the endgame takes the last
         items. Never asked without the endgame, in a bin with turns, or once the stream can be
         none of the endgame's families."""
-        seen = self._endgame_seen
-        if self.tiling_fallback is None or not self.endgame_depth or not seen:
+        seen, eg = self._endgame_seen, self._endgame
+        if self.tiling_fallback is None or eg is None or not seen:
             return False
-        side = self._endgame_bin
-        if side is None or side[0] * side[1] > endgame.MAX_CELLS:
-            return False
-        eg = endgame.shared(side[0], side[1], self.endgame_depth)
         return eg.tiling_share(seen) > self.tiling_share
 
     def _see_size(self, w: int, h: int, turns: bool) -> None:
@@ -436,15 +432,16 @@ class AfterstatePolicy(Policy):
         if self.strip_fallback is not None or self.square_fallback is not None:
             self._strips.see(w, h, W, H)
         self._irregular = self._irregular or not item.rectangular
-        action = self._endgame_act(free, item, codec.orientations == 1, action_mask)
+        plain = codec.orientations == 1  # a bin without turns
+        action = self._endgame_act(free, item, plain, action_mask)
         if action is not None:
             self._count(item, action == skip)
             return action
-        if codec.orientations == 1 and self.looks_tiled:
+        if plain and self.looks_tiled:
             return self._fallback_act(
                 self.tiling_fallback, observation, action_mask, item, skip, free
             )
-        fb = self._gate_for(plain=codec.orientations == 1)
+        fb = self._gate_for(plain=plain)
         if fb is not None:
             return self._fallback_act(fb, observation, action_mask, item, skip, free)
         mask = self.mask_for_item(free, item, action_mask)
