@@ -12,6 +12,7 @@ import pytest
 
 import deeppack
 from deeppack import generators as Gn
+from deeppack import grid as G
 from deeppack.env import DeepPackEnv
 from deeppack.evaluate import run_episode
 from deeppack.solvers import endgame as E
@@ -126,12 +127,9 @@ def test_value__a_perfectly_tiled_bin_has_nothing_left_and_the_last_piece_is_pla
 
 
 def _first_fit(free, w, h):
-    H, W = free.shape
-    for r in range(H - h + 1):
-        for c in range(W - w + 1):
-            if free[r : r + h, c : c + w].all():
-                return r * W + c
-    return W * H
+    """The first top-left (row-major) where the item fits, else skip."""
+    spots = np.flatnonzero(G.feasible_map(free, w, h))
+    return int(spots[0]) if spots.size else free.size
 
 
 def _play(eg, items):
